@@ -1,0 +1,9 @@
+#pragma once
+// Each subcommand registers its options on the app and returns the function that runs it.
+#include <CLI/CLI.hpp>
+#include <functional>
+
+namespace roomtrace::cli {
+using Run = std::function<int()>;
+Run add_info(CLI::App& app);
+}  // namespace roomtrace::cli

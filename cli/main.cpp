@@ -1,0 +1,37 @@
+// roomtrace: laser scans of building interiors → room models.
+#include <iostream>
+#include <map>
+
+#include "cli/commands.hpp"
+#include "pipeline/core/error.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"roomtrace: reconstructs building interiors (walls, floor, ceiling, openings) from registered laser scans"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "roomtrace 0.1.0");
+  std::map<CLI::App*, roomtrace::cli::Run> runs;
+  auto reg = [&](roomtrace::cli::Run (*add)(CLI::App&)) {
+    roomtrace::cli::Run r = add(app);
+    runs[app.get_subcommands({}).back()] = std::move(r);
+  };
+  reg(roomtrace::cli::add_info);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    for (auto* sub : app.get_subcommands())
+      if (runs.count(sub)) return runs[sub]();
+  } catch (const roomtrace::InputError& e) {
+    std::cerr << "roomtrace: error: " << e.what() << "\n";
+    return 1;
+  } catch (const roomtrace::OptionError& e) {
+    std::cerr << "roomtrace: invalid option: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "roomtrace: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

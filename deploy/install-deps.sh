@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Installs everything roomtrace needs to build and test on Debian 12 (run as root).
+# Idempotent: apt-get skips what is already there; the apt lists are refreshed at most daily.
+set -euo pipefail
+
+if [ "$(id -u)" -ne 0 ]; then
+  echo "install-deps.sh: run as root (or via sudo)" >&2
+  exit 1
+fi
+export DEBIAN_FRONTEND=noninteractive
+
+PKGS=(
+  build-essential cmake ninja-build pkg-config ccache git ca-certificates curl
+  clang libclang-rt-14-dev           # libFuzzer targets
+  libeigen3-dev
+  libcgal-dev libgmp-dev libmpfr-dev
+  libboost-dev libboost-system-dev libboost-filesystem-dev   # 1.74: CGAL 5.5 on Debian 12 needs it
+  libopencv-dev
+  nlohmann-json3-dev
+  libassimp-dev
+  libtinygltf-dev
+  libsqlite3-dev
+  libspdlog-dev libfmt-dev
+  libcli11-dev
+  libgtest-dev libgmock-dev
+  libbenchmark-dev
+  prometheus-cpp-dev
+  libarchive-dev
+  liblzf-dev
+  libssl-dev
+)
+
+stamp=/var/lib/apt/periodic/roomtrace-update-stamp
+if [ ! -f "$stamp" ] || [ -n "$(find "$stamp" -mmin +1440 2>/dev/null)" ]; then
+  apt-get update -q
+  mkdir -p "$(dirname "$stamp")" && touch "$stamp"
+fi
+
+missing=()
+for p in "${PKGS[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+echo "install-deps.sh: all ${#PKGS[@]} packages present"

@@ -1,0 +1,134 @@
+#include "pipeline/io/manifest.hpp"
+
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "pipeline/core/error.hpp"
+#include "pipeline/core/json_schema.hpp"
+
+namespace roomtrace::io {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Resolves `rel` inside `dir`, refusing absolute paths, ".." and symlinks that leave it.
+std::string inside(const fs::path& dir, const std::string& rel, const std::string& where, const std::string& mpath) {
+  fs::path p(rel);
+  auto refuse = [&](const std::string& why) {
+    throw InputError(mpath + ": " + where + ": '" + rel + "' " + why);
+  };
+  if (p.is_absolute()) refuse("is an absolute path; give it relative to the manifest's folder");
+  for (const auto& part : p)
+    if (part == "..") refuse("leaves the manifest's folder");
+  std::error_code ec;
+  fs::path base = fs::weakly_canonical(dir, ec);
+  fs::path full = fs::weakly_canonical(dir / p, ec);
+  auto b = base.string(), f = full.string();
+  if (f.compare(0, b.size(), b) != 0 || (f.size() > b.size() && f[b.size()] != '/'))
+    refuse("leaves the manifest's folder (through a link)");
+  return (dir / p).string();
+}
+
+Vec3d vec3(const json& j) { return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()}; }
+
+}  // namespace
+
+Manifest load_manifest(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open manifest");
+  json j;
+  try {
+    j = json::parse(in);
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for numbers like 1e999
+    throw InputError(path + ": invalid JSON: " + std::string(e.what()).substr(std::string(e.what()).find(' ') + 1));
+  }
+  if (std::string err = validate_json(builtin_schema("manifest"), j); !err.empty()) throw InputError(path + ": " + err);
+
+  Manifest m;
+  m.path = path;
+  const std::string units = j.value("units", "m");
+  m.unit_scale = units == "cm" ? 0.01 : units == "mm" ? 0.001 : 1.0;
+  const fs::path dir = fs::path(path).parent_path().empty() ? fs::path(".") : fs::path(path).parent_path();
+  for (std::size_t i = 0; i < j["scans"].size(); ++i) {
+    const json& s = j["scans"][i];
+    const std::string at = "scans[" + std::to_string(i) + "]";
+    ScanEntry e;
+    e.file = inside(dir, s["file"], at + ".file", path);
+    e.format = s.value("format", "");
+    e.columns = s.value("columns", "");
+    e.frame = s.value("frame", "world");
+    if (s.contains("origin")) e.origin = vec3(s["origin"]);
+    if (s.contains("pose_file")) e.pose_file = inside(dir, s["pose_file"], at + ".pose_file", path);
+    if (s.contains("pose")) {
+      e.position = vec3(s["pose"]["position"]);
+      if (s["pose"].contains("rotation_quat_wxyz")) {
+        const auto& q = s["pose"]["rotation_quat_wxyz"];
+        double n = 0;
+        for (int k = 0; k < 4; ++k) n += q[k].get<double>() * q[k].get<double>();
+        if (!(n > 1e-12)) throw InputError(path + ": " + at + ".pose.rotation_quat_wxyz: zero quaternion");
+        for (int k = 0; k < 4; ++k) e.quat_wxyz[k] = q[k].get<double>() / std::sqrt(n);
+      }
+    }
+    if (e.frame == "scanner" && !e.position)
+      throw InputError(path + ": " + at + ".pose: required when frame is \"scanner\"");
+    if (e.frame == "world" && e.position && !e.origin) e.origin = e.position;
+    if (!fs::is_regular_file(e.file)) throw InputError(path + ": " + at + ".file: '" + std::string(s["file"]) + "' not found");
+    m.scans.push_back(std::move(e));
+  }
+  return m;
+}
+
+std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base) {
+  std::vector<ScanEntry> entries;
+  if (manifest) entries = manifest->scans;
+  for (const auto& f : files) {
+    ScanEntry e;
+    e.file = f;
+    e.format = base.format;
+    e.columns = base.columns;
+    entries.push_back(e);
+  }
+  const double scale = manifest ? manifest->unit_scale : 1.0;
+  std::vector<Scan> out;
+  std::optional<Vec3d> offset = base.offset;
+  for (const auto& e : entries) {
+    ReadOptions o = base;
+    o.format = e.format;
+    o.columns = e.columns;
+    o.pose_file = e.pose_file;
+    // Scanner-frame points are read on their own offset, then moved into the shared one.
+    const bool may_transform = scale != 1.0 || e.frame == "scanner";
+    o.offset = may_transform ? std::nullopt : offset;
+    Scan s = read_scan(e.file, o);
+    const bool tdtk = s.format == "uos" || s.format == "xyz3dtk";  // the reader made them metres
+    const double sc = tdtk ? 1.0 : scale;
+    const bool scanner = e.frame == "scanner";
+    if (sc != 1.0 || scanner || (offset && s.cloud.offset() != *offset)) {
+      Eigen::Quaterniond q(e.quat_wxyz[0], e.quat_wxyz[1], e.quat_wxyz[2], e.quat_wxyz[3]);
+      const Eigen::Matrix3d R = scanner ? q.toRotationMatrix() : Eigen::Matrix3d::Identity();
+      const Eigen::Vector3d t = scanner ? Eigen::Vector3d(Eigen::Vector3d(e.position->data()) * scale) : Eigen::Vector3d::Zero();
+      auto move = [&](const Vec3d& w) { Eigen::Vector3d p = R * (Eigen::Vector3d(w[0], w[1], w[2]) * sc) + t; return Vec3d{p.x(), p.y(), p.z()}; };
+      PointCloud c;
+      if (offset) c.set_offset(*offset);
+      c.reserve(s.cloud.size());
+      for (std::size_t i = 0; i < s.cloud.size(); ++i) {
+        Vec3d w = move(s.cloud.world(i));
+        c.add_world(w[0], w[1], w[2]);
+      }
+      c.attributes_mut() = std::move(s.cloud.attributes_mut());
+      c.dropped_nonfinite = s.cloud.dropped_nonfinite;
+      if (s.cloud.origin) c.origin = move(*s.cloud.origin);
+      else if (scanner) c.origin = Vec3d{t.x(), t.y(), t.z()};
+      s.cloud = std::move(c);
+    }
+    if (e.origin) s.cloud.origin = Vec3d{(*e.origin)[0] * scale, (*e.origin)[1] * scale, (*e.origin)[2] * scale};
+    if (!offset) offset = s.cloud.offset();
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+}  // namespace roomtrace::io

@@ -1,0 +1,37 @@
+#pragma once
+// The scan manifest (scans.json) and reading a job's scans into one world frame.
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/io/readers.hpp"
+
+namespace roomtrace::io {
+
+struct ScanEntry {
+  std::string file;        // resolved path
+  std::string format;      // "" = detect
+  std::string columns;
+  std::string frame = "world";
+  std::optional<Vec3d> origin;
+  std::optional<Vec3d> position;                 // pose (frame "scanner")
+  std::array<double, 4> quat_wxyz{1, 0, 0, 0};
+  std::string pose_file;   // 3DTK, resolved
+};
+
+struct Manifest {
+  std::string path;
+  double unit_scale = 1.0;  // to metres
+  std::vector<ScanEntry> scans;
+};
+
+// Parses and validates (schemas/manifest.schema.json, then path safety); errors name file and field.
+Manifest load_manifest(const std::string& path);
+
+// Reads every scan of the manifest (or the plain files when there is none) into one shared
+// offset, applies units and poses; origins come from the manifest, else from the file.
+std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manifest* manifest,
+                              const ReadOptions& base = {});
+
+}  // namespace roomtrace::io

@@ -1,0 +1,91 @@
+#include "pipeline/io/ply_writer.hpp"
+
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <vector>
+
+#include "pipeline/core/atomic_file.hpp"
+
+namespace roomtrace::io {
+namespace {
+enum class Kind { u8, i32, f32 };
+struct Col {
+  const Attribute* a;
+  int comp;
+  std::string name;
+  Kind kind;
+};
+bool is_int_attr(const std::string& n) {
+  return n == "label" || n == "instance" || n == "scan_id" || n == "surface" || n == "source" || n == "plane";
+}
+}  // namespace
+
+void write_ply(const std::string& path, const PointCloud& c, const PlyWriteOptions& opt) {
+  const auto& o = c.offset();
+  const bool dbl = opt.double_xyz || std::fabs(o[0]) > 1e4 || std::fabs(o[1]) > 1e4 || std::fabs(o[2]) > 1e4;
+  std::vector<Col> cols;
+  for (const auto& a : c.attributes()) {
+    if (a.name == "rgb" && a.components == 3) {
+      for (int k = 0; k < 3; ++k) cols.push_back({&a, k, k == 0 ? "red" : k == 1 ? "green" : "blue", Kind::u8});
+    } else if (a.name == "normal" && a.components == 3) {
+      for (int k = 0; k < 3; ++k) cols.push_back({&a, k, std::string("n") + "xyz"[k], Kind::f32});
+    } else {
+      for (int k = 0; k < a.components; ++k)
+        cols.push_back({&a, k, a.components == 1 ? a.name : a.name + "_" + std::to_string(k),
+                        is_int_attr(a.name) ? Kind::i32 : Kind::f32});
+    }
+  }
+  write_file_atomic(path, [&](std::FILE* f) {
+    std::string h = "ply\nformat ";
+    h += opt.binary ? "binary_little_endian 1.0\n" : "ascii 1.0\n";
+    h += "comment written by roomtrace\nelement vertex " + std::to_string(c.size()) + "\n";
+    const char* xt = dbl ? "double" : "float";
+    for (const char* ax : {"x", "y", "z"}) h += std::string("property ") + xt + " " + ax + "\n";
+    for (auto& col : cols)
+      h += std::string("property ") + (col.kind == Kind::u8 ? "uchar " : col.kind == Kind::i32 ? "int " : "float ") + col.name + "\n";
+    h += "end_header\n";
+    std::fwrite(h.data(), 1, h.size(), f);
+    std::vector<char> buf;
+    buf.reserve(1 << 20);
+    auto flush = [&] {
+      if (std::fwrite(buf.data(), 1, buf.size(), f) != buf.size()) throw std::runtime_error("short write");
+      buf.clear();
+    };
+    auto put = [&](const void* p, std::size_t n) {
+      const char* cp = static_cast<const char*>(p);
+      buf.insert(buf.end(), cp, cp + n);
+    };
+    char line[64];
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      Vec3d w = c.world(i);
+      if (opt.binary) {
+        if (dbl) put(w.data(), 24);
+        else {
+          float p[3] = {static_cast<float>(w[0]), static_cast<float>(w[1]), static_cast<float>(w[2])};
+          put(p, 12);
+        }
+      } else {
+        int n = std::snprintf(line, sizeof line, dbl ? "%.9g %.9g %.9g" : "%.7g %.7g %.7g", w[0], w[1], w[2]);
+        put(line, n);
+      }
+      for (auto& col : cols) {
+        float v = col.a->data[i * col.a->components + col.comp];
+        if (opt.binary) {
+          if (col.kind == Kind::u8) { std::uint8_t u = static_cast<std::uint8_t>(std::lround(std::fmin(255.f, std::fmax(0.f, v)))); put(&u, 1); }
+          else if (col.kind == Kind::i32) { std::int32_t u = static_cast<std::int32_t>(std::lround(v)); put(&u, 4); }
+          else put(&v, 4);
+        } else {
+          int n = col.kind == Kind::f32 ? std::snprintf(line, sizeof line, " %.7g", v)
+                                        : std::snprintf(line, sizeof line, " %ld", std::lround(v));
+          put(line, n);
+        }
+      }
+      if (!opt.binary) buf.push_back('\n');
+      if (buf.size() > (1u << 20) - 256) flush();
+    }
+    flush();
+  });
+}
+
+}  // namespace roomtrace::io

@@ -1,0 +1,2 @@
+add_library(roomtrace_preprocess STATIC voxel.cpp)
+target_link_libraries(roomtrace_preprocess PUBLIC roomtrace_core)

@@ -1,0 +1,57 @@
+#pragma once
+// Voxel reduction (one uniformly random point per occupied voxel) and the dense voxel
+// occupancy grid that the ray tracer walks.
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/point_cloud.hpp"
+
+namespace roomtrace {
+
+struct VoxelOptions {
+  double voxel_size = 0.02;          // m, edge of a voxel; > 0
+  std::uint64_t random_seed = 1;     // same seed, same points
+  // random: keep one point of each voxel, each with equal probability (the default: a
+  // voxel-centre reduction aligns points on a lattice and makes false planes).
+  // centre: replace each voxel's points by its centre (for comparison only).
+  enum class Pick { random, centre } pick = Pick::random;
+  void check() const;                // throws OptionError naming the field
+};
+
+// Indices (ascending) of the points kept by Pick::random.
+std::vector<std::size_t> voxel_select(const PointCloud& cloud, const VoxelOptions& opt);
+// The reduced cloud (attributes kept; Pick::centre snaps positions to voxel centres).
+PointCloud voxel_reduce(const PointCloud& cloud, const VoxelOptions& opt);
+
+// A dense bitset over the cloud's bounds (local coordinates, padded by one voxel).
+class OccupancyGrid {
+ public:
+  // Throws OptionError when the grid would need more than max_bytes, naming the size.
+  static OccupancyGrid build(const PointCloud& cloud, double voxel_size, std::uint64_t max_bytes = 2ull << 30);
+  bool occupied(std::int64_t ix, std::int64_t iy, std::int64_t iz) const {
+    if (ix < 0 || iy < 0 || iz < 0 || ix >= nx_ || iy >= ny_ || iz >= nz_) return false;
+    std::uint64_t k = (static_cast<std::uint64_t>(iz) * ny_ + iy) * nx_ + ix;
+    return (bits_[k >> 6] >> (k & 63)) & 1u;
+  }
+  bool occupied_local(float x, float y, float z) const {
+    return occupied(index(x, 0), index(y, 1), index(z, 2));
+  }
+  // Voxel index along axis k of a local coordinate (the one rule build() also uses).
+  std::int64_t index(double p, int k) const { return static_cast<std::int64_t>(std::floor((p - min_[k]) * inv_)); }
+  std::int64_t nx() const { return nx_; }
+  std::int64_t ny() const { return ny_; }
+  std::int64_t nz() const { return nz_; }
+  double voxel() const { return voxel_; }
+  const Vec3d& min_local() const { return min_; }  // corner of voxel (0,0,0), local frame
+  std::size_t count() const;
+
+ private:
+  std::vector<std::uint64_t> bits_;
+  std::int64_t nx_ = 0, ny_ = 0, nz_ = 0;
+  double voxel_ = 1, inv_ = 1;
+  Vec3d min_{0, 0, 0};
+};
+
+}  // namespace roomtrace

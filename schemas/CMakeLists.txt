@@ -1,0 +1,12 @@
+# Embeds the JSON Schemas into the binary so validation never depends on the install path.
+set(RT_SCHEMAS manifest)
+set(RT_SCHEMA_CPP ${CMAKE_CURRENT_BINARY_DIR}/embedded_schemas.cpp)
+set(content "// generated from schemas/*.schema.json\n#include <string_view>\n#include <map>\n#include <string>\nnamespace roomtrace {\nconst std::map<std::string, std::string_view>& embedded_schemas() {\n  static const std::map<std::string, std::string_view> m = {\n")
+foreach(s ${RT_SCHEMAS})
+  file(READ ${CMAKE_CURRENT_SOURCE_DIR}/${s}.schema.json body)
+  string(APPEND content "    {\"${s}\", R\"rtschema(${body})rtschema\"},\n")
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${s}.schema.json)
+endforeach()
+string(APPEND content "  };\n  return m;\n}\n}  // namespace roomtrace\n")
+file(GENERATE OUTPUT ${RT_SCHEMA_CPP} CONTENT "${content}")
+add_library(roomtrace_schemas STATIC ${RT_SCHEMA_CPP})

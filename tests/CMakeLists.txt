@@ -1,0 +1,31 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+set(RT_TEST_DEFS
+  ROOMTRACE_TEST_DATA="${PROJECT_SOURCE_DIR}/tests/data"
+  ROOMTRACE_SAMPLE_DATA="${PROJECT_SOURCE_DIR}/data/sample"
+  ROOMTRACE_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data"
+  ROOMTRACE_BIN="${CMAKE_BINARY_DIR}/bin/roomtrace")
+
+add_executable(roomtrace_unit_tests
+  pipeline/core/test_point_cloud.cpp
+  pipeline/core/test_json_schema.cpp
+  pipeline/io/test_ply.cpp
+  pipeline/io/test_text.cpp
+  pipeline/io/test_pcd.cpp
+  pipeline/io/test_las.cpp
+  pipeline/io/test_3dtk.cpp
+  pipeline/io/test_manifest.cpp
+  pipeline/io/test_invalid.cpp
+  pipeline/io/test_real_data.cpp
+  pipeline/preprocess/test_voxel.cpp)
+target_compile_definitions(roomtrace_unit_tests PRIVATE ${RT_TEST_DEFS})
+target_include_directories(roomtrace_unit_tests PRIVATE ${LZF_INCLUDE_DIR})
+target_link_libraries(roomtrace_unit_tests PRIVATE roomtrace_io roomtrace_preprocess GTest::gtest_main ${LZF_LIBRARY})
+gtest_discover_tests(roomtrace_unit_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(roomtrace_cli_tests integration/test_cli.cpp)
+target_compile_definitions(roomtrace_cli_tests PRIVATE ${RT_TEST_DEFS})
+target_link_libraries(roomtrace_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest_main)
+add_dependencies(roomtrace_cli_tests roomtrace)
+gtest_discover_tests(roomtrace_cli_tests DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,8 @@
+#include "pipeline/io/readers.hpp"
+#include "tests/fuzz/fuzz_common.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  roomtrace::io::ReadOptions o;
+  o.max_line = 1 << 16;
+  return fuzz_stream(data, size, [&](std::FILE* f) { roomtrace::io::read_las(f, "fuzz.las", o); });
+}

@@ -1,0 +1,64 @@
+// The CLI as a user runs it: the built binary, its JSON on stdout and its one-line errors.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace {
+struct Result {
+  int code;
+  std::string out;
+};
+Result run(const std::string& args, bool with_stderr = false) {
+  std::string cmd = std::string(ROOMTRACE_BIN) + " " + args + (with_stderr ? " 2>&1" : " 2>/dev/null");
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  std::size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  int st = pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+const std::string kSample = ROOMTRACE_SAMPLE_DATA;
+const std::string kInvalid = std::string(ROOMTRACE_TEST_DATA) + "/invalid/";
+}  // namespace
+
+TEST(Cli, InfoOnTheBundledSample) {
+  Result r = run("info --manifest " + kSample + "/scans.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["scans"].size(), 1u);
+  const auto& s = j["scans"][0];
+  EXPECT_EQ(s["format"], "ply");
+  EXPECT_EQ(s["points"], 9432);
+  EXPECT_EQ(j["points_total"], 9432);
+  EXPECT_EQ(s["origin"], nlohmann::json({2.0, 1.5, 1.4}));
+  EXPECT_NEAR(s["bbox_max"][0].get<double>(), 4.0, 0.02);
+  EXPECT_NEAR(s["bbox_max"][2].get<double>(), 2.5, 0.02);
+  EXPECT_EQ(s["attributes"], nlohmann::json({"label"}));
+}
+
+TEST(Cli, BadInputGivesOneLineAndExitCode1) {
+  Result r = run("info " + kInvalid + "ply_truncated_binary.ply", true);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.out.rfind("roomtrace: error: ", 0), 0u) << r.out;
+  EXPECT_NE(r.out.find("ply_truncated_binary.ply: byte"), std::string::npos) << r.out;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+  r = run("info --manifest " + kInvalid + "manifest_escape/scans.json", true);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("leaves the manifest's folder"), std::string::npos) << r.out;
+}
+
+TEST(Cli, HelpForEverySubcommand) {
+  Result r = run("--help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("info"), std::string::npos);
+  r = run("info --help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("--manifest"), std::string::npos);
+  EXPECT_NE(run("").code, 0);  // a subcommand is required
+  EXPECT_NE(run("info").code, 0);
+}
