@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -42,7 +43,10 @@ void put(std::string& s, T v, bool big_endian = false) {
   s.append(b, sizeof(T));
 }
 
-inline std::string shared_data() { return ROOMTRACE_SHARED_DATA; }
+inline std::string shared_data() {  // ROOMTRACE_SHARED_DATA in the environment overrides the build's path
+  const char* e = std::getenv("ROOMTRACE_SHARED_DATA");
+  return e ? e : ROOMTRACE_SHARED_DATA;
+}
 inline bool have_shared_data() { return fs::is_directory(shared_data()); }
 #define RT_REQUIRE_SHARED_DATA()                                                         \
   if (!rt_test::have_shared_data())                                                      \
