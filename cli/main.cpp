@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
     runs[app.get_subcommands({}).back()] = std::move(r);
   };
   reg(roomtrace::cli::add_info);
+  reg(roomtrace::cli::add_synth);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

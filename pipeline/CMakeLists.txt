@@ -1,3 +1,5 @@
 add_subdirectory(core)
 add_subdirectory(io)
 add_subdirectory(preprocess)
+add_subdirectory(imageio)
+add_subdirectory(synth)

@@ -1,0 +1,295 @@
+// The generated interiors. Every preset jitters sizes and positions by the seed.
+#include <cmath>
+#include <stdexcept>
+
+#include "pipeline/synth/spec.hpp"
+
+namespace roomtrace::synth {
+namespace {
+
+int next_instance = 1000;
+
+struct Jitter {
+  std::mt19937_64& rng;
+  double operator()(double v, double amp) {
+    return v + std::uniform_real_distribution<double>(-amp, amp)(rng);
+  }
+  bool coin(double p) { return std::uniform_real_distribution<double>(0, 1)(rng) < p; }
+};
+
+RoomSpec box_room(const std::string& id, double x0, double y0, double W, double D, double H, double t) {
+  RoomSpec r;
+  r.id = id;
+  r.polygon = {{x0, y0}, {x0 + W, y0}, {x0 + W, y0 + D}, {x0, y0 + D}};
+  r.ceiling_z = H;
+  r.thickness.assign(4, t);
+  r.openings.assign(4, {});
+  return r;
+}
+
+OpeningSpec window(double u0, double w, double sill, double h) {
+  OpeningSpec o;
+  o.kind = "window", o.u0 = u0, o.width = w, o.sill = sill, o.height = h;
+  return o;
+}
+OpeningSpec door(double u0, double w, double h, bool open) {
+  OpeningSpec o;
+  o.kind = "door", o.u0 = u0, o.width = w, o.sill = 0, o.height = h, o.open = open;
+  return o;
+}
+
+// Clutter pieces (label clutter, one instance each).
+void table(std::vector<Solid>& s, double cx, double cy, double w, double d, double h, double yaw = 0) {
+  int inst = next_instance++;
+  double c = std::cos(yaw), n = std::sin(yaw);
+  s.push_back(oriented_box({cx, cy, h - 0.02}, {w / 2, d / 2, 0.02}, yaw, clutter, inst));
+  for (int i = 0; i < 4; ++i) {
+    double lx = (i & 1 ? 1 : -1) * (w / 2 - 0.05), ly = (i & 2 ? 1 : -1) * (d / 2 - 0.05);
+    s.push_back(oriented_box({cx + c * lx - n * ly, cy + n * lx + c * ly, (h - 0.04) / 2}, {0.025, 0.025, (h - 0.04) / 2}, yaw, clutter, inst));
+  }
+}
+void chair(std::vector<Solid>& s, double cx, double cy, double yaw) {
+  int inst = next_instance++;
+  double c = std::cos(yaw), n = std::sin(yaw);
+  s.push_back(oriented_box({cx, cy, 0.45}, {0.22, 0.22, 0.02}, yaw, clutter, inst));
+  s.push_back(oriented_box({cx - c * 0.22, cy - n * 0.22, 0.7}, {0.02, 0.22, 0.25}, yaw, clutter, inst));
+  s.push_back(box({cx - 0.02, cy - 0.02, 0}, {cx + 0.02, cy + 0.02, 0.43}, clutter, inst));
+}
+// A cabinet or shelf standing against the inner face of a wall from a to b.
+void against_wall(std::vector<Solid>& s, V2 a, V2 b, double u0, double len, double depth, double h, bool shelf,
+                  double floor_z = 0) {
+  int inst = next_instance++;
+  double L = std::hypot(b.x - a.x, b.y - a.y);
+  V2 d{(b.x - a.x) / L, (b.y - a.y) / L}, n{-d.y, d.x};
+  double yaw = std::atan2(d.y, d.x);
+  auto at = [&](double u, double w, double z) { return V3{a.x + d.x * u + n.x * w, a.y + d.y * u + n.y * w, floor_z + z}; };
+  const double gap = 0.02;  // cabinets stand 2 cm off the wall
+  if (!shelf) {
+    s.push_back(oriented_box(at(u0 + len / 2, gap + depth / 2, h / 2), {len / 2, depth / 2, h / 2}, yaw, clutter, inst));
+    return;
+  }
+  for (double su : {u0 + 0.01, u0 + len - 0.01})
+    s.push_back(oriented_box(at(su, gap + depth / 2, h / 2), {0.01, depth / 2, h / 2}, yaw, clutter, inst));
+  for (double z = 0.05; z < h; z += 0.4)
+    s.push_back(oriented_box(at(u0 + len / 2, gap + depth / 2, z), {len / 2, depth / 2, 0.012}, yaw, clutter, inst));
+  // Stored boxes on the boards hide most of the wall behind them.
+  for (double z = 0.062; z + 0.3 < h; z += 0.4)
+    for (double u = u0 + 0.1; u + 0.3 < u0 + len; u += 0.45)
+      s.push_back(oriented_box(at(u + 0.15, gap + depth / 2, z + 0.15), {0.17, depth / 2 - 0.02, 0.15}, yaw, clutter, inst));
+}
+void whiteboard(std::vector<Solid>& s, V2 a, V2 b, double u0, double len, double z0, double h) {
+  double L = std::hypot(b.x - a.x, b.y - a.y);
+  V2 d{(b.x - a.x) / L, (b.y - a.y) / L}, n{-d.y, d.x};
+  double u = u0 + len / 2;
+  s.push_back(oriented_box({a.x + d.x * u + n.x * 0.01, a.y + d.y * u + n.y * 0.01, z0 + h / 2}, {len / 2, 0.01, h / 2},
+                           std::atan2(d.y, d.x), clutter, next_instance++));
+}
+// A pipe along an axis-aligned wall, under the ceiling.
+Solid pipe(int axis, V3 centre, double radius, double half_len) {
+  Solid p;
+  p.kind = Solid::cylinder;
+  p.axis = axis;
+  p.centre = centre;
+  p.half = {radius, half_len, 0};
+  p.label = clutter;
+  p.instance = next_instance++;
+  return p;
+}
+
+// Facades across the street, the ground and trees, around the bounding box of the rooms.
+void outside_world(std::vector<Solid>& s, Jitter& j, double x0, double y0, double x1, double y1, double ground_z) {
+  s.push_back(box({x0 - 60, y0 - 60, ground_z - 1}, {x1 + 60, y1 + 60, ground_z}, outside, next_instance++));
+  const double gap = j(14, 2);
+  s.push_back(box({x0 - 30, y0 - gap - 2, ground_z}, {x1 + 30, y0 - gap, ground_z + 14}, outside, next_instance++));
+  s.push_back(box({x0 - 30, y1 + gap, ground_z}, {x1 + 30, y1 + gap + 2, ground_z + 14}, outside, next_instance++));
+  s.push_back(box({x0 - gap - 2, y0 - 30, ground_z}, {x0 - gap, y1 + 30, ground_z + 14}, outside, next_instance++));
+  s.push_back(box({x1 + gap, y0 - 30, ground_z}, {x1 + gap + 2, y1 + 30, ground_z + 14}, outside, next_instance++));
+  for (int k = 0; k < 6; ++k) {
+    double tx = j((x0 + x1) / 2, (x1 - x0) / 2 + 2), ty = k % 2 ? y0 - j(6, 1.5) : y1 + j(6, 1.5);
+    Solid trunk = pipe(2, {tx, ty, ground_z + 1.5}, 0.15, 1.5);
+    trunk.label = outside;
+    s.push_back(trunk);
+    Solid crown;
+    crown.kind = Solid::sphere;
+    crown.centre = {tx, ty, ground_z + 4.2};
+    crown.half = {j(1.8, 0.5), 0, 0};
+    crown.label = outside;
+    crown.instance = trunk.instance;
+    s.push_back(crown);
+  }
+}
+
+V3 scanner(Jitter& j, double x, double y) { return {j(x, 0.3), j(y, 0.3), j(1.45, 0.1)}; }
+
+SceneSpec office(Jitter& j) {
+  SceneSpec s;
+  const double W = j(6.0, 0.4), D = j(4.5, 0.3), H = j(2.8, 0.1), t = 0.25;
+  RoomSpec r = box_room("R1", 0, 0, W, D, H, t);
+  r.openings[0] = {window(j(0.9, 0.2), 1.3, j(0.9, 0.05), 1.3), window(j(W - 2.3, 0.2), 1.3, j(0.9, 0.05), 1.3)};
+  r.openings[0][j.coin(0.5) ? 0 : 1].mullion = true;
+  r.openings[2] = {door(j(W - 1.8, 0.2), 0.9, 2.05, j.coin(0.5))};
+  auto& p = r.polygon;
+  table(s.extra, W * 0.35, D * 0.45, 1.6, 0.8, 0.74);
+  chair(s.extra, W * 0.35, D * 0.45 - 0.6, M_PI / 2);
+  table(s.extra, W * 0.7, D * 0.5, 1.4, 0.7, 0.74, 0.1);
+  chair(s.extra, W * 0.7 + 0.1, D * 0.5 + 0.6, -M_PI / 2);
+  against_wall(s.extra, p[1], p[2], j(0.6, 0.2), 1.2, 0.45, 1.9, false);  // east wall cabinets
+  against_wall(s.extra, p[3], p[0], j(1.0, 0.3), 1.6, 0.35, 2.0, true);   // west wall shelf
+  r.openings[2][0].u0 = j(0.4, 0.1);                                     // north wall: door near its start,
+  whiteboard(s.extra, p[2], p[3], j(1.9, 0.1), 1.8, 0.9, 1.1);           // then the whiteboard
+  s.rooms.push_back(r);
+  s.scans.push_back(scanner(j, W * 0.5, D * 0.3));
+  return s;
+}
+
+SceneSpec seminar(Jitter& j) {
+  SceneSpec s;
+  const double W = j(9.0, 0.5), D = j(6.5, 0.3), H = j(3.0, 0.1), t = 0.3;
+  RoomSpec r = box_room("R1", 0, 0, W, D, H, t);
+  const double ww = 1.6, gap = (W - 3 * ww) / 4;
+  for (int k = 0; k < 3; ++k) r.openings[0].push_back(window(gap + k * (ww + gap) + j(0, 0.15), ww, j(0.85, 0.05), 1.5));
+  r.openings[3] = {door(j(D - 1.6, 0.2), 1.0, 2.1, true)};
+  table(s.extra, W * 0.5, D * 0.7, 2.4, 0.9, 0.74);
+  s.rooms.push_back(r);
+  s.scans.push_back(scanner(j, W * 0.45, D * 0.45));
+  return s;
+}
+
+SceneSpec basement(Jitter& j, int nscans) {
+  SceneSpec s;
+  const double W = j(7.0, 0.3), D = j(5.0, 0.3), H = j(2.5, 0.05), t = 0.3;
+  RoomSpec r = box_room("R1", 0, 0, W, D, H, t);
+  const double wu = j(W * 0.55, 0.2);
+  r.openings[0] = {window(wu, 1.0, 1.45, 0.6)};
+  r.openings[0][0].fan = j.coin(0.5);
+  r.openings[3] = {door(j(1.0, 0.2), 0.9, 2.0, j.coin(0.5))};
+  auto& p = r.polygon;
+  // A vertical pipe in front of the window, pipes along two walls under the ceiling.
+  s.extra.push_back(pipe(2, {wu + 0.5 + j(0, 0.1), 0.12, H / 2}, 0.06, H / 2));
+  s.extra.push_back(pipe(0, {W / 2, 0.25, H - 0.2}, 0.08, W / 2));
+  s.extra.push_back(pipe(0, {W / 2, 0.45, H - 0.15}, 0.05, W / 2));
+  s.extra.push_back(pipe(1, {W - 0.3, D / 2, H - 0.25}, 0.1, D / 2));
+  // Shelves along about half of the north wall; a boiler-like cabinet; a column.
+  against_wall(s.extra, p[2], p[3], j(0.5, 0.2), W * 0.5, 0.5, 2.1, true);
+  against_wall(s.extra, p[1], p[2], j(1.2, 0.2), 1.0, 0.7, 1.8, false);
+  s.extra.push_back(box({W * 0.3, D * 0.55, 0}, {W * 0.3 + 0.35, D * 0.55 + 0.35, H}, clutter, next_instance++));
+  s.rooms.push_back(r);
+  if (nscans == 1) {
+    s.scans.push_back(scanner(j, W * 0.55, D * 0.4));
+  } else {
+    for (auto [fx, fy] : {std::pair{0.25, 0.3}, {0.75, 0.3}, {0.75, 0.72}, {0.25, 0.72}}) s.scans.push_back(scanner(j, W * fx, D * fy));
+  }
+  return s;
+}
+
+SceneSpec lshape(Jitter& j) {
+  SceneSpec s;
+  const double A = j(8.0, 0.4), B = j(4.0, 0.2), C = j(4.0, 0.2), E = j(7.0, 0.3), H = j(2.7, 0.1), t = 0.25;
+  RoomSpec r;
+  r.id = "R1";
+  r.polygon = {{0, 0}, {A, 0}, {A, B}, {C, B}, {C, E}, {0, E}};
+  r.ceiling_z = H;
+  r.thickness.assign(6, t);
+  r.openings.assign(6, {});
+  r.openings[0] = {window(j(1.5, 0.3), 1.2, 0.9, 1.3)};
+  r.openings[1] = {window(j(1.2, 0.3), 1.2, 0.9, 1.3)};
+  r.openings[4] = {door(j(1.2, 0.3), 0.9, 2.05, true)};
+  table(s.extra, A * 0.75, B * 0.5, 1.2, 0.8, 0.74);
+  against_wall(s.extra, r.polygon[5], r.polygon[0], j(1.5, 0.3), 1.2, 0.4, 1.8, false);
+  s.rooms.push_back(r);
+  s.scans.push_back(scanner(j, C * 0.5, B * 0.5));
+  return s;
+}
+
+SceneSpec skewed(Jitter& j) {
+  SceneSpec s;
+  const double W = j(6.0, 0.3), D = j(4.5, 0.2), H = j(2.8, 0.1), t = 0.25, dx = j(0.8, 0.2);  // east wall ~80°
+  RoomSpec r;
+  r.id = "R1";
+  r.polygon = {{0, 0}, {W, 0}, {W + dx, D}, {0, D}};
+  r.ceiling_z = H;
+  r.thickness.assign(4, t);
+  r.openings.assign(4, {});
+  r.openings[1] = {window(j(1.4, 0.3), 1.4, 0.9, 1.3)};
+  r.openings[3] = {door(j(1.4, 0.3), 0.9, 2.05, false)};
+  table(s.extra, W * 0.4, D * 0.5, 1.4, 0.8, 0.74);
+  chair(s.extra, W * 0.4, D * 0.5 + 0.6, -M_PI / 2);
+  s.rooms.push_back(r);
+  s.scans.push_back(scanner(j, W * 0.55, D * 0.45));
+  return s;
+}
+
+SceneSpec large(Jitter& j) {
+  SceneSpec s;
+  const double W = 24, D = 14, H = 4, t = 0.3;
+  RoomSpec r = box_room("R1", 0, 0, W, D, H, t);
+  for (int k = 0; k < 6; ++k) r.openings[0].push_back(window(1.5 + k * 3.8 + j(0, 0.2), 2.0, 1.0, 2.0));
+  r.openings[2] = {door(2.0, 1.2, 2.2, true), door(W - 4.0, 1.2, 2.2, false)};
+  for (int k = 0; k < 8; ++k) table(s.extra, 3 + k * 2.5, D * 0.5 + j(0, 1.5), 1.6, 0.8, 0.74, j(0, 0.3));
+  for (int k = 0; k < 4; ++k) s.extra.push_back(box({4.0 + k * 5.3, 9.5, 0}, {4.4 + k * 5.3, 9.9, H}, clutter, next_instance++));
+  against_wall(s.extra, r.polygon[1], r.polygon[2], 2.0, 6.0, 0.5, 2.2, true);
+  s.rooms.push_back(r);
+  s.scans.push_back(scanner(j, W * 0.3, D * 0.4));
+  s.scans.push_back(scanner(j, W * 0.7, D * 0.6));
+  return s;
+}
+
+// Several box rooms in a row, joined by doors in the shared walls (half thickness each side).
+SceneSpec floor_plan(Jitter& j, int n) {
+  SceneSpec s;
+  const double D = j(5.0, 0.3), H = j(2.8, 0.05), t = 0.24;
+  double x = 0;
+  for (int i = 0; i < n; ++i) {
+    const double W = j(4.5, 0.5);
+    RoomSpec r = box_room("R" + std::to_string(i + 1), x, 0, W, D, H, t);
+    if (i > 0) r.thickness[3] = t / 2;
+    if (i + 1 < n) r.thickness[1] = t / 2;
+    r.openings[0] = {window(j(W / 2 - 0.6, 0.3), 1.2, 0.9, 1.3)};
+    table(s.extra, x + W * 0.5, D * 0.6, 1.2, 0.7, 0.74);
+    s.rooms.push_back(r);
+    s.scans.push_back(scanner(j, x + W * 0.5, D * 0.35));
+    x += W + t;
+  }
+  // Doors in the shared walls: the same hole seen from both sides (u runs the other way).
+  for (int i = 0; i + 1 < n; ++i) {
+    const double u = j(D - 1.8, 0.3);
+    OpeningSpec a = door(u, 0.9, 2.05, true), b = door(D - u - 0.9, 0.9, 2.05, true);
+    a.corridor = b.corridor = false;
+    s.rooms[i].openings[1].push_back(a);
+    s.rooms[i + 1].openings[3].push_back(b);
+  }
+  return s;
+}
+
+}  // namespace
+
+const std::vector<std::string>& preset_names() {
+  static const std::vector<std::string> n = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large", "floor"};
+  return n;
+}
+
+SceneSpec make_preset(const std::string& name, std::mt19937_64& rng, int rooms) {
+  next_instance = 1000;
+  Jitter j{rng};
+  SceneSpec s;
+  if (name == "office") s = office(j);
+  else if (name == "seminar") s = seminar(j);
+  else if (name == "basement") s = basement(j, 1);
+  else if (name == "multiscan") s = basement(j, 4);
+  else if (name == "lshape") s = lshape(j);
+  else if (name == "skewed") s = skewed(j);
+  else if (name == "large") s = large(j);
+  else if (name == "floor") s = floor_plan(j, rooms > 0 ? rooms : 3);
+  else {
+    std::string known;
+    for (auto& k : preset_names()) known += (known.empty() ? "" : ", ") + k;
+    throw std::invalid_argument("unknown preset '" + name + "'; known presets: " + known);
+  }
+  double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+  for (auto& r : s.rooms)
+    for (auto& p : r.polygon) x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
+  outside_world(s.extra, j, x0, y0, x1, y1, s.rooms[0].floor_z - 0.3);
+  return s;
+}
+
+}  // namespace roomtrace::synth

@@ -1,0 +1,35 @@
+#pragma once
+// `roomtrace synth`: generated interiors scanned by a simulated terrestrial laser scanner,
+// with the truth (room geometry, openings, per-cell visibility) to score the pipeline.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace roomtrace {
+
+struct SynthOptions {
+  std::string preset = "office";
+  std::uint64_t seed = 1;
+  double step_deg = 0;          // deg, angular step of the scanner; 0 = the preset's (0.2, large 0.05)
+  double noise_sigma = 0.003;   // m, Gaussian range noise
+  double max_range = 60;        // m
+  double fov_min_deg = -40;     // deg, lowest elevation seen (a disc under the scanner is never seen)
+  double fov_max_deg = 60;      // deg, highest elevation seen
+  double cell = 0.02;           // m, cell of the truth visibility grids
+  double distance = 0.10;       // m, points within this of a surface count as the surface (as the pipeline's d)
+  bool intensity = false;       // write a per-point intensity
+  int rooms = 0;                // preset floor: number of rooms (0 = 3)
+  void check() const;           // throws OptionError naming the field
+};
+
+struct SynthSummary {
+  std::vector<std::size_t> points_per_scan;
+  std::size_t points_total = 0;
+  double seconds = 0;
+};
+
+const std::vector<std::string>& synth_presets();
+// Writes DIR/scans.json, DIR/scan_NNN.ply, DIR/truth.json and DIR/truth/*.png.
+SynthSummary run_synth(const SynthOptions& opt, const std::string& dir);
+
+}  // namespace roomtrace
