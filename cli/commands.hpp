@@ -7,4 +7,5 @@ namespace roomtrace::cli {
 using Run = std::function<int()>;
 Run add_info(CLI::App& app);
 Run add_synth(CLI::App& app);
+Run add_eval(CLI::App& app);
 }  // namespace roomtrace::cli

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   };
   reg(roomtrace::cli::add_info);
   reg(roomtrace::cli::add_synth);
+  reg(roomtrace::cli::add_eval);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

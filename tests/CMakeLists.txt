@@ -18,10 +18,13 @@ add_executable(roomtrace_unit_tests
   pipeline/io/test_manifest.cpp
   pipeline/io/test_invalid.cpp
   pipeline/io/test_real_data.cpp
-  pipeline/preprocess/test_voxel.cpp)
+  pipeline/preprocess/test_voxel.cpp
+  pipeline/synth/test_synth.cpp
+  pipeline/eval/test_eval.cpp)
 target_compile_definitions(roomtrace_unit_tests PRIVATE ${RT_TEST_DEFS})
 target_include_directories(roomtrace_unit_tests PRIVATE ${LZF_INCLUDE_DIR})
-target_link_libraries(roomtrace_unit_tests PRIVATE roomtrace_io roomtrace_preprocess GTest::gtest_main ${LZF_LIBRARY})
+target_link_libraries(roomtrace_unit_tests PRIVATE roomtrace_io roomtrace_preprocess roomtrace_synth roomtrace_eval
+  roomtrace_imageio GTest::gtest_main ${LZF_LIBRARY})
 gtest_discover_tests(roomtrace_unit_tests DISCOVERY_TIMEOUT 60)
 
 add_executable(roomtrace_cli_tests integration/test_cli.cpp)

@@ -19,7 +19,8 @@ class TempDir {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
     std::string name = info ? std::string(info->test_suite_name()) + "_" + info->name() : "rt";
     for (auto& c : name) if (c == '/') c = '_';
-    path_ = fs::temp_directory_path() / ("roomtrace-" + name + "-" + std::to_string(::getpid()));
+    static int counter = 0;
+    path_ = fs::temp_directory_path() / ("roomtrace-" + name + "-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }

@@ -43,6 +43,17 @@ void write_png_rgb(const std::string& path, int width, int height, const std::ve
   cv::cvtColor(m, bgr, cv::COLOR_RGB2BGR);
   encode_and_write(path, bgr);
 }
+std::vector<std::uint8_t> read_png_rgb(const std::string& path, int& width, int& height) {
+  cv::Mat m = cv::imread(path, cv::IMREAD_COLOR);
+  if (m.empty()) throw InputError(path + ": cannot read as PNG");
+  cv::Mat rgb;
+  cv::cvtColor(m, rgb, cv::COLOR_BGR2RGB);
+  width = rgb.cols, height = rgb.rows;
+  std::vector<std::uint8_t> out(static_cast<std::size_t>(width) * height * 3);
+  for (int r = 0; r < height; ++r) std::memcpy(&out[static_cast<std::size_t>(r) * width * 3], rgb.ptr<std::uint8_t>(r), width * 3);
+  return out;
+}
+
 Image<std::uint8_t> read_png_u8(const std::string& path) { return read<std::uint8_t>(path, CV_8U); }
 Image<std::uint16_t> read_png_u16(const std::string& path) { return read<std::uint16_t>(path, CV_16U); }
 

@@ -22,6 +22,8 @@ void write_png(const std::string& path, const Image<std::uint16_t>& img);
 void write_png_rgb(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb);
 // Reads a single-channel PNG; throws InputError naming the file when it is not one.
 Image<std::uint8_t> read_png_u8(const std::string& path);
+// Reads an RGB (or gray, expanded) PNG as RGBRGB...; throws InputError naming the file.
+std::vector<std::uint8_t> read_png_rgb(const std::string& path, int& width, int& height);
 Image<std::uint16_t> read_png_u16(const std::string& path);
 
 }  // namespace roomtrace

@@ -57,13 +57,12 @@ void chair(std::vector<Solid>& s, double cx, double cy, double yaw) {
 }
 // A cabinet or shelf standing against the inner face of a wall from a to b.
 void against_wall(std::vector<Solid>& s, V2 a, V2 b, double u0, double len, double depth, double h, bool shelf,
-                  double floor_z = 0) {
+                  double gap = 0.02, double fill = 1.0) {
   int inst = next_instance++;
   double L = std::hypot(b.x - a.x, b.y - a.y);
   V2 d{(b.x - a.x) / L, (b.y - a.y) / L}, n{-d.y, d.x};
   double yaw = std::atan2(d.y, d.x);
-  auto at = [&](double u, double w, double z) { return V3{a.x + d.x * u + n.x * w, a.y + d.y * u + n.y * w, floor_z + z}; };
-  const double gap = 0.02;  // cabinets stand 2 cm off the wall
+  auto at = [&](double u, double w, double z) { return V3{a.x + d.x * u + n.x * w, a.y + d.y * u + n.y * w, z}; };
   if (!shelf) {
     s.push_back(oriented_box(at(u0 + len / 2, gap + depth / 2, h / 2), {len / 2, depth / 2, h / 2}, yaw, clutter, inst));
     return;
@@ -73,9 +72,11 @@ void against_wall(std::vector<Solid>& s, V2 a, V2 b, double u0, double len, doub
   for (double z = 0.05; z < h; z += 0.4)
     s.push_back(oriented_box(at(u0 + len / 2, gap + depth / 2, z), {len / 2, depth / 2, 0.012}, yaw, clutter, inst));
   // Stored boxes on the boards hide most of the wall behind them.
+  int slot = 0;
   for (double z = 0.062; z + 0.3 < h; z += 0.4)
     for (double u = u0 + 0.1; u + 0.3 < u0 + len; u += 0.45)
-      s.push_back(oriented_box(at(u + 0.15, gap + depth / 2, z + 0.15), {0.17, depth / 2 - 0.02, 0.15}, yaw, clutter, inst));
+      if (std::fmod(++slot * 0.618034, 1.0) < fill)  // a golden-ratio sequence fills about `fill` of the slots
+        s.push_back(oriented_box(at(u + 0.15, gap + depth / 2, z + 0.15), {0.17, depth / 2 - 0.02, 0.15}, yaw, clutter, inst));
 }
 void whiteboard(std::vector<Solid>& s, V2 a, V2 b, double u0, double len, double z0, double h) {
   double L = std::hypot(b.x - a.x, b.y - a.y);
@@ -169,8 +170,9 @@ SceneSpec basement(Jitter& j, int nscans) {
   s.extra.push_back(pipe(0, {W / 2, 0.25, H - 0.2}, 0.08, W / 2));
   s.extra.push_back(pipe(0, {W / 2, 0.45, H - 0.15}, 0.05, W / 2));
   s.extra.push_back(pipe(1, {W - 0.3, D / 2, H - 0.25}, 0.1, D / 2));
-  // Shelves along about half of the north wall; a boiler-like cabinet; a column.
-  against_wall(s.extra, p[2], p[3], j(0.5, 0.2), W * 0.5, 0.5, 2.1, true);
+  // Shelves along about half of the north wall, standing off it (seen behind from aside);
+  // a boiler-like cabinet; a column.
+  against_wall(s.extra, p[2], p[3], j(0.5, 0.2), W * 0.5, 0.45, 2.1, true, 0.25, 0.6);
   against_wall(s.extra, p[1], p[2], j(1.2, 0.2), 1.0, 0.7, 1.8, false);
   s.extra.push_back(box({W * 0.3, D * 0.55, 0}, {W * 0.3 + 0.35, D * 0.55 + 0.35, H}, clutter, next_instance++));
   s.rooms.push_back(r);

@@ -4,6 +4,8 @@
 
 #include <array>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -61,4 +63,24 @@ TEST(Cli, HelpForEverySubcommand) {
   EXPECT_NE(r.out.find("--manifest"), std::string::npos);
   EXPECT_NE(run("").code, 0);  // a subcommand is required
   EXPECT_NE(run("info").code, 0);
+}
+
+TEST(Cli, SynthThenEvalThroughTheCommandLine) {
+  char tmpl[] = "/tmp/roomtrace-cli-XXXXXX";
+  std::string dir = mkdtemp(tmpl);
+  Result r = run("synth --preset skewed --seed 9 --step 1 --cell 0.1 -o " + dir);
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_GT(j["points_total"].get<int>(), 10000);
+  // eval of a model that is not one: a clear error naming the field.
+  std::FILE* f = std::fopen((dir + "/model.json").c_str(), "w");
+  std::fputs(R"({"schema":"roomtrace.model/1","units":"m","rooms":[{"id":"R1","surfaces":[{"id":"W","kind":"wall"}]}]})", f);
+  std::fclose(f);
+  r = run("eval --truth " + dir + "/truth.json --model " + dir + "/model.json", true);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("model.json: rooms[0].surfaces[0].plane: required field missing"), std::string::npos) << r.out;
+  r = run("synth --preset castle -o " + dir, true);
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("known presets: office, seminar, basement, lshape, skewed, multiscan, large, floor"), std::string::npos) << r.out;
+  std::filesystem::remove_all(dir);
 }
