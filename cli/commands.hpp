@@ -8,4 +8,5 @@ using Run = std::function<int()>;
 Run add_info(CLI::App& app);
 Run add_synth(CLI::App& app);
 Run add_eval(CLI::App& app);
+Run add_planes(CLI::App& app);
 }  // namespace roomtrace::cli

@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   reg(roomtrace::cli::add_info);
   reg(roomtrace::cli::add_synth);
   reg(roomtrace::cli::add_eval);
+  reg(roomtrace::cli::add_planes);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,6 +1,8 @@
 add_subdirectory(core)
 add_subdirectory(io)
 add_subdirectory(preprocess)
+add_subdirectory(geometry2d)
+add_subdirectory(planes)
 add_subdirectory(imageio)
 add_subdirectory(synth)
 add_subdirectory(eval)

@@ -1,0 +1,54 @@
+#pragma once
+// Shared by RHT and RANSAC: the candidate → plane path (refit, patch, checks) and the
+// neighbourhood sampler. Internal to pipeline/planes.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <random>
+#include <unordered_map>
+
+#include "pipeline/planes/planes.hpp"
+
+namespace roomtrace::planes {
+
+// Points as doubles centred on their centroid (accumulator ρ stays small), with the pool
+// of points not yet assigned to a plane.
+struct Pool {
+  std::vector<Eigen::Vector3d> p;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // local frame origin (world = offset + centre + p)
+  std::vector<std::uint32_t> alive;                  // indices of unassigned points
+  std::vector<std::int32_t> pos;                     // position of each point in `alive`, -1 when assigned
+  std::vector<std::uint8_t> spent;                   // part of a rejected candidate: no longer sampled
+  explicit Pool(const PointCloud& c);
+  void remove(std::uint32_t i);
+};
+
+// A grid over the pool for neighbourhood sampling, flat (CSR) so the hot loop makes no
+// hash lookups: each point knows its cell, each cell its occupied neighbours.
+class NeighbourGrid {
+ public:
+  NeighbourGrid(const Pool& pool, double cell);
+  // A random alive point from the cells around point i (3x3x3 of size `cell`), or -1.
+  std::int64_t sample_near(std::uint32_t i, std::mt19937_64& rng, const Pool& pool) const;
+  void compact(const Pool& pool);  // drop assigned points from the cell lists
+  // Alive points within tol of the plane n·p = rho, visiting only the cells it crosses.
+  std::vector<std::uint32_t> gather(const Pool& pool, const Eigen::Vector3d& n, double rho, double tol) const;
+
+ private:
+  double cell_;
+  std::vector<Eigen::Vector3d> centre_;
+  std::vector<std::uint32_t> point_cell_, cell_start_, cell_pts_, neigh_start_, neigh_;
+};
+
+enum class Verdict { accepted, tiny, non_planar, small_patch };
+const char* verdict_name(Verdict v);
+
+// From a hypothesis (n, rho) in the pool's frame: gather, refit, gather, largest connected
+// patch, refit, checks. On acceptance fills `out` (world frame) with its inliers; on
+// rejection `rejected` holds the points that made the failed candidate, on acceptance the
+// noise tails left out of the fit; the caller stops sampling both.
+Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, Eigen::Vector3d n, double rho, const PlaneFitOptions& opt,
+                   const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected);
+
+PlanesResult finish(std::vector<Plane> planes, PlanesSummary s, const Pool& pool);
+
+}  // namespace roomtrace::planes

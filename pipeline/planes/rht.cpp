@@ -1,0 +1,125 @@
+// Randomized Hough Transform (Borrmann et al. 2011) with the ball accumulator.
+#include <cmath>
+
+#include "pipeline/core/sysinfo.hpp"
+#include "pipeline/planes/plane_common.hpp"
+
+namespace roomtrace {
+namespace {
+
+// Equal-area cells on the sphere of normals: latitude slices of one step, each with a
+// number of longitude bins proportional to its circumference; ρ binned uniformly.
+class BallAccumulator {
+ public:
+  BallAccumulator(double angle_step_rad, double rho_step, double rho_max) : dphi_(angle_step_rad), drho_(rho_step) {
+    nphi_ = std::max(1, static_cast<int>(std::lround(M_PI / dphi_)));
+    dphi_ = M_PI / nphi_;
+    offset_.resize(nphi_ + 1, 0);
+    ntheta_.resize(nphi_);
+    for (int k = 0; k < nphi_; ++k) {
+      const double phi_c = (k + 0.5) * dphi_;
+      ntheta_[k] = std::max(1, static_cast<int>(std::lround(2 * M_PI * std::sin(phi_c) / dphi_)));
+      offset_[k + 1] = offset_[k] + ntheta_[k];
+    }
+    nrho_ = static_cast<int>(std::ceil(rho_max / drho_)) + 1;
+    votes_.assign(static_cast<std::size_t>(offset_[nphi_]) * nrho_, 0);
+  }
+  std::size_t cells() const { return votes_.size(); }
+  // Votes for the plane n·p = ρ (n unit, ρ >= 0); returns the cell's new count.
+  int vote(const Eigen::Vector3d& n, double rho, std::size_t& cell) {
+    const double phi = std::acos(std::clamp(n.z(), -1.0, 1.0));
+    double theta = std::atan2(n.y(), n.x());
+    if (theta < 0) theta += 2 * M_PI;
+    const int k = std::min(nphi_ - 1, static_cast<int>(phi / dphi_));
+    const int t = std::min(ntheta_[k] - 1, static_cast<int>(theta / (2 * M_PI) * ntheta_[k]));
+    const int r = std::min(nrho_ - 1, static_cast<int>(rho / drho_));
+    cell = static_cast<std::size_t>(offset_[k] + t) * nrho_ + r;
+    if (votes_[cell] == 0) touched_.push_back(cell);
+    if (votes_[cell] < 65535) ++votes_[cell];
+    return votes_[cell];
+  }
+  void clear_cell(std::size_t cell) { votes_[cell] = 0; }
+  void clear() {  // only the touched cells: cheap after every detection
+    for (auto c : touched_) votes_[c] = 0;
+    touched_.clear();
+  }
+
+ private:
+  double dphi_, drho_;
+  int nphi_, nrho_;
+  std::vector<int> ntheta_, offset_;
+  std::vector<std::uint16_t> votes_;
+  std::vector<std::size_t> touched_;
+};
+
+}  // namespace
+
+PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
+  opt.check();
+  const double t0 = now_seconds();
+  PlanesSummary sum;
+  sum.method = "planes.rht";
+  sum.points = cloud.size();
+  planes::Pool pool(cloud);
+  std::vector<Plane> out;
+  if (cloud.size() < 3 || static_cast<int>(cloud.size()) < opt.fit.min_inliers) {
+    sum.stop_reason = "too few points";
+    sum.seconds = now_seconds() - t0;
+    return planes::finish(std::move(out), std::move(sum), pool);
+  }
+  double rho_max = 0;
+  for (auto& p : pool.p) rho_max = std::max(rho_max, p.norm());
+  BallAccumulator acc(opt.angle_step_deg * M_PI / 180, opt.rho_step, rho_max);
+  planes::NeighbourGrid grid(pool, opt.max_point_distance / 2);
+  std::mt19937_64 rng(opt.random_seed);
+  const double dmin2 = opt.min_point_distance * opt.min_point_distance, dmax2 = opt.max_point_distance * opt.max_point_distance;
+  std::int64_t since_plane = 0;
+  int rejections = 0;
+  for (;;) {
+    if (sum.iterations >= opt.max_iterations) { sum.stop_reason = "max_iterations"; break; }
+    if (since_plane >= opt.stall_iterations) { sum.stop_reason = "stalled (no plane in stall_iterations triples)"; break; }
+    if (rejections >= opt.max_rejections) { sum.stop_reason = "max_rejections"; break; }
+    if (static_cast<int>(out.size()) >= opt.fit.max_planes) { sum.stop_reason = "max_planes"; break; }
+    if (static_cast<int>(pool.alive.size()) < opt.fit.min_inliers) { sum.stop_reason = "few points left"; break; }
+    ++sum.iterations, ++since_plane;
+    const std::uint32_t i1 = pool.alive[rng() % pool.alive.size()];
+    if (pool.spent[i1]) continue;
+    const std::int64_t i2 = grid.sample_near(i1, rng, pool), i3 = grid.sample_near(i1, rng, pool);
+    if (i2 < 0 || i3 < 0 || i2 == i3) continue;
+    const Eigen::Vector3d &p1 = pool.p[i1], &p2 = pool.p[i2], &p3 = pool.p[i3];
+    // Distance criterion: all three pairwise distances within [min, max].
+    const double d12 = (p1 - p2).squaredNorm(), d13 = (p1 - p3).squaredNorm(), d23 = (p2 - p3).squaredNorm();
+    if (d12 < dmin2 || d13 < dmin2 || d23 < dmin2 || d12 > dmax2 || d13 > dmax2 || d23 > dmax2) continue;
+    Eigen::Vector3d n = (p3 - p2).cross(p1 - p2);
+    const double len = n.norm();
+    if (len < 1e-9) continue;  // collinear
+    n /= len;
+    double rho = n.dot(p1);
+    if (rho < 0) n = -n, rho = -rho;
+    std::size_t cell;
+    if (acc.vote(n, rho, cell) < opt.accumulator_threshold) continue;
+    ++sum.candidates;
+    Plane pl;
+    std::vector<std::uint32_t> rejected;
+    planes::Verdict v = planes::grow_plane(pool, grid, n, rho, opt.fit, cloud, pl, rejected);
+    if (v != planes::Verdict::accepted) {
+      ++sum.rejected[planes::verdict_name(v)];
+      for (auto i : rejected) pool.spent[i] = 1;  // they keep their place in the pool, but stop voting
+      ++rejections;
+      acc.clear_cell(cell);
+      continue;
+    }
+    pl.votes = opt.accumulator_threshold;
+    for (auto i : pl.inliers) pool.remove(i);
+    for (auto i : rejected) pool.spent[i] = 1;
+    grid.compact(pool);
+    out.push_back(std::move(pl));
+    acc.clear();
+    since_plane = 0;
+    rejections = 0;
+  }
+  sum.seconds = now_seconds() - t0;
+  return planes::finish(std::move(out), std::move(sum), pool);
+}
+
+}  // namespace roomtrace
