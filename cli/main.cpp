@@ -1,4 +1,6 @@
 // roomtrace: laser scans of building interiors → room models.
+#include <malloc.h>
+
 #include <iostream>
 #include <map>
 
@@ -6,6 +8,10 @@
 #include "pipeline/core/error.hpp"
 
 int main(int argc, char** argv) {
+  // Keep freed memory in the heap: the stages allocate and free large arrays per candidate,
+  // and fresh mmap'd pages cost a page fault each (a fifth of plane detection on a VM).
+  mallopt(M_MMAP_THRESHOLD, 512 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1024 << 20);
   CLI::App app{"roomtrace: reconstructs building interiors (walls, floor, ceiling, openings) from registered laser scans"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "roomtrace 0.1.0");

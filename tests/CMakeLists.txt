@@ -30,6 +30,6 @@ gtest_discover_tests(roomtrace_unit_tests DISCOVERY_TIMEOUT 60)
 
 add_executable(roomtrace_cli_tests integration/test_cli.cpp)
 target_compile_definitions(roomtrace_cli_tests PRIVATE ${RT_TEST_DEFS})
-target_link_libraries(roomtrace_cli_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest_main)
+target_link_libraries(roomtrace_cli_tests PRIVATE roomtrace_core nlohmann_json::nlohmann_json GTest::gtest_main)
 add_dependencies(roomtrace_cli_tests roomtrace)
 gtest_discover_tests(roomtrace_cli_tests DISCOVERY_TIMEOUT 60)

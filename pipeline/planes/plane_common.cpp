@@ -69,7 +69,7 @@ Pool::Pool(const PointCloud& c) {
   if (n) centre /= static_cast<double>(n);
   for (std::size_t i = 0; i < n; ++i) {
     const float* q = c.local(i);
-    p[i] = Eigen::Vector3d(q[0], q[1], q[2]) - centre;
+    p[i] = (Eigen::Vector3d(q[0], q[1], q[2]) - centre).cast<float>();
   }
   alive.resize(n);
   pos.resize(n);
@@ -98,7 +98,7 @@ NeighbourGrid::NeighbourGrid(const Pool& pool, double cell) : cell_(cell) {
   std::vector<std::array<std::int64_t, 3>> coords;
   point_cell_.resize(pool.p.size());
   for (std::uint32_t i = 0; i < pool.p.size(); ++i) {
-    const auto& p = pool.p[i];
+    const Eigen::Vector3d p = pool.at(i);
     std::array<std::int64_t, 3> c{coord(p.x()), coord(p.y()), coord(p.z())};
     auto [it, fresh] = id.emplace(key(c[0], c[1], c[2]), static_cast<std::uint32_t>(coords.size()));
     if (fresh) coords.push_back(c);
@@ -126,10 +126,24 @@ std::vector<std::uint32_t> NeighbourGrid::gather(const Pool& pool, const Eigen::
     if (std::fabs(n.dot(centre_[c]) - rho) > reach) continue;
     for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
       const std::uint32_t i = cell_pts_[k];
-      if (pool.pos[i] >= 0 && std::fabs(n.dot(pool.p[i]) - rho) <= tol) out.push_back(i);
+      if (pool.pos[i] >= 0 && std::fabs(n.dot(pool.at(i)) - rho) <= tol) out.push_back(i);
     }
   }
-  std::sort(out.begin(), out.end());
+  return out;  // in cell order: deterministic, not sorted
+}
+
+std::vector<std::uint32_t> NeighbourGrid::gather_near(const Pool& pool, const Eigen::Vector3d& n, double rho, double tol,
+                                                      const Eigen::Vector3d& centre, double radius) const {
+  const double reach = tol + 0.5 * cell_ * (std::fabs(n.x()) + std::fabs(n.y()) + std::fabs(n.z()));
+  const double r2 = (radius + cell_) * (radius + cell_);
+  std::vector<std::uint32_t> out;
+  for (std::size_t c = 0; c < centre_.size(); ++c) {
+    if ((centre_[c] - centre).squaredNorm() > r2 || std::fabs(n.dot(centre_[c]) - rho) > reach) continue;
+    for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
+      const std::uint32_t i = cell_pts_[k];
+      if (pool.pos[i] >= 0 && std::fabs(n.dot(pool.at(i)) - rho) <= tol) out.push_back(i);
+    }
+  }
   return out;
 }
 
@@ -179,11 +193,11 @@ template <class Idx>
 Fit pca(const Pool& pool, const Idx& idx) {
   Fit f;
   f.c = Eigen::Vector3d::Zero();
-  for (auto i : idx) f.c += pool.p[i];
+  for (auto i : idx) f.c += pool.at(i);
   f.c /= static_cast<double>(idx.size());
   Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
   for (auto i : idx) {
-    Eigen::Vector3d d = pool.p[i] - f.c;
+    Eigen::Vector3d d = pool.at(i) - f.c;
     C += d * d.transpose();
   }
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
@@ -199,15 +213,18 @@ Fit pca(const Pool& pool, const Idx& idx) {
 
 }  // namespace
 
-Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, Eigen::Vector3d n, double rho, const PlaneFitOptions& opt,
-                   const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected) {
-  std::vector<std::uint32_t> in = grid.gather(pool, n, rho, 2 * opt.distance_tolerance);
+Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t seed, Eigen::Vector3d n, double rho,
+                   const PlaneFitOptions& opt, const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected) {
   auto reject = [&](Verdict v, std::vector<std::uint32_t>& pts) {
     rejected.swap(pts);
     return v;
   };
-  if (static_cast<int>(in.size()) < opt.min_inliers) return reject(Verdict::tiny, in);
+  std::vector<std::uint32_t> in = grid.gather_near(pool, n, rho, opt.distance_tolerance, pool.at(seed), 1.0);
+  if (static_cast<int>(in.size()) < 3) return reject(Verdict::tiny, in);
   Fit f = pca(pool, in);
+  in = grid.gather(pool, f.n, f.rho, opt.distance_tolerance);
+  if (static_cast<int>(in.size()) < opt.min_inliers) return reject(Verdict::tiny, in);
+  f = pca(pool, in);
   in = grid.gather(pool, f.n, f.rho, opt.distance_tolerance);
   if (static_cast<int>(in.size()) < opt.min_inliers) return reject(Verdict::tiny, in);
   f = pca(pool, in);
@@ -216,7 +233,7 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, Eigen::Vector3d 
   std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> cells;
   auto ckey = [](std::int64_t a, std::int64_t b) { return (static_cast<std::uint64_t>(a + (1 << 30)) << 32) | static_cast<std::uint64_t>(b + (1 << 30)); };
   for (std::uint32_t i : in) {
-    Eigen::Vector3d d = pool.p[i] - f.c;
+    Eigen::Vector3d d = pool.at(i) - f.c;
     cells[ckey(static_cast<std::int64_t>(std::floor(d.dot(f.u) / cell)), static_cast<std::int64_t>(std::floor(d.dot(f.v) / cell)))].push_back(i);
   }
   std::unordered_map<std::uint64_t, int> comp;
@@ -264,7 +281,7 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, Eigen::Vector3d 
     std::vector<double> res(patch.size());
     std::vector<int> hist(41, 0);
     for (std::size_t k = 0; k < patch.size(); ++k) {
-      res[k] = f.n.dot(pool.p[patch[k]]) - f.rho;
+      res[k] = f.n.dot(pool.at(patch[k])) - f.rho;
       const int b = static_cast<int>(std::lround(res[k] / bin)) + 20;
       if (b >= 0 && b <= 40) ++hist[b];
     }
@@ -296,7 +313,7 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, Eigen::Vector3d 
   std::vector<P2> proj;
   proj.reserve(patch.size());
   for (auto i : patch) {
-    Eigen::Vector3d d = pool.p[i] - f.c;
+    Eigen::Vector3d d = pool.at(i) - f.c;
     const double h = d.dot(f.n), u = d.dot(f.u), v = d.dot(f.v);
     sq += h * h;
     u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
@@ -335,7 +352,7 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, Eigen::Vector3d 
     if (comp[k] != best) continue;
     P2 m{0, 0};
     for (auto i : pts) {
-      Eigen::Vector3d d = pool.p[i] - f.c;
+      Eigen::Vector3d d = pool.at(i) - f.c;
       m[0] += d.dot(f.u), m[1] += d.dot(f.v);
     }
     cc.push_back({m[0] / pts.size(), m[1] / pts.size()});

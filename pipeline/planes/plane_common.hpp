@@ -13,13 +13,14 @@ namespace roomtrace::planes {
 // Points as doubles centred on their centroid (accumulator ρ stays small), with the pool
 // of points not yet assigned to a plane.
 struct Pool {
-  std::vector<Eigen::Vector3d> p;
+  std::vector<Eigen::Vector3f> p;  // float: half the memory traffic of the sampling loop
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // local frame origin (world = offset + centre + p)
   std::vector<std::uint32_t> alive;                  // indices of unassigned points
   std::vector<std::int32_t> pos;                     // position of each point in `alive`, -1 when assigned
   std::vector<std::uint8_t> spent;                   // part of a rejected candidate: no longer sampled
   explicit Pool(const PointCloud& c);
   void remove(std::uint32_t i);
+  Eigen::Vector3d at(std::size_t i) const { return p[i].cast<double>(); }
 };
 
 // A grid over the pool for neighbourhood sampling, flat (CSR) so the hot loop makes no
@@ -30,8 +31,15 @@ class NeighbourGrid {
   // A random alive point from the cells around point i (3x3x3 of size `cell`), or -1.
   std::int64_t sample_near(std::uint32_t i, std::mt19937_64& rng, const Pool& pool) const;
   void compact(const Pool& pool);  // drop assigned points from the cell lists
+  // Compacts once a third of the listed points are assigned (sampling skips them meanwhile).
+  void maybe_compact(const Pool& pool) {
+    if (3 * (cell_pts_.size() - pool.alive.size()) > cell_pts_.size()) compact(pool);
+  }
   // Alive points within tol of the plane n·p = rho, visiting only the cells it crosses.
   std::vector<std::uint32_t> gather(const Pool& pool, const Eigen::Vector3d& n, double rho, double tol) const;
+  // The same, only in the cells within `radius` of `centre`.
+  std::vector<std::uint32_t> gather_near(const Pool& pool, const Eigen::Vector3d& n, double rho, double tol,
+                                         const Eigen::Vector3d& centre, double radius) const;
 
  private:
   double cell_;
@@ -42,12 +50,14 @@ class NeighbourGrid {
 enum class Verdict { accepted, tiny, non_planar, small_patch };
 const char* verdict_name(Verdict v);
 
-// From a hypothesis (n, rho) in the pool's frame: gather, refit, gather, largest connected
-// patch, refit, checks. On acceptance fills `out` (world frame) with its inliers; on
+// From a hypothesis (n, rho) through the seed point, in the pool's frame: a local fit around
+// the seed (a triple's normal is only good to a degree or so, and a wide global gather with it
+// would bridge a wall and a door leaf 4 cm behind), then gather, refit, largest connected
+// patch, robust band, refit, checks. On acceptance fills `out` (world frame) with its inliers; on
 // rejection `rejected` holds the points that made the failed candidate, on acceptance the
 // noise tails left out of the fit; the caller stops sampling both.
-Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, Eigen::Vector3d n, double rho, const PlaneFitOptions& opt,
-                   const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected);
+Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t seed, Eigen::Vector3d n, double rho,
+                   const PlaneFitOptions& opt, const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected);
 
 PlanesResult finish(std::vector<Plane> planes, PlanesSummary s, const Pool& pool);
 

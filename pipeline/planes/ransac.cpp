@@ -31,6 +31,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     sample.clear();
     for (int k = 0; k < opt.score_samples; ++k) sample.push_back(pool.alive[rng() % na]);
     int best = -1;
+    std::uint32_t bseed = 0;
     Eigen::Vector3d bn;
     double brho = 0;
     for (int it = 0; it < opt.iterations; ++it) {
@@ -38,13 +39,13 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
       const std::uint32_t i1 = pool.alive[rng() % na];
       const std::int64_t i2 = grid.sample_near(i1, rng, pool), i3 = grid.sample_near(i1, rng, pool);
       if (i2 < 0 || i3 < 0 || i2 == i3) continue;
-      Eigen::Vector3d n = (pool.p[i3] - pool.p[i2]).cross(pool.p[i1] - pool.p[i2]);
+      Eigen::Vector3d n = (pool.at(i3) - pool.at(i2)).cross(pool.at(i1) - pool.at(i2));
       if (n.norm() < 1e-9) continue;
       n.normalize();
-      const double rho = n.dot(pool.p[i1]);
+      const double rho = n.dot(pool.at(i1));
       int score = 0;
-      for (auto j : sample) score += std::fabs(n.dot(pool.p[j]) - rho) <= opt.fit.distance_tolerance;
-      if (score > best) best = score, bn = n, brho = rho;
+      for (auto j : sample) score += std::fabs(n.dot(pool.at(j)) - rho) <= opt.fit.distance_tolerance;
+      if (score > best) best = score, bn = n, brho = rho, bseed = i1;
     }
     const double expected = best * static_cast<double>(na) / opt.score_samples;
     if (best < 0 || expected < opt.fit.min_inliers) {
@@ -54,7 +55,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     ++sum.candidates;
     Plane pl;
     std::vector<std::uint32_t> rejected;
-    planes::Verdict v = planes::grow_plane(pool, grid, bn, brho, opt.fit, cloud, pl, rejected);
+    planes::Verdict v = planes::grow_plane(pool, grid, bseed, bn, brho, opt.fit, cloud, pl, rejected);
     if (v != planes::Verdict::accepted) {
       ++sum.rejected[planes::verdict_name(v)];
       for (auto i : rejected) pool.spent[i] = 1;  // they keep their place in the pool, but stop voting
@@ -64,7 +65,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     pl.votes = best;
     for (auto i : pl.inliers) pool.remove(i);
     for (auto i : rejected) pool.spent[i] = 1;
-    grid.compact(pool);
+    grid.maybe_compact(pool);
     out.push_back(std::move(pl));
     failures = 0;
   }

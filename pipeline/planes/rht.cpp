@@ -68,7 +68,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     return planes::finish(std::move(out), std::move(sum), pool);
   }
   double rho_max = 0;
-  for (auto& p : pool.p) rho_max = std::max(rho_max, p.norm());
+  for (const auto& p : pool.p) rho_max = std::max(rho_max, static_cast<double>(p.norm()));
   BallAccumulator acc(opt.angle_step_deg * M_PI / 180, opt.rho_step, rho_max);
   planes::NeighbourGrid grid(pool, opt.max_point_distance / 2);
   std::mt19937_64 rng(opt.random_seed);
@@ -86,7 +86,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     if (pool.spent[i1]) continue;
     const std::int64_t i2 = grid.sample_near(i1, rng, pool), i3 = grid.sample_near(i1, rng, pool);
     if (i2 < 0 || i3 < 0 || i2 == i3) continue;
-    const Eigen::Vector3d &p1 = pool.p[i1], &p2 = pool.p[i2], &p3 = pool.p[i3];
+    const Eigen::Vector3d p1 = pool.at(i1), p2 = pool.at(i2), p3 = pool.at(i3);
     // Distance criterion: all three pairwise distances within [min, max].
     const double d12 = (p1 - p2).squaredNorm(), d13 = (p1 - p3).squaredNorm(), d23 = (p2 - p3).squaredNorm();
     if (d12 < dmin2 || d13 < dmin2 || d23 < dmin2 || d12 > dmax2 || d13 > dmax2 || d23 > dmax2) continue;
@@ -101,7 +101,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     ++sum.candidates;
     Plane pl;
     std::vector<std::uint32_t> rejected;
-    planes::Verdict v = planes::grow_plane(pool, grid, n, rho, opt.fit, cloud, pl, rejected);
+    planes::Verdict v = planes::grow_plane(pool, grid, i1, n, rho, opt.fit, cloud, pl, rejected);
     if (v != planes::Verdict::accepted) {
       ++sum.rejected[planes::verdict_name(v)];
       for (auto i : rejected) pool.spent[i] = 1;  // they keep their place in the pool, but stop voting
@@ -112,7 +112,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     pl.votes = opt.accumulator_threshold;
     for (auto i : pl.inliers) pool.remove(i);
     for (auto i : rejected) pool.spent[i] = 1;
-    grid.compact(pool);
+    grid.maybe_compact(pool);
     out.push_back(std::move(pl));
     acc.clear();
     since_plane = 0;

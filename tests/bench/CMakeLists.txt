@@ -1,3 +1,8 @@
 # Benchmarks: run by hand (not in ctest); each prints throughput and peak RSS.
 add_executable(bench_io bench_io.cpp)
 target_link_libraries(bench_io PRIVATE roomtrace_io roomtrace_preprocess)
+
+# CGAL's Efficient RANSAC is compiled only here, for comparison.
+find_package(CGAL REQUIRED)
+add_executable(bench_planes bench_planes.cpp)
+target_link_libraries(bench_planes PRIVATE roomtrace_planes roomtrace_synth roomtrace_io CGAL::CGAL Eigen3::Eigen)

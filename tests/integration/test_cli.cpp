@@ -6,7 +6,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
+
+#include "pipeline/core/json_schema.hpp"
 #include <string>
 
 namespace {
@@ -82,5 +85,34 @@ TEST(Cli, SynthThenEvalThroughTheCommandLine) {
   r = run("synth --preset castle -o " + dir, true);
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find("known presets: office, seminar, basement, lshape, skewed, multiscan, large, floor"), std::string::npos) << r.out;
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Cli, PlanesWritesValidPlanesJsonAndAColoredPly) {
+  char tmpl[] = "/tmp/roomtrace-cli-XXXXXX";
+  std::string dir = mkdtemp(tmpl);
+  ASSERT_EQ(run("synth --preset office --seed 4 --step 0.5 --cell 0.1 -o " + dir).code, 0);
+  Result r = run("planes --manifest " + dir + "/scans.json -o " + dir + "/planes.json --colored-ply " + dir + "/planes.ply", true);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("planes.rht"), std::string::npos) << r.out;
+  std::ifstream in(dir + "/planes.json");
+  auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(roomtrace::validate_json(roomtrace::builtin_schema("planes"), j), "");
+  EXPECT_GE(j["planes"].size(), 6u);
+  r = run("info " + dir + "/planes.ply");
+  ASSERT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("\"plane\""), std::string::npos);
+  r = run("planes --manifest " + dir + "/scans.json --method ransac -o " + dir + "/planes_ransac.json", true);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("planes.ransac"), std::string::npos);
+  // A config with a misspelt option is refused, naming it.
+  std::ofstream(dir + "/bad.json") << R"({"rht": {"accumulator_treshold": 30}})";
+  r = run("planes --manifest " + dir + "/scans.json --config " + dir + "/bad.json -o " + dir + "/x.json", true);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("rht.accumulator_treshold: unknown option"), std::string::npos) << r.out;
+  std::ofstream(dir + "/bad2.json") << R"({"rht": {"rho_step": -1}})";
+  r = run("planes --manifest " + dir + "/scans.json --config " + dir + "/bad2.json -o " + dir + "/x.json", true);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("RhtOptions.rho_step = -1: must be positive"), std::string::npos) << r.out;
   std::filesystem::remove_all(dir);
 }
