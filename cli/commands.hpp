@@ -9,4 +9,5 @@ Run add_info(CLI::App& app);
 Run add_synth(CLI::App& app);
 Run add_eval(CLI::App& app);
 Run add_planes(CLI::App& app);
+Run add_reconstruct(CLI::App& app);
 }  // namespace roomtrace::cli

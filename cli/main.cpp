@@ -6,6 +6,7 @@
 
 #include "cli/commands.hpp"
 #include "pipeline/core/error.hpp"
+#include "pipeline/room/room.hpp"
 
 int main(int argc, char** argv) {
   // Keep freed memory in the heap: the stages allocate and free large arrays per candidate,
@@ -24,6 +25,7 @@ int main(int argc, char** argv) {
   reg(roomtrace::cli::add_synth);
   reg(roomtrace::cli::add_eval);
   reg(roomtrace::cli::add_planes);
+  reg(roomtrace::cli::add_reconstruct);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -33,6 +35,9 @@ int main(int argc, char** argv) {
     for (auto* sub : app.get_subcommands())
       if (runs.count(sub)) return runs[sub]();
   } catch (const roomtrace::InputError& e) {
+    std::cerr << "roomtrace: error: " << e.what() << "\n";
+    return 1;
+  } catch (const roomtrace::RoomError& e) {
     std::cerr << "roomtrace: error: " << e.what() << "\n";
     return 1;
   } catch (const roomtrace::OptionError& e) {

@@ -53,34 +53,44 @@ std::vector<std::array<int, 2>> alpha_shape_edges(const std::vector<P2>& pts, do
   return edges;
 }
 
-std::vector<std::vector<P2>> alpha_shape_loops(const std::vector<P2>& pts, double alpha2) {
+std::vector<std::vector<int>> alpha_shape_index_loops(const std::vector<P2>& pts, double alpha2) {
   auto edges = alpha_shape_edges(pts, alpha2);
   std::multimap<int, int> next;
   for (auto& e : edges) next.emplace(e[0], e[1]);
-  std::vector<std::vector<P2>> loops;
+  std::vector<std::vector<int>> loops;
   while (!next.empty()) {
     auto it = next.begin();
     const int start = it->first;
     int cur = it->second;
     next.erase(it);
-    std::vector<P2> loop = {pts[start]};
+    std::vector<int> loop = {start};
     while (cur != start) {
-      loop.push_back(pts[cur]);
+      loop.push_back(cur);
       auto n = next.find(cur);
       if (n == next.end()) break;  // open chain (degenerate); keep what we have
-      int nx = n->second;
+      const int nx = n->second;
       next.erase(n);
       cur = nx;
     }
     if (loop.size() >= 3) loops.push_back(std::move(loop));
   }
-  auto area = [](const std::vector<P2>& l) {
+  auto area = [&](const std::vector<int>& l) {
     double a = 0;
-    for (std::size_t i = 0, j = l.size() - 1; i < l.size(); j = i++) a += l[j][0] * l[i][1] - l[i][0] * l[j][1];
+    for (std::size_t i = 0, j = l.size() - 1; i < l.size(); j = i++) a += pts[l[j]][0] * pts[l[i]][1] - pts[l[i]][0] * pts[l[j]][1];
     return a / 2;
   };
   std::sort(loops.begin(), loops.end(), [&](auto& x, auto& y) { return area(x) > area(y); });
   return loops;
+}
+
+std::vector<std::vector<P2>> alpha_shape_loops(const std::vector<P2>& pts, double alpha2) {
+  std::vector<std::vector<P2>> out;
+  for (auto& l : alpha_shape_index_loops(pts, alpha2)) {
+    std::vector<P2> q;
+    for (int i : l) q.push_back(pts[i]);
+    out.push_back(std::move(q));
+  }
+  return out;
 }
 
 }  // namespace roomtrace

@@ -116,3 +116,28 @@ TEST(Cli, PlanesWritesValidPlanesJsonAndAColoredPly) {
   EXPECT_NE(r.out.find("RhtOptions.rho_step = -1: must be positive"), std::string::npos) << r.out;
   std::filesystem::remove_all(dir);
 }
+
+TEST(Cli, ReconstructWritesAModelThatEvalScores) {
+  char tmpl[] = "/tmp/roomtrace-cli-XXXXXX";
+  std::string dir = mkdtemp(tmpl);
+  ASSERT_EQ(run("synth --preset office --seed 6 --step 0.3 --cell 0.1 -o " + dir).code, 0);
+  Result r = run("reconstruct --manifest " + dir + "/scans.json -o " + dir + "/out", true);
+  ASSERT_EQ(r.code, 0) << r.out;
+  std::ifstream in(dir + "/out/model.json");
+  auto m = nlohmann::json::parse(in);
+  EXPECT_EQ(roomtrace::validate_json(roomtrace::builtin_schema("model"), m), "");
+  EXPECT_EQ(m["rooms"][0]["surfaces"].size(), 6u);  // 4 walls, floor, ceiling
+  EXPECT_GT(m["stats"]["points_in"].get<int>(), m["stats"]["points_used"].get<int>());
+  EXPECT_TRUE(m["stats"]["timings_s"].contains("planes.rht"));
+  EXPECT_TRUE(m["stats"]["timings_s"].contains("room"));
+  r = run("eval --truth " + dir + "/truth.json --model " + dir + "/out/model.json");
+  ASSERT_EQ(r.code, 0);
+  auto rep = nlohmann::json::parse(r.out);
+  EXPECT_EQ(rep["surfaces"]["wall"]["matched"], 4);
+  EXPECT_EQ(rep["surfaces"]["wall"]["spurious"], 0);
+  EXPECT_LT(rep["surfaces"]["max_offset_cm"].get<double>(), 2.0);
+  // A scan of a bare floor: the job fails with one line naming what is missing.
+  r = run("reconstruct " + std::string(ROOMTRACE_TEST_DATA) + "/invalid/xyz_too_few_columns.xyz -o " + dir + "/bad", true);
+  EXPECT_EQ(r.code, 1);
+  std::filesystem::remove_all(dir);
+}
