@@ -84,6 +84,8 @@ struct Poly {
   std::vector<Vector3d> samples(double step) const {
     double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
     for (auto& q : p2) x0 = std::min(x0, q.x()), x1 = std::max(x1, q.x()), y0 = std::min(y0, q.y()), y1 = std::max(y1, q.y());
+    // A broken model (a corner kilometres away) must not make the judge hang: at most ~1 M samples.
+    step = std::max(step, std::sqrt((x1 - x0) * (y1 - y0) / 1e6));
     std::vector<Vector3d> s;
     for (double y = y0 + step / 2; y < y1; y += step)
       for (double x = x0 + step / 2; x < x1; x += step)

@@ -326,23 +326,51 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
       for (auto& o : refs) has = has || inside(poly, o[0], o[1]);
       if (has && loop_area(l) >= 0.3 * floor_area && (!outline || loop_area(l) < loop_area(*outline))) outline = &l;
     }
-    if (!outline) return std::vector<std::vector<int>>{};
-    std::map<int, double> support, position;  // plane → boundary length, mean loop position
-    double perimeter = 0;
-    // Start the walk where the owner changes, so no piece wraps around the loop's start.
-    const std::size_t m = outline->size();
-    std::size_t start = 0;
-    for (std::size_t e = 0; e < m; ++e)
-      if (owner[(*outline)[e]] != owner[(*outline)[(e + m - 1) % m]]) { start = e; break; }
-    for (std::size_t q = 0; q < m; ++q) {
-      const std::size_t e = (start + q) % m;
-      const int a = (*outline)[e], b = (*outline)[(e + 1) % m];
-      const double len = std::hypot(pts[b][0] - pts[a][0], pts[b][1] - pts[a][1]);
-      if (owner[a] == owner[b]) {
-        support[owner[a]] += len;
-        position[owner[a]] += (perimeter + len / 2) * len;
+    std::map<int, double> support, position;  // plane → outline length it carries, mean position along the outline
+    double min_support = opt.min_support;
+    if (outline) {
+      double perimeter = 0;
+      // Start the walk where the owner changes, so no piece wraps around the loop's start.
+      const std::size_t m = outline->size();
+      std::size_t start = 0;
+      for (std::size_t e = 0; e < m; ++e)
+        if (owner[(*outline)[e]] != owner[(*outline)[(e + m - 1) % m]]) { start = e; break; }
+      for (std::size_t q = 0; q < m; ++q) {
+        const std::size_t e = (start + q) % m;
+        const int a = (*outline)[e], b = (*outline)[(e + 1) % m];
+        const double len = std::hypot(pts[b][0] - pts[a][0], pts[b][1] - pts[a][1]);
+        if (owner[a] == owner[b]) {
+          support[owner[a]] += len;
+          position[owner[a]] += (perimeter + len / 2) * len;
+        }
+        perimeter += len;
       }
-      perimeter += len;
+    } else {
+      // The ring is broken (occlusion at a corner): no closed outline. Fall back to what the
+      // reference point sees: in each half-degree of azimuth the nearest band cell's plane
+      // carries the arc it spans. Clutter faces are short, so a longer minimum support.
+      const int nb = 720;
+      std::vector<int> own(nb, -1);
+      std::vector<double> dist(nb, 1e300);
+      const P2 ref = refs[0];
+      for (std::size_t i = 0; i < pts.size(); ++i) {
+        const double dx = pts[i][0] - ref[0], dy = pts[i][1] - ref[1], r = std::hypot(dx, dy);
+        double ang = std::atan2(dy, dx);
+        if (ang < 0) ang += 2 * M_PI;
+        const int b = std::min(nb - 1, static_cast<int>(ang / (2 * M_PI) * nb));
+        if (r < dist[b]) dist[b] = r, own[b] = owner[i];
+      }
+      int start = 0;
+      for (int b = 0; b < nb; ++b)
+        if (own[b] != own[(b + nb - 1) % nb]) { start = b; break; }
+      for (int q = 0; q < nb; ++q) {
+        const int b = (start + q) % nb;
+        if (own[b] < 0) continue;
+        const double len = dist[b] * 2 * M_PI / nb;
+        support[own[b]] += len;
+        position[own[b]] += q * len;
+      }
+      min_support = std::max(opt.min_support, 0.5);
     }
     // Wall pieces ordered along the outline; merged when coplanar and adjacent.
     struct Piece {
@@ -351,10 +379,10 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
     };
     std::vector<Piece> pieces;
     for (auto& [k, s] : support) {
-      if (s >= opt.min_support) pieces.push_back({k, position[k] / s, s});
+      if (s >= min_support) pieces.push_back({k, position[k] / s, s});
     }
     for (int k : vert)
-      if (!support.count(k) || support[k] < opt.min_support) ++band_discarded["vertical, not on the room outline (clutter or outside)"];
+      if (!support.count(k) || support[k] < min_support) ++band_discarded["vertical, not on the room outline (clutter or outside)"];
     std::sort(pieces.begin(), pieces.end(), [](auto& a, auto& b) { return a.pos < b.pos; });
     band_pieces = static_cast<int>(pieces.size());
     const double ma = std::cos(opt.merge_angle_deg * M_PI / 180);
@@ -437,6 +465,21 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
     Vector3d na(a.normal[0], a.normal[1], a.normal[2]), nb(b.normal[0], b.normal[1], b.normal[2]);
     if (!intersect3(na, a.d, nb, b.d, fn, floor_s.d, cf[k]) || !intersect3(na, a.d, nb, b.d, cn, cd, cc[k]))
       fail("walls " + std::to_string((k + nw - 1) % nw + 1) + " and " + std::to_string(k + 1) + " are parallel: no corner between them");
+  }
+  // Corners must lie near the walls' points: two consecutive walls nearly parallel meet far away.
+  {
+    const auto& o = cloud.offset();
+    double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+    for (const auto& w : wall_s)
+      for (auto i : w.inlier_indices) {
+        const float* p = cloud.local(i);
+        x0 = std::min(x0, o[0] + p[0]), x1 = std::max(x1, o[0] + p[0]), y0 = std::min(y0, o[1] + p[1]), y1 = std::max(y1, o[1] + p[1]);
+      }
+    const double margin = 1.0;
+    for (std::size_t k = 0; k < nw; ++k)
+      if (cf[k].x() < x0 - margin || cf[k].x() > x1 + margin || cf[k].y() < y0 - margin || cf[k].y() > y1 + margin)
+        fail("the corner of walls " + std::to_string((k + nw - 1) % nw + 1) + " and " + std::to_string(k + 1) +
+             " lies outside the walls' extent (a wall is missing between them)");
   }
   std::vector<P2> poly;
   for (auto& c : cf) poly.push_back({c.x(), c.y()});
