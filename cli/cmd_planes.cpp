@@ -39,14 +39,7 @@ Run add_planes(CLI::App& app) {
     RansacOptions ran;
     rht.random_seed = ran.random_seed = a->seed;
     if (!a->config.empty()) {
-      std::ifstream f(a->config);
-      if (!f) throw InputError(a->config + ": cannot open");
-      nlohmann::json j;
-      try {
-        j = nlohmann::json::parse(f);
-      } catch (const nlohmann::json::exception& e) {
-        throw InputError(a->config + ": invalid JSON: " + e.what());
-      }
+      const nlohmann::json j = load_json_file(a->config);
       JsonFields root(j, a->config);
       std::string pick;
       root.object("voxel", [&](JsonFields& s) { s.get("voxel_size", vo.voxel_size).get("random_seed", vo.random_seed).get("pick", pick); })

@@ -36,14 +36,7 @@ Run add_reconstruct(CLI::App& app) {
     RoomOptions ro;
     vo.random_seed = rht.random_seed = ran.random_seed = a->seed;
     if (!a->config.empty()) {
-      std::ifstream f(a->config);
-      if (!f) throw InputError(a->config + ": cannot open");
-      nlohmann::json j;
-      try {
-        j = nlohmann::json::parse(f);
-      } catch (const nlohmann::json::exception& e) {
-        throw InputError(a->config + ": invalid JSON: " + e.what());
-      }
+      const nlohmann::json j = load_json_file(a->config);
       JsonFields root(j, a->config);
       root.object("voxel", [&](JsonFields& s) { s.get("voxel_size", vo.voxel_size).get("random_seed", vo.random_seed); })
           .object("rht", [&](JsonFields& s) { read_options(s, rht); })

@@ -1,5 +1,6 @@
 #include "cli/inputs.hpp"
 
+#include <fstream>
 #include <memory>
 
 #include "pipeline/core/error.hpp"
@@ -21,6 +22,16 @@ std::vector<io::Scan> load_inputs(const InputArgs& a) {
   ro.format = a.format;
   ro.columns = a.columns;
   return io::read_inputs(a.inputs, m.get(), ro);
+}
+
+nlohmann::json load_json_file(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw InputError(path + ": cannot open");
+  try {
+    return nlohmann::json::parse(f);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path + ": invalid JSON: " + e.what());
+  }
 }
 
 PointCloud merge_scans(const std::vector<io::Scan>& scans) {

@@ -1,6 +1,7 @@
 #pragma once
 // The scan inputs every pipeline subcommand takes: files and/or a manifest.
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -15,6 +16,8 @@ struct InputArgs {
 void add_input_options(CLI::App* sub, InputArgs& a);
 // Reads every scan (one shared offset); throws InputError when nothing is given.
 std::vector<io::Scan> load_inputs(const InputArgs& a);
+// A JSON file (a --config); InputError naming the file when it cannot be read or parsed.
+nlohmann::json load_json_file(const std::string& path);
 // All scans in one cloud (attribute scan_id added), offsets shared.
 PointCloud merge_scans(const std::vector<io::Scan>& scans);
 
