@@ -22,7 +22,9 @@ if(CCACHE_PROGRAM)
 endif()
 
 add_compile_options(-Wall -Wextra)
-# Debug runs the whole suite under AddressSanitizer + UBSan.
+# Debug runs the whole suite under AddressSanitizer + UBSan; -O1 keeps it several times
+# faster than -O0 with the same checks (the suite generates and scans whole rooms).
+set(CMAKE_CXX_FLAGS_DEBUG "-g -O1" CACHE STRING "Debug flags" FORCE)
 set(RT_SAN_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 add_compile_options("$<$<CONFIG:Debug>:${RT_SAN_FLAGS}>")
 add_link_options("$<$<CONFIG:Debug>:${RT_SAN_FLAGS}>")
