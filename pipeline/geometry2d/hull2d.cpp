@@ -33,13 +33,10 @@ std::vector<P2> convex_hull_2d(const std::vector<P2>& pts) {
   return r;
 }
 
-std::vector<std::array<int, 2>> alpha_shape_edges(const std::vector<P2>& pts, double alpha2) {
-  std::vector<std::pair<K::Point_2, int>> in;
-  in.reserve(pts.size());
-  for (std::size_t i = 0; i < pts.size(); ++i) in.emplace_back(K::Point_2(pts[i][0], pts[i][1]), static_cast<int>(i));
+namespace {
+// The regularized alpha shape's boundary, each edge with the interior on its left.
+std::vector<std::array<int, 2>> regular_edges(Dt& dt, double alpha2) {
   std::vector<std::array<int, 2>> edges;
-  if (pts.size() < 3) return edges;
-  Dt dt(in.begin(), in.end());
   Alpha as(dt, alpha2, Alpha::REGULARIZED);
   for (auto e = as.alpha_shape_edges_begin(); e != as.alpha_shape_edges_end(); ++e) {
     if (as.classify(*e) != Alpha::REGULAR) continue;
@@ -51,6 +48,25 @@ std::vector<std::array<int, 2>> alpha_shape_edges(const std::vector<P2>& pts, do
     edges.push_back({b->info(), a->info()});
   }
   return edges;
+}
+
+}  // namespace
+
+std::vector<std::array<int, 2>> alpha_shape_edges(const std::vector<P2>& pts, double alpha2) {
+  std::vector<std::pair<K::Point_2, int>> in;
+  in.reserve(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i) in.emplace_back(K::Point_2(pts[i][0], pts[i][1]), static_cast<int>(i));
+  std::vector<std::array<int, 2>> edges;
+  if (pts.size() < 3) return edges;
+  Dt dt(in.begin(), in.end());
+  if (dt.dimension() < 2) return edges;  // all points collinear: no area, no outline
+  // Degenerate (lattice-aligned, nearly collinear) input can still trip CGAL's construction
+  // checks in debug builds; an outline is optional, so treat that as "no outline".
+  try {
+    return regular_edges(dt, alpha2);
+  } catch (const CGAL::Failure_exception&) {
+    return {};
+  }
 }
 
 std::vector<std::vector<int>> alpha_shape_index_loops(const std::vector<P2>& pts, double alpha2) {
