@@ -241,7 +241,6 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t se
   std::size_t best_n = 0, best_cells = 0;
   int ncomp = 0;
   std::vector<std::pair<std::int64_t, std::int64_t>> stack;
-  std::vector<std::size_t> comp_n, comp_cells;
   for (auto& [k, pts] : cells) {
     if (comp.count(k)) continue;
     const int id = ncomp++;
@@ -259,7 +258,6 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t se
           if ((da || db) && cells.count(q) && !comp.count(q)) comp[q] = id, stack.push_back({a + da, b + db});
         }
     }
-    comp_n.push_back(np), comp_cells.push_back(nc);
     if (np > best_n) best_n = np, best = id, best_cells = nc;
   }
   std::vector<std::uint32_t> patch;

@@ -220,23 +220,19 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
   int band_pieces = 0;
   auto walls_in_band = [&](double z0, double z1) {
     band_discarded.clear();
-    struct CellInfo {
-      double x = 0, y = 0;
-      int n = 0;
-      std::map<int, int> votes;
-    };
-    std::unordered_map<std::uint64_t, CellInfo> grid;
+    std::unordered_map<std::uint64_t, std::map<int, int>> grid;  // cell → points per plane
     const auto& off = cloud.offset();
     auto key = [](std::int64_t a, std::int64_t b) { return (static_cast<std::uint64_t>(a + (1 << 30)) << 32) | static_cast<std::uint64_t>(b + (1 << 30)); };
+    auto vote = [&](double x, double y, int plane) {
+      ++grid[key(static_cast<std::int64_t>(std::floor(x / opt.hull_cell)), static_cast<std::int64_t>(std::floor(y / opt.hull_cell)))][plane];
+    };
     for (int k : vert) {
       int in_band = 0;
       for (auto i : planes[k].inliers) {
         const float* p = cloud.local(i);
         const double z = off[2] + p[2];
         if (z < z0 || z > z1) continue;
-        const double x = off[0] + p[0], y = off[1] + p[1];
-        CellInfo& c = grid[key(static_cast<std::int64_t>(std::floor(x / opt.hull_cell)), static_cast<std::int64_t>(std::floor(y / opt.hull_cell)))];
-        c.x += x, c.y += y, ++c.n, ++c.votes[k];
+        vote(off[0] + p[0], off[1] + p[1], k);
         ++in_band;
       }
       if (in_band == 0) ++band_discarded["vertical, below the wall band (furniture)"];
@@ -281,8 +277,7 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
           const int owner_k = planes[la.plane].inliers.size() >= planes[lb.plane].inliers.size() ? la.plane : lb.plane;
           for (double sg = g0; sg <= g1; sg += opt.hull_cell * 0.5) {
             const Vector2d q = -la.d * la.n + sg * t;
-            CellInfo& c = grid[key(static_cast<std::int64_t>(std::floor(q.x() / opt.hull_cell)), static_cast<std::int64_t>(std::floor(q.y() / opt.hull_cell)))];
-            c.x += q.x(), c.y += q.y(), ++c.n, ++c.votes[owner_k];
+            vote(q.x(), q.y(), owner_k);
           }
         }
     }
@@ -290,8 +285,8 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
     // occupied cells by one (closing small gaps at corners too), each new cell owned by its
     // strongest neighbour. The room outline is then the inner boundary of a ring.
     std::map<std::uint64_t, std::pair<int, int>> cells;  // key → (owner plane, owner votes)
-    for (auto& [k, c] : grid) {
-      auto best = std::max_element(c.votes.begin(), c.votes.end(), [](auto& x, auto& y) { return x.second < y.second; });
+    for (auto& [k, votes] : grid) {
+      auto best = std::max_element(votes.begin(), votes.end(), [](auto& x, auto& y) { return x.second < y.second; });
       const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
       for (int dx = -1; dx <= 1; ++dx)
         for (int dy = -1; dy <= 1; ++dy) {
