@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/io/manifest.hpp"
+#include "pipeline/job/job.hpp"
 
 namespace roomtrace::cli {
 
@@ -14,11 +14,8 @@ struct InputArgs {
   std::string manifest, format, columns;
 };
 void add_input_options(CLI::App* sub, InputArgs& a);
-// Reads every scan (one shared offset); throws InputError when nothing is given.
-std::vector<io::Scan> load_inputs(const InputArgs& a);
-// A JSON file (a --config); InputError naming the file when it cannot be read or parsed.
-nlohmann::json load_json_file(const std::string& path);
-// All scans in one cloud (attribute scan_id added), offsets shared.
-PointCloud merge_scans(const std::vector<io::Scan>& scans);
+inline std::vector<io::Scan> load_inputs(const InputArgs& a) { return roomtrace::load_inputs({a.inputs, a.manifest, a.format, a.columns}); }
+using roomtrace::load_json_file;
+using roomtrace::merge_scans;
 
 }  // namespace roomtrace::cli

@@ -166,16 +166,21 @@ PointCloud voxel_reduce(const PointCloud& c, const VoxelOptions& opt) {
 }
 
 OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, std::uint64_t max_bytes) {
+  auto [lo, hi] = c.bounds();
+  const auto& o = c.offset();
+  for (int k = 0; k < 3; ++k) lo[k] -= o[k], hi[k] -= o[k];
+  return build(c, voxel, lo, hi, max_bytes);
+}
+
+OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, const Vec3d& lo, const Vec3d& hi, std::uint64_t max_bytes) {
   if (!(voxel > 0)) throw OptionError("voxel_size = " + std::to_string(voxel) + ": must be positive");
   OccupancyGrid g;
   g.voxel_ = voxel;
   g.inv_ = 1.0 / voxel;
-  auto [lo, hi] = c.bounds();
-  const auto& o = c.offset();
   std::int64_t dims[3];
   for (int k = 0; k < 3; ++k) {
-    g.min_[k] = lo[k] - o[k] - voxel;
-    dims[k] = static_cast<std::int64_t>(std::ceil((hi[k] - lo[k]) / voxel)) + 3;
+    g.min_[k] = lo[k] - voxel;
+    dims[k] = static_cast<std::int64_t>(std::ceil(std::max(0.0, hi[k] - lo[k]) / voxel)) + 3;
   }
   const double bytes = static_cast<double>(dims[0]) * dims[1] * dims[2] / 8.0;
   if (bytes > static_cast<double>(max_bytes))
@@ -188,6 +193,7 @@ OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, std::uint6
   for (std::size_t i = 0; i < c.size(); ++i) {
     const float* p = c.local(i);
     const std::int64_t ix = g.index(p[0], 0), iy = g.index(p[1], 1), iz = g.index(p[2], 2);
+    if (ix < 0 || iy < 0 || iz < 0 || ix >= g.nx_ || iy >= g.ny_ || iz >= g.nz_) continue;
     std::uint64_t k = (static_cast<std::uint64_t>(iz) * g.ny_ + iy) * g.nx_ + ix;
     g.bits_[k >> 6] |= 1ull << (k & 63);
   }

@@ -30,6 +30,11 @@ class OccupancyGrid {
  public:
   // Throws OptionError when the grid would need more than max_bytes, naming the size.
   static OccupancyGrid build(const PointCloud& cloud, double voxel_size, std::uint64_t max_bytes = 2ull << 30);
+  // Only over [lo, hi] (local frame), padded by one voxel; points outside are left out.
+  static OccupancyGrid build(const PointCloud& cloud, double voxel_size, const Vec3d& lo, const Vec3d& hi,
+                             std::uint64_t max_bytes = 2ull << 30);
+  // Raw bit of a voxel inside the grid (no bounds check; the ray walker's hot path).
+  bool bit(std::uint64_t k) const { return (bits_[k >> 6] >> (k & 63)) & 1u; }
   bool occupied(std::int64_t ix, std::int64_t iy, std::int64_t iz) const {
     if (ix < 0 || iy < 0 || iz < 0 || ix >= nx_ || iy >= ny_ || iz >= nz_) return false;
     std::uint64_t k = (static_cast<std::uint64_t>(iz) * ny_ + iy) * nx_ + ix;

@@ -6,3 +6,6 @@ target_link_libraries(bench_io PRIVATE roomtrace_io roomtrace_preprocess)
 find_package(CGAL REQUIRED)
 add_executable(bench_planes bench_planes.cpp)
 target_link_libraries(bench_planes PRIVATE roomtrace_planes roomtrace_synth roomtrace_io CGAL::CGAL Eigen3::Eigen)
+
+add_executable(bench_occlusion bench_occlusion.cpp)
+target_link_libraries(bench_occlusion PRIVATE roomtrace_job roomtrace_synth)

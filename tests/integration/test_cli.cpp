@@ -130,6 +130,13 @@ TEST(Cli, ReconstructWritesAModelThatEvalScores) {
   EXPECT_GT(m["stats"]["points_in"].get<int>(), m["stats"]["points_used"].get<int>());
   EXPECT_TRUE(m["stats"]["timings_s"].contains("planes.rht"));
   EXPECT_TRUE(m["stats"]["timings_s"].contains("room"));
+  EXPECT_TRUE(m["stats"]["timings_s"].contains("occlusion.raytrace"));
+  for (auto& s : m["rooms"][0]["surfaces"]) {
+    EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/" + s["labels_image"].get<std::string>())) << s["id"];
+    EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/surfaces/" + s["id"].get<std::string>() + "_depth.png")) << s["id"];
+    const double sum = s["labels"]["occupied"].get<double>() + s["labels"]["occluded"].get<double>() + s["labels"]["empty"].get<double>();
+    EXPECT_NEAR(sum, 1.0, 1e-9) << s["id"];
+  }
   r = run("eval --truth " + dir + "/truth.json --model " + dir + "/out/model.json");
   ASSERT_EQ(r.code, 0);
   auto rep = nlohmann::json::parse(r.out);

@@ -1,0 +1,136 @@
+#include "pipeline/job/job.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <memory>
+
+#include "pipeline/core/atomic_file.hpp"
+#include "pipeline/core/error.hpp"
+#include "pipeline/core/json_fields.hpp"
+#include "pipeline/core/sysinfo.hpp"
+#include "pipeline/occlusion/occlusion_json.hpp"
+#include "pipeline/planes/planes_json.hpp"
+#include "pipeline/room/room_json.hpp"
+
+namespace roomtrace {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+void JobOptions::check() const {
+  if (method != "rht" && method != "ransac") throw OptionError("method = \"" + method + "\": must be rht or ransac");
+  voxel.check();
+  method == "rht" ? rht.check() : ransac.check();
+  room.check();
+  occlusion.check();
+}
+
+void read_job_options(const json& j, const std::string& where, JobOptions& o) {
+  JsonFields root(j, where);
+  root.get("method", o.method).get("seed", o.seed);
+  o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = o.seed;
+  root.object("voxel", [&](JsonFields& s) { s.get("voxel_size", o.voxel.voxel_size).get("random_seed", o.voxel.random_seed); })
+      .object("rht", [&](JsonFields& s) { read_options(s, o.rht); })
+      .object("ransac", [&](JsonFields& s) { read_options(s, o.ransac); })
+      .object("room", [&](JsonFields& s) { read_options(s, o.room); })
+      .object("occlusion", [&](JsonFields& s) { read_options(s, o.occlusion); })
+      .finish();
+}
+
+std::vector<io::Scan> load_inputs(const JobInputs& a) {
+  if (a.files.empty() && a.manifest.empty()) throw InputError("give at least one INPUT file or --manifest");
+  std::unique_ptr<io::Manifest> m;
+  if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
+  io::ReadOptions ro;
+  ro.format = a.format;
+  ro.columns = a.columns;
+  return io::read_inputs(a.files, m.get(), ro);
+}
+
+json load_json_file(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw InputError(path + ": cannot open");
+  try {
+    return json::parse(f);
+  } catch (const json::exception& e) {
+    throw InputError(path + ": invalid JSON: " + e.what());
+  }
+}
+
+PointCloud merge_scans(const std::vector<io::Scan>& scans) {
+  PointCloud all;
+  for (std::size_t k = 0; k < scans.size(); ++k) {
+    PointCloud c = scans[k].cloud;
+    Attribute& s = c.attribute("scan_id");
+    std::fill(s.data.begin(), s.data.end(), static_cast<float>(k));
+    all.append(c);
+  }
+  return all;
+}
+
+JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string& out_dir, const Context& ctx) {
+  opt.check();  // the whole job is validated before heavy work
+  fs::create_directories(out_dir);
+  json timings = json::object();
+  auto stage = [&](const char* name, auto&& fn) {
+    ctx.check_cancel();
+    ctx.progress(name, 0);
+    const double t0 = now_seconds();
+    auto r = fn();
+    timings[name] = now_seconds() - t0;
+    ctx.progress(name, 100);
+    return r;
+  };
+  auto scans = stage("io", [&] { return load_inputs(in); });
+  std::vector<std::string> warnings;
+  std::vector<Vec3d> origins;
+  std::vector<std::optional<Vec3d>> scan_origins;
+  for (auto& s : scans) {
+    for (auto& w : s.warnings) warnings.push_back(w);
+    scan_origins.push_back(s.cloud.origin);
+    if (s.cloud.origin) origins.push_back(*s.cloud.origin);
+    else warnings.push_back(s.file + ": no scanner origin known");
+  }
+  PointCloud all = merge_scans(scans);
+  const std::size_t n_scans = scans.size();
+  scans.clear();
+  scans.shrink_to_fit();
+  const std::size_t n_in = all.size();
+  PointCloud cloud = stage("preprocess.voxel", [&] { return voxel_reduce(all, opt.voxel); });
+  const bool rht = opt.method == "rht";
+  PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
+                          [&] { return rht ? detect_planes_rht(cloud, opt.rht) : detect_planes_ransac(cloud, opt.ransac); });
+  for (auto& w : pr.summary.warnings) warnings.push_back(w);
+  RoomModel room = stage("room", [&] { return build_room(cloud, pr, origins, opt.room); });
+  for (auto& w : room.summary.warnings) warnings.push_back(w);
+  OcclusionResult occ = stage("occlusion.raytrace", [&] { return label_occlusion(all, room, scan_origins, opt.occlusion, ctx); });
+  for (auto& w : occ.summary.warnings) warnings.push_back(w);
+
+  JobResult res;
+  json jroom = to_json(room);
+  stage("export.images", [&] {
+    for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
+      ctx.check_cancel();
+      const SurfaceLabels& s = occ.surfaces[k];
+      write_surface_images(s, (fs::path(out_dir) / "surfaces").string());
+      json& js = jroom["surfaces"][k];
+      js["grid"] = to_json(s.grid);
+      js["labels_image"] = "surfaces/" + s.id + "_labels.png";
+      js["depth_image"] = "surfaces/" + s.id + "_depth.png";
+      js["labels"] = {{"occupied", s.occupied}, {"occluded", s.occluded}, {"empty", s.empty}};
+      res.artifacts.push_back(js["labels_image"]);
+      res.artifacts.push_back(js["depth_image"]);
+    }
+    return 0;
+  });
+  const auto& off = all.offset();
+  res.model = {{"schema", "roomtrace.model/1"}, {"units", "m"}, {"origin_offset", {off[0], off[1], off[2]}},
+               {"rooms", {jroom}}, {"warnings", warnings},
+               {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans},
+                          {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()},
+                          {"planes", to_json(pr.summary)}, {"room", to_json(room.summary)}, {"occlusion", to_json(occ.summary)}}}};
+  write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
+  res.artifacts.insert(res.artifacts.begin(), "model.json");
+  return res;
+}
+
+}  // namespace roomtrace

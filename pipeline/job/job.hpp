@@ -1,0 +1,55 @@
+#pragma once
+// One reconstruction job, end to end (io -> preprocess -> planes -> room -> occlusion ->
+// export), shared by `roomtrace reconstruct` and the daemon's workers.
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/context.hpp"
+#include "pipeline/io/manifest.hpp"
+#include "pipeline/occlusion/occlusion.hpp"
+#include "pipeline/planes/planes.hpp"
+#include "pipeline/preprocess/voxel.hpp"
+#include "pipeline/room/room.hpp"
+
+namespace roomtrace {
+
+struct JobInputs {
+  std::vector<std::string> files;  // scan files
+  std::string manifest;            // scans.json (may be empty when files are given)
+  std::string format, columns;     // forced format / text columns of `files`
+};
+
+struct JobOptions {
+  std::string method = "rht";  // plane detection: rht | ransac
+  std::uint64_t seed = 1;      // seed of every randomized stage (overrides the stages' own)
+  VoxelOptions voxel;
+  RhtOptions rht;
+  RansacOptions ransac;
+  RoomOptions room;
+  OcclusionOptions occlusion;
+  void check() const;
+};
+
+// Reads {"method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
+// "occlusion": {...}} over the defaults; OptionError naming `where` and the field.
+void read_job_options(const nlohmann::json& j, const std::string& where, JobOptions& o);
+
+// Reads every scan (one shared offset); InputError when nothing is given.
+std::vector<io::Scan> load_inputs(const JobInputs& in);
+// All scans in one cloud (attribute scan_id added), offsets shared.
+PointCloud merge_scans(const std::vector<io::Scan>& scans);
+// A JSON file; InputError naming the file when it cannot be read or parsed.
+nlohmann::json load_json_file(const std::string& path);
+
+struct JobResult {
+  nlohmann::json model;                // what OUT/model.json holds
+  std::vector<std::string> artifacts;  // paths relative to the output folder
+};
+
+// Runs the job and writes its artifacts into out_dir (each atomically). Throws InputError,
+// OptionError, RoomError or Cancelled; progress goes to ctx.
+JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string& out_dir, const Context& ctx = {});
+
+}  // namespace roomtrace

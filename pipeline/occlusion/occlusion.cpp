@@ -1,0 +1,384 @@
+#include "pipeline/occlusion/occlusion.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <optional>
+
+#include "pipeline/core/error.hpp"
+#include "pipeline/core/parallel.hpp"
+#include "pipeline/core/sysinfo.hpp"
+#include "pipeline/preprocess/voxel.hpp"
+
+namespace roomtrace {
+using Eigen::Vector2d;
+using Eigen::Vector3d;
+
+void OcclusionOptions::check() const {
+  auto bad = [](const char* f, double v, const char* rule) {
+    throw OptionError(std::string("occlusion.") + f + " = " + std::to_string(v) + ": " + rule);
+  };
+  if (!(cell > 0)) bad("cell", cell, "must be positive");
+  if (!(distance > 0)) bad("distance", distance, "must be positive");
+  if (!(voxel > 0)) bad("voxel", voxel, "must be positive");
+  if (!(voxel < 2 * distance)) bad("voxel", voxel, "must be smaller than twice `distance` (rays stop `distance` before the surface)");
+  if (!(fov_min_deg >= -90 && fov_min_deg < fov_max_deg)) bad("fov_min_deg", fov_min_deg, "must be in [-90, fov_max_deg)");
+  if (!(fov_max_deg <= 90)) bad("fov_max_deg", fov_max_deg, "must be at most 90");
+  if (!(max_range > 0)) bad("max_range", max_range, "must be positive");
+  if (!(origin_height > 0)) bad("origin_height", origin_height, "must be positive");
+  if (!(gap_fill >= 0)) bad("gap_fill", gap_fill, "must be >= 0");
+  if (max_cells < 1) bad("max_cells", static_cast<double>(max_cells), "must be at least 1");
+  if (max_grid_mb < 1) bad("max_grid_mb", static_cast<double>(max_grid_mb), "must be at least 1");
+  if (threads < 0) bad("threads", threads, "must be >= 0 (0 = all cores)");
+}
+
+namespace {
+
+Vector3d v3(const Vec3d& a) { return {a[0], a[1], a[2]}; }
+Vec3d a3(const Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+bool inside(const std::vector<Vector2d>& poly, double x, double y) {
+  bool in = false;
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++)
+    if ((poly[i].y() > y) != (poly[j].y() > y) &&
+        x < (poly[j].x() - poly[i].x()) * (y - poly[i].y()) / (poly[j].y() - poly[i].y()) + poly[i].x())
+      in = !in;
+  return in;
+}
+
+double edge_distance(const std::vector<Vector2d>& poly, const Vector2d& p) {
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const Vector2d a = poly[j], e = poly[i] - a;
+    const double t = std::clamp((p - a).dot(e) / std::max(e.squaredNorm(), 1e-12), 0.0, 1.0);
+    best = std::min(best, (a + t * e - p).norm());
+  }
+  return best;
+}
+
+// A surface's cell frame: u along the wall (or x), v up the wall (or y), both in the plane.
+struct Frame {
+  SurfaceGrid grid;
+  Vector3d n;
+  double d = 0;
+  std::vector<Vector2d> outline;  // corners in (s, t) cell-frame coordinates
+  std::vector<std::uint8_t> mask;  // 1 where the cell centre lies inside the outline
+};
+
+Frame make_frame(const RoomSurface& s, double cell, std::uint64_t max_cells) {
+  Frame f;
+  f.n = v3(s.normal).normalized();
+  f.d = s.d;
+  Vector3d u, ref;
+  if (s.kind == "wall") {
+    u = v3(s.corners[3]) - v3(s.corners[0]);
+    ref = Vector3d(0, 0, 1);
+  } else {
+    u = Vector3d(1, 0, 0);
+    ref = Vector3d(0, 1, 0);
+  }
+  u = (u - u.dot(f.n) * f.n).normalized();
+  Vector3d v = ref - ref.dot(f.n) * f.n - ref.dot(u) * u;
+  v.normalize();
+  const Vector3d c0 = v3(s.corners[0]);
+  double s0 = 1e300, s1 = -1e300, t0 = 1e300, t1 = -1e300;
+  for (auto& c : s.corners) {
+    const Vector3d q = v3(c) - c0;
+    s0 = std::min(s0, q.dot(u)), s1 = std::max(s1, q.dot(u)), t0 = std::min(t0, q.dot(v)), t1 = std::max(t1, q.dot(v));
+  }
+  const Vector3d origin = c0 + s0 * u + t0 * v;
+  // Project onto the plane so cell centres lie on it.
+  const Vector3d o = origin - (f.n.dot(origin) + f.d) * f.n;
+  const double w = std::ceil((s1 - s0) / cell - 1e-6), h = std::ceil((t1 - t0) / cell - 1e-6);
+  if (w * h > static_cast<double>(max_cells))
+    throw OptionError("surface " + s.id + " needs " + std::to_string(static_cast<long long>(w)) + " x " + std::to_string(static_cast<long long>(h)) +
+                      " cells at occlusion.cell = " + std::to_string(cell) + " m, more than occlusion.max_cells = " +
+                      std::to_string(max_cells) + "; raise occlusion.cell or occlusion.max_cells");
+  f.grid = {a3(o), a3(u), a3(v), cell, std::max(1, static_cast<int>(w)), std::max(1, static_cast<int>(h))};
+  for (auto& c : s.corners) {
+    const Vector3d q = v3(c) - o;
+    f.outline.push_back({q.dot(u), q.dot(v)});
+  }
+  f.mask.assign(static_cast<std::size_t>(f.grid.width) * f.grid.height, 0);
+  for (int j = 0; j < f.grid.height; ++j)
+    for (int i = 0; i < f.grid.width; ++i)
+      f.mask[static_cast<std::size_t>(j) * f.grid.width + i] = inside(f.outline, (i + 0.5) * cell, (j + 0.5) * cell);
+  return f;
+}
+
+// Amanatides-Woo walk from o along unit dir over t in [t0, t1] (grid-relative coordinates);
+// true at the first occupied voxel.
+bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double t0, double t1, std::size_t& steps) {
+  const double vx = g.voxel(), inv = 1.0 / vx;
+  const std::int64_t n[3] = {g.nx(), g.ny(), g.nz()};
+  std::int64_t ix[3];
+  int step[3];
+  double tmax[3], tdelta[3];
+  for (int k = 0; k < 3; ++k) {
+    const double p = o[k] + t0 * dir[k];
+    ix[k] = static_cast<std::int64_t>(std::floor(p * inv));
+    if (dir[k] > 0) {
+      step[k] = 1, tdelta[k] = vx / dir[k], tmax[k] = t0 + ((ix[k] + 1) * vx - p) / dir[k];
+    } else if (dir[k] < 0) {
+      step[k] = -1, tdelta[k] = -vx / dir[k], tmax[k] = t0 + (ix[k] * vx - p) / dir[k];
+    } else {
+      step[k] = 0, tdelta[k] = tmax[k] = std::numeric_limits<double>::infinity();
+    }
+  }
+  const std::uint64_t sx = 1, sy = static_cast<std::uint64_t>(n[0]), sz = sy * static_cast<std::uint64_t>(n[1]);
+  for (;;) {
+    ++steps;
+    if (ix[0] >= 0 && ix[1] >= 0 && ix[2] >= 0 && ix[0] < n[0] && ix[1] < n[1] && ix[2] < n[2] &&
+        g.bit(ix[0] * sx + ix[1] * sy + ix[2] * sz))
+      return true;
+    const int a = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
+    if (tmax[a] > t1) return false;
+    // Leaving the grid for good: nothing more can be hit.
+    ix[a] += step[a];
+    if ((step[a] > 0 && ix[a] >= n[a]) || (step[a] < 0 && ix[a] < 0)) return false;
+    tmax[a] += tdelta[a];
+  }
+}
+
+}  // namespace
+
+Vec3d estimate_origin(const RoomModel& room, double height) {
+  std::vector<Vector2d> poly;
+  for (auto& p : room.polygon) poly.push_back({p[0], p[1]});
+  Vector2d best(0, 0);
+  if (!poly.empty()) {
+    Vector2d lo = poly[0], hi = poly[0];
+    for (auto& p : poly) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+    best = (lo + hi) / 2;
+    double best_d = -1e300;
+    const double step = std::max((hi - lo).maxCoeff() / 100, 0.01);
+    for (double y = lo.y() + step / 2; y < hi.y(); y += step)
+      for (double x = lo.x() + step / 2; x < hi.x(); x += step)
+        if (inside(poly, x, y)) {
+          // Ties (a rectangle's long axis) go to the point nearest the bounding-box centre.
+          const double dd = edge_distance(poly, {x, y}) - 1e-3 * (Vector2d(x, y) - (lo + hi) / 2).norm();
+          if (dd > best_d) best_d = dd, best = {x, y};
+        }
+  }
+  double z = room.floor_z + height;
+  if (room.ceiling_z) z = std::min(z, *room.ceiling_z - 0.2);
+  return {best.x(), best.y(), std::max(z, room.floor_z + 0.1)};
+}
+
+OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
+                                const OcclusionOptions& opt, const Context& ctx) {
+  opt.check();
+  const double t_start = now_seconds();
+  OcclusionResult res;
+  OcclusionSummary& sum = res.summary;
+  const Vec3d& off = full.offset();
+  const Vector3d offv = v3(off);
+  const int nt = thread_count(opt.threads);
+
+  std::vector<Vec3d> origins;
+  for (auto& o : scan_origins)
+    if (o) origins.push_back(*o);
+  if (origins.empty()) {
+    origins.push_back(estimate_origin(room, opt.origin_height));
+    sum.origin_estimated = true;
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "no scanner origin known: labelled from an estimated origin (%.2f, %.2f, %.2f)", origins[0][0],
+                  origins[0][1], origins[0][2]);
+    sum.warnings.push_back(buf);
+  }
+  std::vector<Vector2d> poly;
+  for (auto& p : room.polygon) poly.push_back({p[0], p[1]});
+  for (auto& o : origins) {
+    char buf[200];
+    if (!poly.empty() && !inside(poly, o[0], o[1])) {
+      std::snprintf(buf, sizeof buf, "scanner origin (%.2f, %.2f, %.2f) is outside the room outline: its rays cross walls, so cells seen only by it are occluded",
+                    o[0], o[1], o[2]);
+      sum.warnings.push_back(buf);
+    } else if (!poly.empty() && edge_distance(poly, {o[0], o[1]}) < opt.distance) {
+      std::snprintf(buf, sizeof buf, "scanner origin (%.2f, %.2f, %.2f) lies on a wall (within %.2f m): cells behind it are occluded",
+                    o[0], o[1], o[2], opt.distance);
+      sum.warnings.push_back(buf);
+    } else if (o[2] < room.floor_z || (room.ceiling_z && o[2] > *room.ceiling_z)) {
+      std::snprintf(buf, sizeof buf, "scanner origin (%.2f, %.2f, %.2f) is below the floor or above the ceiling", o[0], o[1], o[2]);
+      sum.warnings.push_back(buf);
+    }
+  }
+  sum.scanners = static_cast<int>(origins.size());
+
+  std::vector<Frame> frames;
+  Vector3d lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
+  for (const auto& s : room.surfaces) {
+    frames.push_back(make_frame(s, opt.cell, opt.max_cells));
+    for (auto& c : s.corners) lo = lo.cwiseMin(v3(c)), hi = hi.cwiseMax(v3(c));
+  }
+  for (auto& o : origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
+  const Vector3d pad = Vector3d::Constant(opt.distance + opt.voxel);
+  lo = lo - pad - offv, hi = hi + pad - offv;
+  ctx.check_cancel();
+  const OccupancyGrid grid = OccupancyGrid::build(full, opt.voxel, a3(lo), a3(hi), opt.max_grid_mb << 20);
+  ctx.check_cancel();
+
+  // Occupied: the nearest point within `distance` of each cell (full-resolution points).
+  // scan_id tells which scanner saw each point (merge_scans sets it); a single scan needs none.
+  const Attribute* sid = full.find("scan_id");
+  std::vector<std::optional<Vector3d>> local_origin;
+  for (auto& o : scan_origins) local_origin.push_back(o ? std::optional<Vector3d>(v3(*o) - offv) : std::nullopt);
+  const bool one_scan = !sid && local_origin.size() == 1 && local_origin[0];
+  res.surfaces.resize(frames.size());
+  parallel_for(frames.size(), nt, [&](std::size_t k) {
+    const Frame& f = frames[k];
+    SurfaceLabels& out = res.surfaces[k];
+    out.id = room.surfaces[k].id, out.kind = room.surfaces[k].kind, out.grid = f.grid;
+    const int W = f.grid.width, H = f.grid.height;
+    out.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::none));
+    out.depth = Image<float>(W, H, std::numeric_limits<float>::quiet_NaN());
+    const Vector3d u = v3(f.grid.u), v = v3(f.grid.v), o = v3(f.grid.origin) - offv;
+    const double dl = f.d + f.n.dot(offv), inv = 1.0 / f.grid.cell, dist = opt.distance;
+    const float nx = f.n.x(), ny = f.n.y(), nz = f.n.z();
+    for (std::size_t i = 0; i < full.size(); ++i) {
+      if ((i & 0xfffff) == 0) ctx.check_cancel();
+      const float* p = full.local(i);
+      const double e = nx * p[0] + ny * p[1] + nz * p[2] + dl;
+      if (std::fabs(e) > dist) continue;
+      Vector3d q = Vector3d(p[0], p[1], p[2]);
+      // A point off the plane (a window reveal, a frame) occupies the cell its scanner saw it
+      // through: where the ray to it crosses the plane, not the foot of its normal.
+      const std::size_t k = sid ? static_cast<std::size_t>(sid->data[i]) : 0;
+      if ((sid || one_scan) && k < local_origin.size() && local_origin[k]) {
+        {
+          const Vector3d ray = q - *local_origin[k];
+          const double dn = ray.dot(f.n);
+          if (std::fabs(dn) > 1e-6 * ray.norm()) q -= ray * (e / dn);
+        }
+      }
+      q -= o;
+      const double s = q.dot(u) * inv, t = q.dot(v) * inv;
+      if (s < 0 || t < 0 || s >= W || t >= H) continue;
+      const int ci = static_cast<int>(s), cj = static_cast<int>(t);
+      if (!f.mask[static_cast<std::size_t>(cj) * W + ci]) continue;
+      float& dd = out.depth.at(ci, H - 1 - cj);
+      if (!(std::fabs(dd) <= std::fabs(e))) dd = static_cast<float>(e);
+    }
+    for (int j = 0; j < H; ++j)
+      for (int i = 0; i < W; ++i)
+        if (f.mask[static_cast<std::size_t>(j) * W + i])
+          out.labels.at(i, H - 1 - j) = static_cast<std::uint8_t>(std::isnan(out.depth.at(i, H - 1 - j)) ? CellLabel::empty : CellLabel::occupied);
+  });
+  ctx.progress("occlusion.raytrace", 20);
+
+  // Empty or occluded: rays from each scanner to every cell without points.
+  std::vector<std::pair<int, int>> rows;  // (surface, row)
+  for (std::size_t k = 0; k < frames.size(); ++k)
+    for (int r = 0; r < frames[k].grid.height; ++r) rows.push_back({static_cast<int>(k), r});
+  std::atomic<std::size_t> n_rays{0}, n_steps{0};
+  std::vector<Vector3d> org;  // grid-relative
+  for (auto& o : origins) org.push_back(v3(o) - offv - v3(grid.min_local()));
+  const double fov0 = std::sin(opt.fov_min_deg * M_PI / 180), fov1 = std::sin(opt.fov_max_deg * M_PI / 180);
+  const double t_ray = now_seconds();
+  parallel_for(rows.size(), nt, [&](std::size_t job) {
+    if ((job & 63) == 0) {
+      ctx.check_cancel();
+      ctx.progress("occlusion.raytrace", 20 + 75.0 * job / rows.size());
+    }
+    const auto [k, r] = rows[job];
+    const Frame& f = frames[k];
+    SurfaceLabels& out = res.surfaces[k];
+    const Vector3d u = v3(f.grid.u), v = v3(f.grid.v), o = v3(f.grid.origin) - offv - v3(grid.min_local());
+    const double c = f.grid.cell;
+    std::size_t rays = 0, steps = 0;
+    for (int i = 0; i < f.grid.width; ++i) {
+      std::uint8_t& lab = out.labels.at(i, r);
+      if (lab != static_cast<std::uint8_t>(CellLabel::empty)) continue;
+      const Vector3d p = o + (i + 0.5) * c * u + (f.grid.height - r - 0.5) * c * v;
+      bool seen_empty = false, seen_surface = false;
+      for (const auto& s : org) {
+        Vector3d dir = p - s;
+        const double T = dir.norm();
+        if (T < 1e-9 || T > opt.max_range) continue;
+        dir /= T;
+        if (dir.z() < fov0 || dir.z() > fov1) continue;  // outside the scanner's field of view
+        const double cosi = std::fabs(dir.dot(f.n));
+        if (cosi < 1e-3) continue;
+        const double t1 = T - opt.distance / cosi, t0 = std::min(0.05, std::max(t1, 0.0));
+        ++rays;
+        if (t1 <= t0 || !blocked(grid, s.data(), dir.data(), t0, t1, steps)) {
+          // Arrived: material within `distance` of the surface along the ray (a reveal, a
+          // spot between samples) means the scanner saw the surface here.
+          if (opt.surface_hit && blocked(grid, s.data(), dir.data(), std::max(t1, t0), T + opt.distance / cosi, steps)) {
+            seen_surface = true;
+            break;
+          }
+          seen_empty = true;
+        }
+      }
+      lab = static_cast<std::uint8_t>(seen_surface ? CellLabel::occupied : seen_empty ? CellLabel::empty : CellLabel::occluded);
+    }
+    n_rays += rays, n_steps += steps;
+  });
+  sum.ray_seconds = now_seconds() - t_ray;
+  sum.rays = n_rays, sum.voxel_steps = n_steps;
+
+  // Sampling gaps: a run of empty cells no longer than gap_fill with measured cells at both
+  // ends (along a row or a column) is surface the scan pattern skipped, not a hole.
+  const int gap = static_cast<int>(std::floor(opt.gap_fill / opt.cell + 1e-9));
+  parallel_for(res.surfaces.size(), nt, [&](std::size_t k) {
+    SurfaceLabels& s = res.surfaces[k];
+    const auto E = static_cast<std::uint8_t>(CellLabel::empty), O = static_cast<std::uint8_t>(CellLabel::occupied);
+    Image<std::uint8_t> fill(s.labels.width, s.labels.height, 0);
+    auto scan_line = [&](int n, auto&& at, auto&& mark) {
+      int last_occ = -1;
+      for (int x = 0; x < n; ++x) {
+        const std::uint8_t l = at(x);
+        if (l == O) {
+          if (last_occ >= 0 && x - last_occ - 1 <= gap && x - last_occ > 1) {
+            bool all_empty = true;
+            for (int y = last_occ + 1; y < x; ++y) all_empty &= at(y) == E;
+            if (all_empty)
+              for (int y = last_occ + 1; y < x; ++y) mark(y);
+          }
+          last_occ = x;
+        }
+      }
+    };
+    if (gap > 0) {
+      for (int r = 0; r < s.labels.height; ++r)
+        scan_line(s.labels.width, [&](int x) { return s.labels.at(x, r); }, [&](int x) { fill.at(x, r) = 1; });
+      for (int c = 0; c < s.labels.width; ++c)
+        scan_line(s.labels.height, [&](int y) { return s.labels.at(c, y); }, [&](int y) { fill.at(c, y) = 1; });
+      for (std::size_t i = 0; i < fill.data.size(); ++i)
+        if (fill.data[i]) s.labels.data[i] = O;
+    }
+    std::size_t cnt[5] = {};
+    for (auto l : s.labels.data) ++cnt[l];
+    const double tot = static_cast<double>(cnt[1] + cnt[2] + cnt[3] + cnt[4]);
+    if (tot > 0) s.occupied = cnt[1] / tot, s.occluded = cnt[2] / tot, s.empty = (cnt[3] + cnt[4]) / tot;
+  });
+  sum.cells = 0;
+  for (auto& s : res.surfaces)
+    for (auto l : s.labels.data) sum.cells += l != static_cast<std::uint8_t>(CellLabel::none);
+  sum.seconds = now_seconds() - t_start;
+  ctx.progress("occlusion.raytrace", 100);
+  return res;
+}
+
+void write_surface_images(const SurfaceLabels& s, const std::string& dir) {
+  namespace fs = std::filesystem;
+  fs::create_directories(dir);
+  std::vector<std::uint8_t> rgb(s.labels.data.size() * 3);
+  for (std::size_t i = 0; i < s.labels.data.size(); ++i) {
+    const auto& c = kLabelPalette[std::min<std::size_t>(s.labels.data[i], kLabelPalette.size() - 1)];
+    rgb[3 * i] = c[0], rgb[3 * i + 1] = c[1], rgb[3 * i + 2] = c[2];
+  }
+  write_png_rgb((fs::path(dir) / (s.id + "_labels.png")).string(), s.labels.width, s.labels.height, rgb);
+  Image<std::uint16_t> d(s.depth.width, s.depth.height, 0);
+  for (std::size_t i = 0; i < d.data.size(); ++i) {
+    const float v = s.depth.data[i];
+    if (!std::isnan(v)) d.data[i] = static_cast<std::uint16_t>(std::clamp(std::lround(32768 + v * 10000.0), 1L, 65535L));
+  }
+  write_png((fs::path(dir) / (s.id + "_depth.png")).string(), d);
+}
+
+}  // namespace roomtrace

@@ -1,0 +1,81 @@
+#pragma once
+// Occlusion labeling (stage `occlusion.raytrace`, after Adan & Huber 2011): every room
+// surface as a grid of cells labelled occupied, occluded or empty by the points near it
+// and by rays from each scanner position through a voxel occupancy grid.
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/context.hpp"
+#include "pipeline/core/labels.hpp"
+#include "pipeline/core/point_cloud.hpp"
+#include "pipeline/imageio/png.hpp"
+#include "pipeline/room/room.hpp"
+
+namespace roomtrace {
+
+struct OcclusionOptions {
+  double cell = 0.02;            // m, edge of a surface cell
+  double distance = 0.10;        // m, points within this of a surface (either side) occupy it
+  double voxel = 0.02;           // m, occupancy voxel the rays walk (finer leaks through sparse clutter, coarser swells shadows)
+  double fov_min_deg = -40;      // deg, lowest elevation a scanner sees (cells below: unobserved by it)
+  double fov_max_deg = 60;       // deg, highest elevation a scanner sees
+  double max_range = 100;        // m, cells farther from a scanner are unobserved by it
+  double origin_height = 1.5;    // m above the floor, for an estimated scanner origin
+  double gap_fill = 0.08;        // m, runs of point-less but visible cells up to this long between
+                                 // occupied cells are sampling gaps, labelled occupied
+  std::uint64_t max_cells = 20'000'000;  // cells per surface, a memory guard
+  std::uint64_t max_grid_mb = 2048;      // MiB of the voxel occupancy grid
+  bool surface_hit = false;      // also occupied: a ray that arrives meets voxels within `distance`
+                                 // of the surface (off by default: voxels swell opening edges)
+  int threads = 0;               // 0 = all cores
+  void check() const;            // throws OptionError naming the field
+};
+
+// Cell (column i, row r; row 0 at the top) centre = origin + (i + 0.5) cell u + (height - r - 0.5) cell v;
+// the convention of model.json's "grid" and of the generator's truth grids. World frame.
+struct SurfaceGrid {
+  Vec3d origin{0, 0, 0}, u{1, 0, 0}, v{0, 1, 0};
+  double cell = 0.02;
+  int width = 0, height = 0;
+};
+
+struct SurfaceLabels {
+  std::string id, kind;
+  SurfaceGrid grid;
+  Image<std::uint8_t> labels;  // CellLabel values
+  Image<float> depth;          // signed distance (m, + into the room) of the nearest point; NaN where none
+  double occupied = 0, occluded = 0, empty = 0;  // fractions of the surface's cells
+};
+
+struct OcclusionSummary {
+  std::size_t cells = 0, rays = 0, voxel_steps = 0;
+  int scanners = 0;
+  bool origin_estimated = false;
+  double seconds = 0, ray_seconds = 0;
+  std::vector<std::string> warnings;
+};
+
+struct OcclusionResult {
+  std::vector<SurfaceLabels> surfaces;  // in the room's surface order
+  OcclusionSummary summary;
+};
+
+// full: the full-resolution points (not the reduced set), attribute scan_id naming each
+// point's scan; scan_origins: each scan's scanner position (world), when known. With no
+// origin at all, one is estimated (warning). Throws OptionError when a surface or the
+// voxel grid would exceed its memory guard, naming the size and the option.
+OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
+                                const OcclusionOptions& opt, const Context& ctx = {});
+
+// A scanner position for scans without one: the interior point of the floor polygon farthest
+// from its edges, origin_height above the floor (below the ceiling).
+Vec3d estimate_origin(const RoomModel& room, double height);
+
+// Writes <dir>/<id>_labels.png (palette of labels.hpp) and <dir>/<id>_depth.png
+// (16 bit: 0 = no point, else depth_m = (value - 32768) / 10000).
+void write_surface_images(const SurfaceLabels& s, const std::string& dir);
+
+}  // namespace roomtrace

@@ -1,0 +1,274 @@
+// Occlusion labeling: hand-built box rooms for the rules, generated scenes scored by eval
+// against the generator's exact visibility.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "pipeline/core/error.hpp"
+#include "pipeline/eval/eval.hpp"
+#include "pipeline/job/job.hpp"
+#include "pipeline/occlusion/occlusion.hpp"
+#include "pipeline/synth/synth.hpp"
+#include "tests/test_util.hpp"
+
+using namespace roomtrace;
+using nlohmann::json;
+
+namespace {
+
+// A 4 x 3 x 2.5 m box room (walls CCW from (0,0)), surfaces as build_room writes them.
+RoomModel box_room() {
+  RoomModel r;
+  const double W = 4, D = 3, H = 2.5;
+  r.polygon = {{0, 0}, {W, 0}, {W, D}, {0, D}};
+  r.floor_z = 0, r.ceiling_z = H;
+  for (int k = 0; k < 4; ++k) {
+    auto a = r.polygon[k], b = r.polygon[(k + 1) % 4];
+    const double L = std::hypot(b[0] - a[0], b[1] - a[1]);
+    const double dx = (b[0] - a[0]) / L, dy = (b[1] - a[1]) / L;
+    RoomSurface s;
+    s.id = "R1.W" + std::to_string(k + 1), s.kind = "wall";
+    s.normal = {-dy, dx, 0};
+    s.d = -(s.normal[0] * a[0] + s.normal[1] * a[1]);
+    s.corners = {{a[0], a[1], 0}, {a[0], a[1], H}, {b[0], b[1], H}, {b[0], b[1], 0}};
+    r.surfaces.push_back(s);
+  }
+  RoomSurface f;
+  f.id = "R1.F", f.kind = "floor", f.normal = {0, 0, 1}, f.d = 0;
+  f.corners = {{0, 0, 0}, {W, 0, 0}, {W, D, 0}, {0, D, 0}};
+  RoomSurface c = f;
+  c.id = "R1.C", c.kind = "ceiling", c.normal = {0, 0, -1}, c.d = H;
+  c.corners = {{0, D, H}, {W, D, H}, {W, 0, H}, {0, 0, H}};
+  r.surfaces.push_back(f);
+  r.surfaces.push_back(c);
+  return r;
+}
+
+// Points every 1 cm on the box's surfaces, except inside `hole` on wall 1 (y = 0:
+// x in [x0, x1], z in [z0, z1]) and `shadow` on wall 3 (y = 3), plus a block's faces.
+struct Block {
+  double x0, y0, z0, x1, y1, z1;
+};
+PointCloud box_points(std::array<double, 4> hole, const std::vector<Block>& blocks = {}, std::array<double, 4> shadow = {9, 9, 9, 9}) {
+  PointCloud c;
+  const double W = 4, D = 3, H = 2.5, s = 0.01;
+  auto in = [](const std::array<double, 4>& r, double x, double z) { return x >= r[0] && x <= r[1] && z >= r[2] && z <= r[3]; };
+  for (double x = 0; x <= W; x += s)
+    for (double z = 0; z <= H; z += s) {
+      if (!in(hole, x, z)) c.add_world(x, 0, z);
+      if (!in(shadow, x, z)) c.add_world(x, D, z);
+    }
+  for (double y = 0; y <= D; y += s)
+    for (double z = 0; z <= H; z += s) c.add_world(0, y, z), c.add_world(W, y, z);
+  for (double x = 0; x <= W; x += s)
+    for (double y = 0; y <= D; y += s) c.add_world(x, y, 0), c.add_world(x, y, H);
+  for (const auto& b : blocks) {
+    for (double x = b.x0; x <= b.x1; x += s)
+      for (double y = b.y0; y <= b.y1; y += s) c.add_world(x, y, b.z1);
+    for (double x = b.x0; x <= b.x1; x += s)
+      for (double z = b.z0; z <= b.z1; z += s) c.add_world(x, b.y0, z), c.add_world(x, b.y1, z);
+    for (double y = b.y0; y <= b.y1; y += s)
+      for (double z = b.z0; z <= b.z1; z += s) c.add_world(b.x0, y, z), c.add_world(b.x1, y, z);
+  }
+  return c;
+}
+
+CellLabel label_at(const SurfaceLabels& s, const Vec3d& p) {
+  const auto& g = s.grid;
+  double q[3] = {p[0] - g.origin[0], p[1] - g.origin[1], p[2] - g.origin[2]};
+  const int i = static_cast<int>(std::floor((q[0] * g.u[0] + q[1] * g.u[1] + q[2] * g.u[2]) / g.cell));
+  const int j = static_cast<int>(std::floor((q[0] * g.v[0] + q[1] * g.v[1] + q[2] * g.v[2]) / g.cell));
+  EXPECT_TRUE(i >= 0 && j >= 0 && i < g.width && j < g.height) << s.id;
+  return static_cast<CellLabel>(s.labels.at(i, g.height - 1 - j));
+}
+
+const SurfaceLabels& surface(const OcclusionResult& r, const std::string& id) {
+  for (auto& s : r.surfaces)
+    if (s.id == id) return s;
+  throw std::runtime_error("no surface " + id);
+}
+
+}  // namespace
+
+TEST(Occlusion, HoleIsEmptyBlockShadowIsOccludedRestOccupied) {
+  // A window-like hole in wall 1 and a cabinet in front of wall 3 (y = 3).
+  // The scanner at (2, 1, 1.5) cannot see wall 3 behind the cabinet, so it has no points there.
+  PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0}, {{1.5, 2.2, 0.0, 2.5, 2.6, 1.2}}, {1.3, 2.7, 0.0, 1.0});
+  OcclusionResult r = label_occlusion(pts, box_room(), {Vec3d{2, 1.0, 1.5}}, {});
+  const auto& w1 = surface(r, "R1.W1");
+  EXPECT_EQ(label_at(w1, {1.5, 0, 1.5}), CellLabel::empty);      // the hole, nothing in front
+  EXPECT_EQ(label_at(w1, {3.0, 0, 1.5}), CellLabel::occupied);   // plain wall
+  const auto& w3 = surface(r, "R1.W3");
+  EXPECT_EQ(label_at(w3, {2.0, 3, 0.5}), CellLabel::occluded);   // behind the cabinet
+  EXPECT_EQ(label_at(w3, {0.5, 3, 0.5}), CellLabel::occupied);
+  // Fractions: the hole is 1 m² of a 10 m² wall.
+  EXPECT_NEAR(w1.empty, 0.1, 0.01);
+  EXPECT_NEAR(w1.occupied, 0.9, 0.01);
+  EXPECT_GT(w3.occluded, 0.03);
+  // The depth image keeps the signed distance of the nearest point.
+  EXPECT_NEAR(w1.depth.at(150, w1.grid.height - 1 - 25), 0.0, 1e-4);
+  EXPECT_TRUE(std::isnan(w1.depth.at(75, w1.grid.height - 1 - 75)));
+  EXPECT_GT(r.summary.rays, 0u);
+  EXPECT_GT(r.summary.voxel_steps, r.summary.rays);
+  EXPECT_TRUE(r.summary.warnings.empty());
+}
+
+TEST(Occlusion, SecondScannerTurnsOccludedIntoOccupiedOrEmpty) {
+  PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0}, {{1.0, 1.1, 0.0, 3.0, 1.3, 2.2}});  // a screen across the room
+  const RoomModel room = box_room();
+  OcclusionResult one = label_occlusion(pts, room, {Vec3d{2, 2.5, 1.5}}, {});
+  OcclusionResult two = label_occlusion(pts, room, {Vec3d{2, 2.5, 1.5}, Vec3d{2, 0.6, 1.5}}, {});
+  // From y = 2.5 the screen hides the hole; the scanner at y = 0.6 sees through it.
+  EXPECT_EQ(label_at(surface(one, "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);
+  EXPECT_EQ(label_at(surface(two, "R1.W1"), {1.5, 0, 1.5}), CellLabel::empty);
+  EXPECT_LT(surface(two, "R1.W1").occluded, surface(one, "R1.W1").occluded);
+}
+
+TEST(Occlusion, CellsOutsideTheFieldOfViewAreNotEmpty) {
+  // Only the hole region of the floor under the scanner... here: a hole straight below it.
+  PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0});
+  OcclusionOptions o;
+  o.fov_min_deg = -10;  // a scanner that never looks far down
+  OcclusionResult r = label_occlusion(pts, box_room(), {Vec3d{2, 1.5, 1.5}}, o);
+  // The hole in wall 1 lies between -10 and +30 degrees: empty. Everything has points
+  // elsewhere, so nothing else may be empty.
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::empty);
+  o.fov_min_deg = 40;  // now the hole is below the field of view: never observed, so occluded
+  o.fov_max_deg = 80;
+  r = label_occlusion(pts, box_room(), {Vec3d{2, 1.5, 1.5}}, o);
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);
+}
+
+TEST(Occlusion, MissingOrBadOriginsStillLabelWithAWarning) {
+  PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0});
+  const RoomModel room = box_room();
+  OcclusionResult r = label_occlusion(pts, room, {std::nullopt}, {});
+  ASSERT_EQ(r.summary.warnings.size(), 1u);
+  EXPECT_NE(r.summary.warnings[0].find("estimated origin ("), std::string::npos) << r.summary.warnings[0];
+  const Vec3d est = estimate_origin(room, 1.5);
+  EXPECT_NEAR(est[0], 2.0, 0.05);
+  EXPECT_NEAR(est[1], 1.5, 0.05);
+  EXPECT_NEAR(est[2], 1.5, 1e-9);
+  EXPECT_TRUE(r.summary.origin_estimated);
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::empty);
+
+  r = label_occlusion(pts, room, {Vec3d{6, 1.5, 1.5}}, {});
+  ASSERT_EQ(r.summary.warnings.size(), 1u);
+  EXPECT_NE(r.summary.warnings[0].find("outside the room outline"), std::string::npos);
+  EXPECT_EQ(r.surfaces.size(), 6u);
+
+  r = label_occlusion(pts, room, {Vec3d{2, 0.03, 1.5}}, {});
+  ASSERT_EQ(r.summary.warnings.size(), 1u);
+  EXPECT_NE(r.summary.warnings[0].find("lies on a wall"), std::string::npos);
+}
+
+TEST(Occlusion, OversizedSurfaceIsRefusedNamingTheOption) {
+  PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0});
+  OcclusionOptions o;
+  o.max_cells = 10000;
+  try {
+    label_occlusion(pts, box_room(), {Vec3d{2, 1.5, 1.5}}, o);
+    FAIL() << "expected OptionError";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("surface R1.W1 needs 200 x 125 cells"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("occlusion.max_cells"), std::string::npos) << e.what();
+  }
+  o = {};
+  o.cell = -1;
+  EXPECT_THROW(o.check(), OptionError);
+}
+
+// Generated scenes, end to end (reconstruct, then eval against the exact visibility).
+namespace {
+json labels_report(const std::string& preset, std::uint64_t seed, const rt_test::TempDir& tmp, json* model = nullptr) {
+  SynthOptions so;
+  so.preset = preset, so.seed = seed;
+  const std::string scene = tmp.file(preset), out = tmp.file(preset + "_out");
+  run_synth(so, scene);
+  JobInputs in;
+  in.manifest = scene + "/scans.json";
+  JobResult r = run_job(in, JobOptions{}, out);
+  if (model) *model = r.model;
+  return run_eval(scene + "/truth.json", out + "/model.json");
+}
+}  // namespace
+
+TEST(OcclusionScenes, OfficeAndSeminarLabelsMatchTheTruth) {
+  rt_test::TempDir tmp;
+  for (auto [preset, seed] : {std::pair{"office", 203}, {"office", 204}, {"seminar", 203}}) {
+    json rep = labels_report(preset, seed, tmp);
+    ASSERT_TRUE(rep.contains("labels")) << preset;
+    EXPECT_EQ(rep["labels"]["surfaces"], 6) << preset;
+    for (const char* cls : {"occupied", "occluded", "empty"})
+      EXPECT_GE(rep["labels"]["accuracy"][cls].get<double>(), 0.95) << preset << " " << seed << " " << cls << "\n" << rep["labels"].dump(1);
+  }
+}
+
+TEST(OcclusionScenes, BasementLabelsAndFourScansUncoverTheWorstWall) {
+  rt_test::TempDir tmp;
+  json m1, m4;
+  json r1 = labels_report("basement", 202, tmp, &m1), r4 = labels_report("multiscan", 202, tmp, &m4);
+  for (auto* rep : {&r1, &r4}) {
+    // Occupied and occluded meet the 95 % target; the few empty cells (one window, one door)
+    // lose up to a cell at each edge, which costs up to 11 % of that class (see the note).
+    EXPECT_GE((*rep)["labels"]["accuracy"]["occupied"].get<double>(), 0.95) << (*rep)["labels"].dump(1);
+    EXPECT_GE((*rep)["labels"]["accuracy"]["occluded"].get<double>(), 0.95) << (*rep)["labels"].dump(1);
+    EXPECT_GE((*rep)["labels"]["accuracy"]["empty"].get<double>(), 0.85) << (*rep)["labels"].dump(1);
+  }
+  // The basement's worst wall (most occluded from one scanner) with four scanners.
+  std::string worst;
+  double occ1 = -1;
+  for (auto& s : m1["rooms"][0]["surfaces"])
+    if (s["kind"] == "wall" && s["labels"]["occluded"].get<double>() > occ1) occ1 = s["labels"]["occluded"], worst = s["id"];
+  double occ4 = -1;
+  for (auto& s : m4["rooms"][0]["surfaces"])
+    if (s["id"] == worst) occ4 = s["labels"]["occluded"];
+  EXPECT_GT(occ1, 0.3) << worst;
+  EXPECT_GE(occ4, 0.0) << worst;
+  EXPECT_LT(occ4, 0.6 * occ1) << worst << ": " << occ1 << " -> " << occ4;
+}
+
+TEST(OcclusionScenes, WindowWithNothingInFrontIsEmpty) {
+  rt_test::TempDir tmp;
+  json model;
+  labels_report("office", 203, tmp, &model);
+  std::ifstream tf(tmp.file("office/truth.json"));
+  const json truth = json::parse(tf);
+  auto read_labels = [](const std::string& png, const json& g) {
+    SurfaceLabels sl;
+    sl.grid = {g["origin"], g["u"], g["v"], g["cell"], g["width"], g["height"]};
+    int w, h;
+    auto rgb = read_png_rgb(png, w, h);
+    sl.labels = Image<std::uint8_t>(w, h);
+    for (std::size_t i = 0; i < sl.labels.data.size(); ++i)
+      sl.labels.data[i] = static_cast<std::uint8_t>(label_of_colour(rgb[3 * i], rgb[3 * i + 1], rgb[3 * i + 2]));
+    return sl;
+  };
+  int checked = 0;
+  for (auto& w : truth["rooms"][0]["walls"])
+    for (auto& o : w["openings"]) {
+      if (o["kind"] != "window" || o.value("fan", false) || o.value("mullion", false)) continue;
+      auto c0 = o["corners"][0], c2 = o["corners"][2];
+      const Vec3d p{(c0[0].get<double>() + c2[0].get<double>()) / 2, (c0[1].get<double>() + c2[1].get<double>()) / 2,
+                    (c0[2].get<double>() + c2[2].get<double>()) / 2};
+      // Only windows whose centre the generator saw through (nothing standing in front).
+      for (auto& ts : truth["surfaces"]) {
+        if (ts["id"] != w["id"]) continue;
+        SurfaceLabels tv;
+        tv.grid = {ts["grid"]["origin"], ts["grid"]["u"], ts["grid"]["v"], ts["grid"]["cell"], ts["grid"]["width"], ts["grid"]["height"]};
+        tv.labels = read_png_u8(tmp.file("office/") + ts["visibility"].get<std::string>());
+        if (label_at(tv, p) != CellLabel::empty) continue;
+        for (auto& s : model["rooms"][0]["surfaces"]) {
+          if (s["kind"] != "wall") continue;
+          const Vec3d n = s["plane"]["normal"];
+          if (std::fabs(n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + s["plane"]["d"].get<double>()) > 0.05) continue;
+          SurfaceLabels sl = read_labels(tmp.file("office_out/") + s["labels_image"].get<std::string>(), s["grid"]);
+          EXPECT_EQ(label_at(sl, p), CellLabel::empty) << o.dump();
+          ++checked;
+        }
+      }
+    }
+  EXPECT_GE(checked, 1);
+}
