@@ -10,4 +10,6 @@ Run add_synth(CLI::App& app);
 Run add_eval(CLI::App& app);
 Run add_planes(CLI::App& app);
 Run add_reconstruct(CLI::App& app);
+Run add_run_job(CLI::App& app);
+Run add_serve(CLI::App& app);
 }  // namespace roomtrace::cli

@@ -26,6 +26,8 @@ int main(int argc, char** argv) {
   reg(roomtrace::cli::add_eval);
   reg(roomtrace::cli::add_planes);
   reg(roomtrace::cli::add_reconstruct);
+  reg(roomtrace::cli::add_run_job);
+  reg(roomtrace::cli::add_serve);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

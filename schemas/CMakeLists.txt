@@ -1,5 +1,5 @@
 # Embeds the JSON Schemas into the binary so validation never depends on the install path.
-set(RT_SCHEMAS manifest truth model planes)
+set(RT_SCHEMAS manifest truth model planes job_request openapi)
 set(RT_SCHEMA_CPP ${CMAKE_CURRENT_BINARY_DIR}/embedded_schemas.cpp)
 set(content "// generated from schemas/*.schema.json\n#include <string_view>\n#include <map>\n#include <string>\nnamespace roomtrace {\nconst std::map<std::string, std::string_view>& embedded_schemas() {\n  static const std::map<std::string, std::string_view> m = {\n")
 foreach(s ${RT_SCHEMAS})

@@ -34,6 +34,11 @@ class JsonFields {
     }
     return *this;
   }
+  // A field read by the caller itself (arrays of objects, say).
+  JsonFields& known(const char* name) {
+    seen_.insert(name);
+    return *this;
+  }
   // A nested object, read by fn(JsonFields&).
   template <class F>
   JsonFields& object(const char* name, F&& fn) {

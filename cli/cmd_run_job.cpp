@@ -1,0 +1,73 @@
+// roomtrace run-job DIR: one daemon job in its own process (started by the server's
+// workers). Reads DIR/job.json ({"options": {...}}) and DIR/input/scans.json, writes into
+// DIR/work; reports on stdout, one line each: "progress STAGE PERCENT", then
+// "artifacts [names]" or "error MESSAGE". Exit 0 ok, 1 bad input, 2 bad options, 3 cancelled.
+#include <csignal>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <new>
+
+#include "cli/commands.hpp"
+#include "pipeline/core/error.hpp"
+#include "pipeline/job/job.hpp"
+
+namespace roomtrace::cli {
+namespace {
+std::atomic<bool> g_cancel{false};
+extern "C" void on_term(int) { g_cancel = true; }
+}  // namespace
+
+Run add_run_job(CLI::App& app) {
+  auto dir = std::make_shared<std::string>();
+  CLI::App* sub = app.add_subcommand("run-job", "Run one daemon job folder (used by `roomtrace serve`)");
+  sub->group("");  // internal
+  sub->add_option("dir", *dir, "job folder")->required();
+  return [dir]() {
+    std::signal(SIGTERM, on_term);
+    namespace fs = std::filesystem;
+    auto say = [](const std::string& line) { std::cout << line << "\n" << std::flush; };
+    try {
+      const fs::path d(*dir);
+      const nlohmann::json job = load_json_file((d / "job.json").string());
+      JobOptions o;
+      read_job_options(job.value("options", nlohmann::json::object()), "options", o);
+      Context ctx;
+      ctx.cancel = &g_cancel;
+      // The job's percent: each stage owns a share of 0-100 (roughly its usual cost).
+      ctx.on_progress = [&](const std::string& stage, double pct) {
+        static const std::map<std::string, std::pair<double, double>> share = {
+            {"io", {0, 15}}, {"preprocess.voxel", {15, 20}}, {"planes.rht", {20, 50}}, {"planes.ransac", {20, 50}},
+            {"room", {50, 58}}, {"occlusion.raytrace", {58, 90}}, {"export.images", {90, 99}}};
+        auto it = share.find(stage);
+        const double total = it == share.end() ? pct : it->second.first + (it->second.second - it->second.first) * pct / 100;
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%.1f", total);
+        say("progress " + stage + " " + buf);
+      };
+      JobInputs in;
+      in.manifest = (d / "input" / "scans.json").string();
+      JobResult r = run_job(in, o, (d / "work").string(), ctx);
+      say("artifacts " + nlohmann::json(r.artifacts).dump());
+      return 0;
+    } catch (const Cancelled&) {
+      say("error cancelled");
+      return 3;
+    } catch (const OptionError& e) {
+      say(std::string("error ") + e.what());
+      return 2;
+    } catch (const std::bad_alloc&) {
+      say("error out of memory");
+      return 1;
+    } catch (const std::exception& e) {
+      std::string m = e.what();
+      for (auto& c : m)
+        if (c == '\n') c = ' ';
+      say("error " + m);
+      return 1;
+    }
+  };
+}
+
+}  // namespace roomtrace::cli

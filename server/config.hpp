@@ -1,0 +1,43 @@
+#pragma once
+// The daemon's configuration: a JSON file (deploy/roomtrace.example.json), then ROOMTRACE_*
+// environment variables, then command-line flags; check() names the bad field.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace roomtrace::server {
+
+struct Token {
+  std::string tenant;
+  std::string sha256;  // hex SHA-256 of the bearer token (the token itself is never stored)
+};
+
+struct ServerConfig {
+  std::string listen = "127.0.0.1:8080";  // ADDR:PORT; port 0 picks a free one (logged)
+  std::string data_dir = "roomtrace-data";  // uploads/, jobs/, roomtrace.db
+  int workers = 0;                 // pipeline processes at once; 0 = one per 2 cores
+  int io_threads = 2;              // HTTP I/O threads
+  std::uint64_t max_upload_mb = 4096;   // MiB, one upload or bundle body
+  std::uint64_t max_json_kb = 1024;     // KiB, a JSON request body
+  std::uint64_t header_limit_kb = 16;   // KiB, request header
+  int max_queue = 100;             // accepted (waiting) jobs; past it 503 + Retry-After
+  int job_timeout_s = 3600;        // s, a running job past it fails
+  std::uint64_t job_memory_mb = 16384;  // MiB of resident memory per job; past it the job fails; 0 = no limit
+  int read_timeout_s = 30;         // s, a request header or each body chunk must arrive within it
+  int idle_timeout_s = 60;         // s, an idle keep-alive connection is closed after it
+  std::uint64_t bundle_max_entries = 10000;  // files in a .tar/.zip bundle
+  std::vector<Token> tokens;       // none: loopback only, every request is tenant "default"
+  std::string binary;              // the roomtrace binary that runs jobs (default: this one)
+
+  void check() const;  // throws OptionError naming the field
+  std::string host() const;
+  unsigned short port() const;
+};
+
+// Reads the file (may be empty = defaults), then ROOMTRACE_<FIELD> variables; unknown
+// fields are refused.
+ServerConfig load_config(const std::string& path);
+
+std::string sha256_hex(const std::string& data);
+
+}  // namespace roomtrace::server

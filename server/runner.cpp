@@ -1,0 +1,271 @@
+#include "server/runner.hpp"
+
+#include <fcntl.h>
+#include <openssl/evp.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "pipeline/core/atomic_file.hpp"
+
+namespace roomtrace::server {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+std::string sha256_file(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
+  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
+  std::vector<char> buf(1 << 20);
+  while (f) {
+    f.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    if (f.gcount() > 0) EVP_DigestUpdate(ctx, buf.data(), static_cast<std::size_t>(f.gcount()));
+  }
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  EVP_DigestFinal_ex(ctx, md, &n);
+  EVP_MD_CTX_free(ctx);
+  static const char* hex = "0123456789abcdef";
+  std::string out;
+  for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
+  return out;
+}
+
+std::string content_type_of(const std::string& name) {
+  const std::string ext = fs::path(name).extension().string();
+  if (ext == ".json") return "application/json";
+  if (ext == ".png") return "image/png";
+  if (ext == ".glb") return "model/gltf-binary";
+  if (ext == ".gltf") return "model/gltf+json";
+  if (ext == ".obj") return "model/obj";
+  if (ext == ".mtl") return "model/mtl";
+  if (ext == ".ifc") return "application/x-step";
+  if (ext == ".ply") return "application/octet-stream";
+  return "application/octet-stream";
+}
+
+Runner::Runner(Store& store, Metrics& metrics, const ServerConfig& cfg, std::string binary)
+    : store_(store), metrics_(metrics), cfg_(cfg), binary_(std::move(binary)) {}
+
+Runner::~Runner() { stop(); }
+
+std::string Runner::job_dir(const std::string& id) const { return (fs::path(cfg_.data_dir) / "jobs" / id).string(); }
+
+void Runner::start() {
+  int n = cfg_.workers > 0 ? cfg_.workers : std::max(1u, std::thread::hardware_concurrency() / 2);
+  for (int k = 0; k < n; ++k) threads_.emplace_back([this] { loop(); });
+}
+
+void Runner::notify() { cv_.notify_one(); }
+
+void Runner::cancel(const std::string& id) {
+  std::lock_guard<std::mutex> l(m_);
+  auto it = running_.find(id);
+  if (it == running_.end()) return;
+  cancels_[id] = true;
+  ::kill(it->second, SIGTERM);
+}
+
+void Runner::stop() {
+  {
+    std::lock_guard<std::mutex> l(m_);
+    if (stopping_ && threads_.empty()) return;
+    stopping_ = true;
+    for (auto& [id, pid] : running_) ::kill(pid, SIGTERM);
+  }
+  cv_.notify_all();
+  for (auto& t : threads_) t.join();
+  threads_.clear();
+}
+
+void Runner::loop() {
+  for (;;) {
+    {
+      std::unique_lock<std::mutex> l(m_);
+      if (stopping_) return;
+    }
+    std::optional<Job> j;
+    try {
+      j = store_.claim();
+    } catch (const std::exception&) {
+    }
+    if (!j) {
+      std::unique_lock<std::mutex> l(m_);
+      cv_.wait_for(l, std::chrono::seconds(1), [&] { return stopping_; });
+      continue;
+    }
+    try {
+      run(*j);
+    } catch (const std::exception& e) {
+      store_.finish(j->id, "failed", std::string("internal error: ") + e.what(), json::array());
+      metrics_.job_finished("failed");
+    }
+  }
+}
+
+namespace {
+double rss_mb(int pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/statm");
+  long long size = 0, resident = 0;
+  f >> size >> resident;
+  return resident * static_cast<double>(sysconf(_SC_PAGESIZE)) / 1048576.0;
+}
+void fsync_dir(const fs::path& p) {
+  int fd = ::open(p.c_str(), O_RDONLY | O_DIRECTORY);
+  if (fd >= 0) ::fsync(fd), ::close(fd);
+}
+}  // namespace
+
+void Runner::run(const Job& j) {
+  const fs::path dir = job_dir(j.id), work = dir / "work", out = dir / "out";
+  std::error_code ec;
+  fs::remove_all(work, ec);  // an attempt cut off by a crash or a shutdown starts over
+  fs::create_directories(work);
+  int pipefd[2];
+  if (::pipe2(pipefd, O_CLOEXEC) != 0) throw std::runtime_error("pipe: " + std::string(std::strerror(errno)));
+  const std::string log = (dir / "job.log").string(), dir_s = dir.string();
+  const int logfd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  const double t0 = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  const pid_t parent = ::getpid();
+  pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork: " + std::string(std::strerror(errno)));
+  if (pid == 0) {
+    // Child: only async-signal-safe calls until exec. Dies with the daemon (no orphan
+    // writing into a job that the restarted daemon runs again).
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(127);
+    ::dup2(pipefd[1], 1);
+    if (logfd >= 0) ::dup2(logfd, 2);
+    const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), nullptr};
+    ::execv(binary_.c_str(), const_cast<char* const*>(argv));
+    ::_exit(127);
+  }
+  ::close(pipefd[1]);
+  if (logfd >= 0) ::close(logfd);
+  {
+    std::lock_guard<std::mutex> l(m_);
+    running_[j.id] = pid;
+  }
+  std::string buf, last_error, artifacts_line, stage;
+  double last_pct = -100;
+  bool timed_out = false, over_memory = false, term_sent = false;
+  double term_at = 0, peak = 0;
+  auto now = [] { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); };
+  for (;;) {
+    pollfd p{pipefd[0], POLLIN, 0};
+    const int rc = ::poll(&p, 1, 200);
+    if (rc > 0) {
+      char tmp[4096];
+      const ssize_t n = ::read(pipefd[0], tmp, sizeof tmp);
+      if (n <= 0) break;  // the child closed its end (exited)
+      buf.append(tmp, static_cast<std::size_t>(n));
+      for (std::size_t nl; (nl = buf.find('\n')) != std::string::npos; buf.erase(0, nl + 1)) {
+        const std::string line = buf.substr(0, nl);
+        if (line.rfind("progress ", 0) == 0) {
+          std::istringstream ss(line.substr(9));
+          std::string st;
+          double pct = 0;
+          ss >> st >> pct;
+          if (st != stage || pct - last_pct >= 5 || pct >= 100) {
+            store_.progress(j.id, st, pct);
+            stage = st, last_pct = pct;
+          }
+        } else if (line.rfind("error ", 0) == 0) {
+          last_error = line.substr(6);
+        } else if (line.rfind("artifacts ", 0) == 0) {
+          artifacts_line = line.substr(10);
+        }
+      }
+    }
+    const double t = now();
+    if (!term_sent) {
+      if (t - t0 > cfg_.job_timeout_s) timed_out = true;
+      if (cfg_.job_memory_mb > 0) {
+        const double r = rss_mb(pid);
+        peak = std::max(peak, r);
+        if (r > static_cast<double>(cfg_.job_memory_mb)) over_memory = true;
+      }
+      if (timed_out || over_memory) {
+        ::kill(pid, SIGKILL);
+        term_sent = true, term_at = t;
+      }
+    } else if (t - term_at > 10) {
+      ::kill(pid, SIGKILL);  // ignored SIGTERM
+    }
+    {
+      std::lock_guard<std::mutex> l(m_);
+      if ((stopping_ || cancels_.count(j.id)) && !term_sent) term_sent = true, term_at = t;
+    }
+  }
+  ::close(pipefd[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  bool cancelled, stopping;
+  {
+    std::lock_guard<std::mutex> l(m_);
+    running_.erase(j.id);
+    cancelled = cancels_.erase(j.id) > 0;
+    stopping = stopping_;
+  }
+  const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+  if (cancelled) {
+    fs::remove_all(work, ec);
+    metrics_.job_finished("dismissed");
+    return;  // the store already says dismissed
+  }
+  if (stopping && !ok) {
+    store_.requeue(j.id);  // shut down mid-run: the next start runs it again
+    return;
+  }
+  if (timed_out) {
+    store_.finish(j.id, "failed", "timed out after " + std::to_string(cfg_.job_timeout_s) + " s (server config job_timeout_s)", json::array());
+    metrics_.job_finished("failed");
+    return;
+  }
+  if (over_memory) {
+    store_.finish(j.id, "failed", "exceeded the memory limit of " + std::to_string(cfg_.job_memory_mb) + " MiB (server config job_memory_mb)", json::array());
+    metrics_.job_finished("failed");
+    return;
+  }
+  if (!ok) {
+    std::string why = last_error;
+    if (why.empty()) {
+      if (WIFSIGNALED(status)) why = "the pipeline process crashed (signal " + std::to_string(WTERMSIG(status)) + ")";
+      else why = "the pipeline process exited with code " + std::to_string(WEXITSTATUS(status)) + " (see job.log)";
+    }
+    store_.finish(j.id, "failed", why, json::array());
+    metrics_.job_finished("failed");
+    return;
+  }
+  // Publish: the whole attempt folder becomes out/ in one rename.
+  fs::remove_all(out, ec);
+  fs::rename(work, out);
+  fsync_dir(dir);
+  json names = artifacts_line.empty() ? json::array() : json::parse(artifacts_line, nullptr, false);
+  if (names.is_discarded()) names = json::array();
+  json arts = json::array();
+  for (auto& n : names) {
+    const std::string name = n.get<std::string>();
+    const fs::path f = out / name;
+    if (!fs::is_regular_file(f)) continue;
+    arts.push_back({{"name", name}, {"bytes", fs::file_size(f)}, {"sha256", sha256_file(f.string())}, {"content_type", content_type_of(name)}});
+  }
+  try {
+    std::ifstream mf(out / "model.json");
+    json m = json::parse(mf);
+    for (auto& [st, s] : m["stats"]["timings_s"].items()) metrics_.stage(st, s.get<double>());
+  } catch (const std::exception&) {
+  }
+  if (store_.finish(j.id, "successful", "", arts)) metrics_.job_finished("successful");
+}
+
+}  // namespace roomtrace::server
