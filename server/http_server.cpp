@@ -13,6 +13,7 @@
 #include <boost/beast/http.hpp>
 #include <chrono>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <set>
 #include <filesystem>
@@ -239,6 +240,7 @@ class Session : public std::enable_shared_from_this<Session> {
   std::optional<http::request_parser<http::string_body>> sp_;
   std::optional<http::request_parser<http::buffer_body>> bp_;
   std::shared_ptr<void> res_;
+  std::shared_ptr<std::vector<char>> drain_;
   std::string route_ = "unknown", method_;
   double t0_ = 0;
   // A streamed body (an upload or a bundle).
@@ -262,7 +264,9 @@ class Session : public std::enable_shared_from_this<Session> {
   void read_header() {
     hp_.emplace();
     hp_->header_limit(static_cast<std::uint32_t>(app_.cfg.header_limit_kb * 1024));
-    hp_->body_limit(app_.cfg.max_upload_mb << 20);
+    // The real caps are set per route once the header is known (a header-time body_limit
+    // error would drop the connection without an answer).
+    hp_->body_limit(std::numeric_limits<std::uint64_t>::max());
     // An idle connection, or a header trickling in (slow loris), is cut off.
     stream_.expires_after(std::chrono::seconds(app_.cfg.idle_timeout_s));
     http::async_read_header(stream_, buf_, *hp_, beast::bind_front_handler(&Session::on_header, shared_from_this()));
@@ -276,12 +280,28 @@ class Session : public std::enable_shared_from_this<Session> {
     stream_.expires_after(std::chrono::seconds(std::max(app_.cfg.read_timeout_s, 60)));
     http::async_write(stream_, *res, [self = shared_from_this(), res, keep_alive](beast::error_code ec, std::size_t) {
       self->res_.reset();
-      if (ec || !keep_alive) {
-        beast::error_code ig;
-        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ig);
-        return;
-      }
+      if (ec) return;
+      if (!keep_alive) return self->linger();
+
       self->read_header();
+    });
+  }
+
+  // Closing with request bytes unread makes the kernel send a reset, which can destroy the
+  // answer in flight (a 413 the client never reads); so shut down our side and discard
+  // what the client still sends for a moment first.
+  void linger() {
+    beast::error_code ig;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ig);
+    if (!drain_) drain_ = std::make_shared<std::vector<char>>(1 << 16);
+    stream_.expires_after(std::chrono::seconds(2));
+    stream_.async_read_some(asio::buffer(*drain_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (!ec) self->linger_more();
+    });
+  }
+  void linger_more() {
+    stream_.async_read_some(asio::buffer(*drain_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (!ec) self->linger_more();
     });
   }
 
@@ -350,9 +370,9 @@ class Session : public std::enable_shared_from_this<Session> {
     auto& req = hp_->get();
     idem_ = std::string(req["Idempotency-Key"]);
     const std::uint64_t cap = app_.cfg.max_upload_mb << 20;
-    if (req.payload_size() && *req.payload_size() > cap)
+    if (hp_->content_length() && *hp_->content_length() > cap)
       return send(problem(http::status::payload_too_large, "body-too-large", "Upload too large",
-                          "Content-Length " + std::to_string(*req.payload_size()) + " exceeds max_upload_mb = " + std::to_string(app_.cfg.max_upload_mb)), false);
+                          "Content-Length " + std::to_string(*hp_->content_length()) + " exceeds max_upload_mb = " + std::to_string(app_.cfg.max_upload_mb)), false);
     if (sink_ == Sink::bundle && app_.store->count("accepted") >= app_.cfg.max_queue) {
       Reply r = problem(http::status::service_unavailable, "queue-full", "The job queue is full", "retry later");
       r.headers.push_back({"Retry-After", "30"});
@@ -403,7 +423,7 @@ class Session : public std::enable_shared_from_this<Session> {
       EVP_DigestUpdate(sha_, chunk_.data(), got);
       bytes_ += got;
     }
-    if (ec == http::error::body_limit) {
+    if (ec == http::error::body_limit || bytes_ > (app_.cfg.max_upload_mb << 20)) {
       drop_stream();
       return send(problem(http::status::payload_too_large, "body-too-large", "Upload too large",
                           "the body exceeds max_upload_mb = " + std::to_string(app_.cfg.max_upload_mb)), false);

@@ -35,3 +35,13 @@ target_compile_definitions(roomtrace_cli_tests PRIVATE ${RT_TEST_DEFS})
 target_link_libraries(roomtrace_cli_tests PRIVATE roomtrace_core nlohmann_json::nlohmann_json GTest::gtest_main)
 add_dependencies(roomtrace_cli_tests roomtrace)
 gtest_discover_tests(roomtrace_cli_tests DISCOVERY_TIMEOUT 60)
+
+find_package(LibArchive REQUIRED)
+find_package(Boost 1.74 REQUIRED COMPONENTS system)
+find_package(OpenSSL REQUIRED)
+add_executable(roomtrace_server_tests integration/test_server.cpp)
+target_compile_definitions(roomtrace_server_tests PRIVATE ${RT_TEST_DEFS})
+target_link_libraries(roomtrace_server_tests PRIVATE roomtrace_server roomtrace_core LibArchive::LibArchive OpenSSL::Crypto
+  Boost::system Threads::Threads GTest::gtest_main)
+add_dependencies(roomtrace_server_tests roomtrace)
+gtest_discover_tests(roomtrace_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)

@@ -1,0 +1,555 @@
+// The daemon over loopback: a real `roomtrace serve` process on a free port with a temp
+// data folder, driven by a Boost.Beast HTTP client (and raw sockets for the abuse cases).
+#include <archive.h>
+#include <archive_entry.h>
+#include <gtest/gtest.h>
+#include <openssl/evp.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <utility>  // asio 1.74 uses std::exchange without including it
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <thread>
+
+#include "pipeline/core/json_schema.hpp"
+#include "server/http_server.hpp"
+
+namespace fs = std::filesystem;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace asio = boost::asio;
+using tcp = asio::ip::tcp;
+using nlohmann::json;
+
+namespace {
+
+std::string sha256(const std::string& data) {
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr);
+  std::string out;
+  static const char* hex = "0123456789abcdef";
+  for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
+  return out;
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+}
+
+int sh(const std::string& cmd) { return std::system(cmd.c_str()); }
+
+// One scan of a generated office (small) and a larger one that takes a while to reconstruct.
+struct Scenes {
+  std::string dir, small, big;
+  json small_origin, big_origin;
+  Scenes() {
+    char tmpl[] = "/tmp/roomtrace-server-scenes-XXXXXX";
+    dir = mkdtemp(tmpl);
+    const std::string bin = ROOMTRACE_BIN;
+    EXPECT_EQ(sh(bin + " synth --preset office --seed 6 --step 0.3 --cell 0.1 -o " + dir + "/small > /dev/null 2>&1"), 0);
+    EXPECT_EQ(sh(bin + " synth --preset office --seed 7 --step 0.12 --cell 0.1 -o " + dir + "/big > /dev/null 2>&1"), 0);
+    small = dir + "/small/scan_000.ply", big = dir + "/big/scan_000.ply";
+    std::ifstream a(dir + "/small/scans.json"), b(dir + "/big/scans.json");
+    small_origin = json::parse(a)["scans"][0]["origin"], big_origin = json::parse(b)["scans"][0]["origin"];
+  }
+  ~Scenes() { fs::remove_all(dir); }
+};
+Scenes& scenes() {
+  static Scenes s;
+  return s;
+}
+
+struct Response {
+  int status = 0;
+  std::map<std::string, std::string> headers;
+  std::string body;
+  json js() const { return json::parse(body, nullptr, false); }
+};
+
+class Daemon {
+ public:
+  explicit Daemon(json config = json::object(), std::string data = "") {
+    if (data.empty()) {
+      char tmpl[] = "/tmp/roomtrace-server-XXXXXX";
+      data_ = mkdtemp(tmpl);
+      owns_ = true;
+    } else {
+      data_ = data;
+    }
+    config_ = config;
+    start();
+  }
+  ~Daemon() {
+    stop(SIGKILL);
+    if (owns_) fs::remove_all(data_);
+  }
+  void start() {
+    const std::string cfg = data_ + ".config.json";
+    std::ofstream(cfg) << config_.dump();
+    log_ = data_ + ".log." + std::to_string(++starts_);
+    pid_ = fork();
+    if (pid_ == 0) {
+      freopen(log_.c_str(), "w", stderr);
+      execl(ROOMTRACE_BIN, ROOMTRACE_BIN, "serve", "--config", cfg.c_str(), "--listen", "127.0.0.1:0", "--data", (data_ + "/d").c_str(), nullptr);
+      _exit(127);
+    }
+    for (int i = 0; i < 400 && port_ == 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(25));
+      const std::string l = slurp(log_);
+      const auto at = l.find("listening on http://127.0.0.1:");
+      if (at != std::string::npos) port_ = std::stoi(l.substr(at + 30));
+    }
+    ASSERT_NE(port_, 0) << slurp(log_);
+  }
+  // Sends sig and waits; returns the exit code (or 128 + signal).
+  int stop(int sig) {
+    if (pid_ <= 0) return -1;
+    kill(pid_, sig);
+    int st = 0;
+    waitpid(pid_, &st, 0);
+    pid_ = -1, port_ = 0;
+    return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+  }
+  int port() const { return port_; }
+  const std::string& data() const { return data_; }
+  std::string log() const { return slurp(log_); }
+
+  Response request(http::verb method, const std::string& target, const std::string& body = "",
+                   const std::map<std::string, std::string>& headers = {}) const {
+    asio::io_context ioc;
+    beast::tcp_stream s(ioc);
+    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port_)));
+    http::request<http::string_body> req(method, target, 11);
+    req.set(http::field::host, "127.0.0.1");
+    for (auto& [k, v] : headers) req.set(k, v);
+    if (!body.empty() || method == http::verb::post) {
+      req.body() = body;
+      req.prepare_payload();
+    }
+    beast::flat_buffer buf;
+    beast::error_code ec;
+    http::request_serializer<http::string_body> sr(req);
+    auto parser = std::make_unique<http::response_parser<http::string_body>>();
+    parser->body_limit(1ull << 32);
+    if (headers.count("Expect")) {
+      // Like curl: the header alone, then the body only after "100 Continue".
+      http::write_header(s, sr, ec);
+      http::read(s, buf, *parser, ec);
+      if (!ec && parser->get().result() == http::status::continue_) {
+        parser = std::make_unique<http::response_parser<http::string_body>>();
+        parser->body_limit(1ull << 32);
+        http::write(s, sr, ec);
+        http::read(s, buf, *parser, ec);
+      }
+    } else {
+      http::write(s, sr, ec);  // a server may answer (413, 401) before the whole body went out
+      ec = {};
+      http::read(s, buf, *parser, ec);
+    }
+    auto& p = *parser;
+    Response r;
+    if (ec) return r;
+    r.status = static_cast<int>(p.get().result_int());
+    for (auto& f : p.get()) r.headers[std::string(f.name_string())] = std::string(f.value());
+    r.body = p.get().body();
+    return r;
+  }
+  Response get(const std::string& t, const std::map<std::string, std::string>& h = {}) const { return request(http::verb::get, t, "", h); }
+  Response post(const std::string& t, const std::string& body, const std::map<std::string, std::string>& h) const {
+    return request(http::verb::post, t, body, h);
+  }
+  std::string upload(const std::string& file, const std::map<std::string, std::string>& h = {}) const {
+    auto hh = h;
+    hh["Content-Type"] = "application/octet-stream";
+    Response r = post("/v1/uploads", slurp(file), hh);
+    EXPECT_EQ(r.status, 201) << r.body;
+    return r.js().value("id", "");
+  }
+  std::string job(const std::string& upload, const json& origin, const std::map<std::string, std::string>& h = {}, json options = json::object()) const {
+    auto hh = h;
+    hh["Content-Type"] = "application/json";
+    json req = {{"scans", {{{"upload", upload}, {"origin", origin}}}}};
+    if (!options.empty()) req["options"] = options;
+    Response r = post("/v1/jobs", req.dump(), hh);
+    EXPECT_EQ(r.status, 201) << r.body;
+    return r.js().value("id", "");
+  }
+  json wait(const std::string& id, const std::set<std::string>& until, const std::map<std::string, std::string>& h = {}, int seconds = 600) const {
+    json j;
+    for (int i = 0; i < seconds * 50; ++i) {
+      Response r = get("/v1/jobs/" + id, h);
+      j = r.js();
+      if (r.status == 200 && until.count(j["status"])) return j;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ADD_FAILURE() << "job " << id << " never reached the state; last: " << j.dump();
+    return j;
+  }
+
+ private:
+  std::string data_, log_;
+  json config_;
+  bool owns_ = false;
+  int starts_ = 0;
+  pid_t pid_ = -1;
+  int port_ = 0;
+};
+
+std::string make_archive(const std::string& path, const std::vector<std::pair<std::string, std::string>>& files, const std::string& symlink = "") {
+  archive* a = archive_write_new();
+  archive_write_set_format_pax_restricted(a);
+  archive_write_open_filename(a, path.c_str());
+  for (auto& [name, data] : files) {
+    archive_entry* e = archive_entry_new();
+    archive_entry_set_pathname(e, name.c_str());
+    archive_entry_set_size(e, static_cast<la_int64_t>(data.size()));
+    archive_entry_set_filetype(e, AE_IFREG);
+    archive_entry_set_perm(e, 0644);
+    archive_write_header(a, e);
+    archive_write_data(a, data.data(), data.size());
+    archive_entry_free(e);
+  }
+  if (!symlink.empty()) {
+    archive_entry* e = archive_entry_new();
+    archive_entry_set_pathname(e, "link.ply");
+    archive_entry_set_filetype(e, AE_IFLNK);
+    archive_entry_set_symlink(e, symlink.c_str());
+    archive_write_header(a, e);
+    archive_entry_free(e);
+  }
+  archive_write_close(a);
+  archive_write_free(a);
+  return slurp(path);
+}
+
+}  // namespace
+
+TEST(Server, UploadJobPollResultsAndEveryArtifact) {
+  Daemon d;
+  const std::string data = slurp(scenes().small);
+  Response up = d.post("/v1/uploads", data, {{"Content-Type", "application/octet-stream"}, {"Expect", "100-continue"}});
+  ASSERT_EQ(up.status, 201) << up.body;
+  EXPECT_EQ(up.js()["bytes"], data.size());
+  EXPECT_EQ(up.js()["sha256"], sha256(data));
+  const std::string uid = up.js()["id"];
+
+  Response jr = d.post("/v1/jobs", json{{"scans", {{{"upload", uid}, {"format", "ply"}, {"origin", scenes().small_origin}}}}}.dump(),
+                       {{"Content-Type", "application/json"}});
+  ASSERT_EQ(jr.status, 201) << jr.body;
+  const std::string id = jr.js()["id"];
+  EXPECT_EQ(jr.headers["Location"], "/v1/jobs/" + id);
+  EXPECT_EQ(jr.js()["status"], "accepted");
+  json j = d.wait(id, {"successful", "failed"});
+  ASSERT_EQ(j["status"], "successful") << j.dump();
+  EXPECT_EQ(j["progress"]["percent"], 100.0);
+  EXPECT_FALSE(j["started"].is_null());
+  EXPECT_FALSE(j["finished"].is_null());
+
+  Response res = d.get("/v1/jobs/" + id + "/results");
+  ASSERT_EQ(res.status, 200);
+  json model = res.js();
+  EXPECT_EQ(roomtrace::validate_json(roomtrace::builtin_schema("model"), model), "");
+  EXPECT_EQ(model["rooms"][0]["surfaces"].size(), 6u);
+
+  // Every listed artifact: right size, hash, content type; PNGs are PNGs.
+  ASSERT_GE(j["links"]["artifacts"].size(), 13u);
+  for (auto& a : j["links"]["artifacts"]) {
+    Response r = d.get(a["href"]);
+    ASSERT_EQ(r.status, 200) << a.dump();
+    EXPECT_EQ(r.body.size(), a["bytes"].get<std::size_t>());
+    EXPECT_EQ(sha256(r.body), a["sha256"]);
+    EXPECT_EQ(r.headers["Content-Type"], a["content_type"]);
+    EXPECT_EQ(r.headers["ETag"], "\"" + a["sha256"].get<std::string>() + "\"");
+    if (a["name"].get<std::string>().find(".png") != std::string::npos) EXPECT_EQ(r.body.substr(1, 3), "PNG");
+  }
+  // Range and ETag.
+  const std::string href = j["links"]["artifacts"][0]["href"];
+  Response part = d.get(href, {{"Range", "bytes=2-11"}});
+  EXPECT_EQ(part.status, 206);
+  EXPECT_EQ(part.body, res.body.substr(2, 10));
+  EXPECT_EQ(part.headers["Content-Range"], "bytes 2-11/" + std::to_string(res.body.size()));
+  EXPECT_EQ(d.get(href, {{"Range", "bytes=-5"}}).body, res.body.substr(res.body.size() - 5));
+  EXPECT_EQ(d.get(href, {{"Range", "bytes=999999999-"}}).status, 416);
+  EXPECT_EQ(d.get(href, {{"If-None-Match", part.headers["ETag"]}}).status, 304);
+  // Names outside the artifact list are 404, never a path on disk.
+  for (std::string bad : {"../job.json", "..%2Fjob.json", "../../d/roomtrace.db", "%2e%2e/job.json", "/etc/passwd", "surfaces", "work/model.json"}) {
+    Response r = d.get("/v1/jobs/" + id + "/artifacts/" + bad);
+    EXPECT_EQ(r.status, 404) << bad;
+    EXPECT_EQ(r.headers["Content-Type"], "application/problem+json") << bad;
+  }
+  // Listing, filtering, paging.
+  Response list = d.get("/v1/jobs?status=successful&limit=1");
+  ASSERT_EQ(list.status, 200);
+  EXPECT_EQ(list.js()["items"].size(), 1u);
+  EXPECT_EQ(d.get("/v1/jobs?status=nonsense").status, 400);
+  EXPECT_EQ(d.get("/v1/jobs?limit=0").status, 400);
+  // Service endpoints.
+  EXPECT_EQ(d.get("/healthz").status, 200);
+  EXPECT_EQ(d.get("/readyz").status, 200);
+  Response m = d.get("/metrics");
+  EXPECT_NE(m.body.find("roomtrace_jobs{status=\"successful\"} 1"), std::string::npos) << m.body;
+  EXPECT_NE(m.body.find("roomtrace_stage_duration_seconds_count{stage=\"planes.rht\"} 1"), std::string::npos);
+  EXPECT_NE(m.body.find("roomtrace_http_requests_total"), std::string::npos);
+}
+
+TEST(Server, OpenApiDocumentMatchesTheRoutes) {
+  Daemon d;
+  Response r = d.get("/openapi.json");
+  ASSERT_EQ(r.status, 200);
+  json doc = r.js();
+  EXPECT_EQ(doc["openapi"], "3.1.0");
+  std::set<std::pair<std::string, std::string>> documented, served;
+  for (auto& [path, ops] : doc["paths"].items())
+    for (auto& [verb, op] : ops.items())
+      if (verb != "parameters") {
+        std::string v = verb;
+        for (auto& c : v) c = static_cast<char>(std::toupper(c));
+        documented.insert({v, path});
+        EXPECT_TRUE(op.contains("responses")) << path;
+      }
+  for (auto& r2 : roomtrace::server::routes()) served.insert(r2);
+  EXPECT_EQ(documented, served);
+}
+
+TEST(Server, BundlesAreUnpackedSafely) {
+  Daemon d;
+  const std::string dir = scenes().dir;
+  json manifest = {{"scans", {{{"file", "scan_000.ply"}, {"origin", scenes().small_origin}}}}};
+  std::string tar = make_archive(dir + "/ok.tar", {{"scans.json", manifest.dump()}, {"scan_000.ply", slurp(scenes().small)}});
+  Response r = d.post("/v1/jobs", tar, {{"Content-Type", "application/x-tar"}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  EXPECT_EQ(d.wait(r.js()["id"], {"successful", "failed"})["status"], "successful");
+
+  auto refused = [&](const std::string& body, const std::string& expect) {
+    Response b = d.post("/v1/jobs", body, {{"Content-Type", "application/x-tar"}});
+    EXPECT_EQ(b.status, 400) << b.body;
+    EXPECT_NE(b.js().value("detail", "").find(expect), std::string::npos) << b.body;
+  };
+  refused(make_archive(dir + "/slip.tar", {{"scans.json", manifest.dump()}, {"../../evil.ply", "x"}}), "'../../evil.ply' climbs out");
+  refused(make_archive(dir + "/abs.tar", {{"/tmp/evil.ply", "x"}}), "absolute path");
+  refused(make_archive(dir + "/link.tar", {{"scans.json", manifest.dump()}}, "/etc/passwd"), "'link.ply' is a link");
+  refused(make_archive(dir + "/noman.tar", {{"scan_000.ply", "x"}}), "no scans.json");
+  refused("this is not an archive", "not a .tar");
+  EXPECT_FALSE(fs::exists("/tmp/evil.ply"));
+  EXPECT_FALSE(fs::exists(d.data() + "/evil.ply"));
+}
+
+TEST(Server, BadRequestsGetClearProblems) {
+  Daemon d;
+  auto post_json = [&](const json& j) { return d.post("/v1/jobs", j.dump(), {{"Content-Type", "application/json"}}); };
+  Response r = d.post("/v1/jobs", "{not json", {{"Content-Type", "application/json"}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_EQ(r.headers["Content-Type"], "application/problem+json");
+  r = post_json({{"scans", json::array()}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_NE(r.js()["detail"].get<std::string>().find("scans"), std::string::npos) << r.body;
+  r = post_json({{"scans", {{{"upload", "u_000000000000000000000000"}}}}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_NE(r.js()["detail"].get<std::string>().find("scans[0].upload"), std::string::npos) << r.body;
+  const std::string uid = d.upload(scenes().small);
+  r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"rht", {{"max_planes", -3}}}}}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_NE(r.js()["detail"].get<std::string>().find("max_planes"), std::string::npos) << r.body;
+  r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"room", {{"no_such_option", 1}}}}}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_NE(r.js()["detail"].get<std::string>().find("options.room.no_such_option"), std::string::npos) << r.body;
+  EXPECT_EQ(d.get("/v1/jobs/j_nope").status, 404);
+  EXPECT_EQ(d.get("/v1/nothing").status, 404);
+
+  // A malformed PLY: the job fails with the reader's message; the daemon keeps serving.
+  const std::string bad = scenes().dir + "/bad.ply";
+  std::ofstream(bad) << "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 five 6\n";
+  const std::string bid = d.upload(bad);
+  const std::string jid = d.job(bid, json::array({0, 0, 1}), {}, json::object());
+  json j = d.wait(jid, {"successful", "failed"});
+  EXPECT_EQ(j["status"], "failed");
+  EXPECT_NE(j.value("error", "").find("line 9"), std::string::npos) << j.dump();
+  EXPECT_EQ(d.get("/v1/jobs/" + jid + "/results").js()["type"], "/problems/result-not-ready");
+  EXPECT_EQ(d.get("/healthz").status, 200);
+}
+
+TEST(Server, TokensAndTenants) {
+  json cfg = {{"tokens", {{{"tenant", "acme"}, {"sha256", sha256("secret-a")}}, {{"tenant", "globex"}, {"sha256", sha256("secret-b")}}}}};
+  Daemon d(cfg);
+  const std::map<std::string, std::string> a = {{"Authorization", "Bearer secret-a"}}, b = {{"Authorization", "Bearer secret-b"}};
+  EXPECT_EQ(d.get("/v1/jobs").status, 401);
+  EXPECT_EQ(d.get("/v1/jobs", {{"Authorization", "Bearer wrong"}}).status, 401);
+  EXPECT_EQ(d.get("/v1/jobs", {{"Authorization", "Basic c2VjcmV0LWE="}}).status, 401);
+  Response up = d.post("/v1/uploads", "x", {{"Content-Type", "application/octet-stream"}});
+  EXPECT_EQ(up.status, 401);
+  EXPECT_TRUE(fs::is_empty(d.data() + "/d/uploads"));
+  EXPECT_EQ(d.get("/healthz").status, 200);  // probes need no token
+
+  const std::string uid = d.upload(scenes().small, a);
+  const std::string jid = d.job(uid, scenes().small_origin, a);
+  EXPECT_EQ(d.get("/v1/jobs/" + jid, a).status, 200);
+  EXPECT_EQ(d.get("/v1/jobs/" + jid, b).status, 404);  // another tenant's job does not exist for them
+  EXPECT_EQ(d.request(http::verb::delete_, "/v1/jobs/" + jid, "", b).status, 404);
+  EXPECT_EQ(d.get("/v1/jobs", b).js()["items"].size(), 0u);
+  Response cross = d.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}}.dump(), {{"Content-Type", "application/json"}, {"Authorization", "Bearer secret-b"}});
+  EXPECT_EQ(cross.status, 400);  // nor their uploads
+  EXPECT_EQ(d.wait(jid, {"successful", "failed"}, a)["status"], "successful");
+  EXPECT_EQ(d.get("/v1/jobs/" + jid + "/results", b).status, 404);
+}
+
+TEST(Server, OversizedUploadsAre413AndLeaveNothing) {
+  Daemon d(json{{"max_upload_mb", 1}});
+  const std::string big(3 << 20, 'x');
+  Response r = d.post("/v1/uploads", big, {{"Content-Type", "application/octet-stream"}, {"Expect", "100-continue"}});
+  EXPECT_EQ(r.status, 413);  // answered before the body is sent
+  EXPECT_NE(r.js()["detail"].get<std::string>().find("max_upload_mb = 1"), std::string::npos) << r.body;
+  r = d.post("/v1/uploads", big, {{"Content-Type", "application/octet-stream"}});
+  EXPECT_EQ(r.status, 413);  // a client that sends anyway still reads the answer
+  // Chunked, no Content-Length: cut off while streaming.
+  asio::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(d.port())));
+  std::string head = "POST /v1/uploads HTTP/1.1\r\nHost: x\r\nContent-Type: application/octet-stream\r\nTransfer-Encoding: chunked\r\n\r\n";
+  asio::write(s, asio::buffer(head));
+  const std::string chunk = "100000\r\n" + std::string(0x100000, 'y') + "\r\n";
+  beast::error_code ec;
+  for (int k = 0; k < 3 && !ec; ++k) asio::write(s, asio::buffer(chunk), ec);
+  std::string reply(4096, '\0');
+  const std::size_t n = s.read_some(asio::buffer(reply), ec);
+  EXPECT_NE(reply.substr(0, n).find("413"), std::string::npos) << reply.substr(0, n);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  EXPECT_TRUE(fs::is_empty(d.data() + "/d/uploads"));
+  EXPECT_TRUE(fs::is_empty(d.data() + "/d/tmp"));
+  EXPECT_EQ(d.get("/healthz").status, 200);
+}
+
+TEST(Server, SlowClientsAreCutOff) {
+  Daemon d(json{{"read_timeout_s", 1}, {"idle_timeout_s", 1}});
+  asio::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(d.port())));
+  asio::write(s, asio::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n")));  // and never the blank line
+  const auto t0 = std::chrono::steady_clock::now();
+  char c;
+  beast::error_code ec;
+  s.read_some(asio::buffer(&c, 1), ec);
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_TRUE(ec == asio::error::eof || ec == asio::error::connection_reset) << ec.message();
+  EXPECT_LT(waited, 5.0);
+  EXPECT_EQ(d.get("/healthz").status, 200);
+}
+
+TEST(Server, CancelARunningJob) {
+  Daemon d;
+  const std::string uid = d.upload(scenes().big);
+  const std::string jid = d.job(uid, scenes().big_origin);
+  ASSERT_EQ(d.wait(jid, {"running", "successful", "failed"})["status"], "running");
+  Response r = d.request(http::verb::delete_, "/v1/jobs/" + jid);
+  ASSERT_EQ(r.status, 200);
+  EXPECT_EQ(r.js()["status"], "dismissed");
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  EXPECT_EQ(d.get("/v1/jobs/" + jid).js()["status"], "dismissed");
+  EXPECT_EQ(d.get("/v1/jobs/" + jid + "/results").status, 404);
+  // The worker is free again: the next job runs.
+  const std::string j2 = d.job(d.upload(scenes().small), scenes().small_origin);
+  EXPECT_EQ(d.wait(j2, {"successful", "failed"})["status"], "successful");
+}
+
+TEST(Server, TimeoutAndMemoryGuardFailTheJobNotTheDaemon) {
+  Daemon d(json{{"job_timeout_s", 1}});
+  const std::string uid = d.upload(scenes().big);
+  json j = d.wait(d.job(uid, scenes().big_origin), {"successful", "failed"});
+  EXPECT_EQ(j["status"], "failed");
+  EXPECT_NE(j.value("error", "").find("timed out after 1 s"), std::string::npos) << j.dump();
+  d.stop(SIGTERM);
+
+  Daemon m(json{{"job_memory_mb", 40}});
+  const std::string u2 = m.upload(scenes().big);
+  j = m.wait(m.job(u2, scenes().big_origin), {"successful", "failed"});
+  EXPECT_EQ(j["status"], "failed");
+  EXPECT_NE(j.value("error", "").find("memory limit of 40 MiB"), std::string::npos) << j.dump();
+  EXPECT_EQ(m.get("/healthz").status, 200);
+}
+
+TEST(Server, QueueFullIs503WithRetryAfter) {
+  Daemon d(json{{"max_queue", 1}, {"workers", 1}});
+  const std::string uid = d.upload(scenes().big);
+  const std::string j1 = d.job(uid, scenes().big_origin);
+  d.wait(j1, {"running", "successful", "failed"});
+  d.job(uid, scenes().big_origin);  // waits in the queue
+  Response r = d.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}}.dump(), {{"Content-Type", "application/json"}});
+  EXPECT_EQ(r.status, 503) << r.body;
+  EXPECT_EQ(r.headers["Retry-After"], "30");
+}
+
+TEST(Server, IdempotencyKeyGivesTheSameJob) {
+  Daemon d;
+  const std::string uid = d.upload(scenes().small);
+  const std::map<std::string, std::string> h = {{"Idempotency-Key", "order-17"}, {"Content-Type", "application/json"}};
+  const std::string body = json{{"scans", {{{"upload", uid}, {"origin", scenes().small_origin}}}}}.dump();
+  Response a = d.post("/v1/jobs", body, h), b = d.post("/v1/jobs", body, h);
+  EXPECT_EQ(a.status, 201);
+  EXPECT_EQ(b.status, 200);
+  EXPECT_EQ(a.js()["id"], b.js()["id"]);
+  EXPECT_EQ(d.get("/v1/jobs").js()["items"].size(), 1u);
+}
+
+TEST(Server, KillNineMidJobThenRestartFinishesIt) {
+  auto d = std::make_unique<Daemon>();
+  const std::string data = d->data();
+  const std::string uid = d->upload(scenes().big);
+  const std::string jid = d->job(uid, scenes().big_origin);
+  ASSERT_EQ(d->wait(jid, {"running", "successful", "failed"})["status"], "running");
+  d->stop(SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the orphaned child dies with it (PDEATHSIG)
+  d->start();
+  EXPECT_NE(d->log().find("1 interrupted job(s) requeued"), std::string::npos) << d->log();
+  json j = d->wait(jid, {"successful", "failed"});
+  ASSERT_EQ(j["status"], "successful") << j.dump();
+  EXPECT_EQ(j["attempts"], 2);
+  Response res = d->get("/v1/jobs/" + jid + "/results");
+  EXPECT_EQ(roomtrace::validate_json(roomtrace::builtin_schema("model"), res.js()), "");
+  for (auto& a : j["links"]["artifacts"]) EXPECT_EQ(sha256(d->get(a["href"]).body), a["sha256"]);
+  EXPECT_FALSE(fs::exists(data + "/d/jobs/" + jid + "/work"));
+}
+
+TEST(Server, SigtermRequeuesTheRunningJobAndExitsZero) {
+  auto d = std::make_unique<Daemon>();
+  const std::string uid = d->upload(scenes().big);
+  const std::string jid = d->job(uid, scenes().big_origin);
+  ASSERT_EQ(d->wait(jid, {"running", "successful", "failed"})["status"], "running");
+  EXPECT_EQ(d->stop(SIGTERM), 0);
+  d->start();
+  EXPECT_EQ(d->wait(jid, {"successful", "failed"})["status"], "successful");
+  EXPECT_EQ(d->stop(SIGTERM), 0);
+}
+
+TEST(Server, ConfigIsCheckedAtStart) {
+  const std::string bin = ROOMTRACE_BIN;
+  char tmpl[] = "/tmp/roomtrace-server-cfg-XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  auto run = [&](const std::string& args) {
+    const std::string out = dir + "/out.txt";
+    const int rc = std::system((bin + " serve " + args + " > " + out + " 2>&1").c_str());
+    return std::make_pair(WEXITSTATUS(rc), slurp(out));
+  };
+  auto [rc, out] = run("--listen 0.0.0.0:0 --data " + dir + "/d");
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(out.find("loopback only"), std::string::npos) << out;
+  std::ofstream(dir + "/bad.json") << R"({"max_queue": 0})";
+  std::tie(rc, out) = run("--config " + dir + "/bad.json --data " + dir + "/d");
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(out.find("max_queue = 0"), std::string::npos) << out;
+  std::ofstream(dir + "/unknown.json") << R"({"max_qeue": 3})";
+  std::tie(rc, out) = run("--config " + dir + "/unknown.json --data " + dir + "/d");
+  EXPECT_NE(out.find("max_qeue: unknown option"), std::string::npos) << out;
+  fs::remove_all(dir);
+}
