@@ -28,6 +28,7 @@ PKGS=(
   libarchive-dev
   liblzf-dev
   libssl-dev
+  wrk                                # tests/bench/bench_server.sh
 )
 
 stamp=/var/lib/apt/periodic/roomtrace-update-stamp

@@ -16,6 +16,8 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <shared_mutex>
+#include <unordered_map>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -62,6 +64,10 @@ struct App {
   Metrics metrics;
   std::unique_ptr<Runner> runner;
   std::atomic<bool> stopping{false};
+  // Status bodies rendered once per job version (the polling hot path).
+  std::shared_mutex render_m;
+  std::unordered_map<std::string, std::pair<std::uint64_t, std::string>> bodies;
+  std::string rendered(const Job& j);
 };
 
 struct Reply {
@@ -106,6 +112,19 @@ json job_json(const Job& j) {
               {"links", links}};
   if (!j.error.empty()) out["error"] = j.error;
   return out;
+}
+
+std::string App::rendered(const Job& j) {
+  {
+    std::shared_lock<std::shared_mutex> l(render_m);
+    auto it = bodies.find(j.id);
+    if (it != bodies.end() && it->second.first == j.version) return it->second.second;
+  }
+  std::string body = job_json(j).dump() + "\n";
+  std::unique_lock<std::shared_mutex> l(render_m);
+  if (bodies.size() > 10000) bodies.clear();  // a bound, not an LRU: re-rendering is cheap
+  bodies[j.id] = {j.version, body};
+  return body;
 }
 
 std::string ext_for(const std::string& format) {
@@ -249,7 +268,8 @@ class Session : public std::enable_shared_from_this<Session> {
   std::string tmp_, tenant_, idem_;
   std::vector<char> chunk_;
   EVP_MD_CTX* sha_ = nullptr;
-  std::uint64_t bytes_ = 0;
+  std::uint64_t bytes_ = 0, remaining_ = 0;
+  bool raw_ = false, keep_alive_ = true;
 
   void drop_stream() {
     if (fd_ >= 0) ::close(fd_), fd_ = -1;
@@ -386,17 +406,79 @@ class Session : public std::enable_shared_from_this<Session> {
     bytes_ = 0;
     chunk_.resize(1 << 20);
     const bool expect_continue = beast::iequals(req[http::field::expect], "100-continue");
-    bp_.emplace(std::move(*hp_));
-    bp_->body_limit(cap);
+    keep_alive_ = req.keep_alive();
+    // A Content-Length body is read straight from the socket in 1 MiB pieces (the parser
+    // path copies through its own buffer 64 KiB at a time); chunked bodies go through it.
+    raw_ = hp_->content_length() && !hp_->chunked();
+    remaining_ = raw_ ? *hp_->content_length() : 0;
+    if (!raw_) {
+      bp_.emplace(std::move(*hp_));
+      bp_->body_limit(cap);
+    }
+    auto go = [self = shared_from_this()] { self->raw_ ? self->read_raw_leftover() : self->read_chunk(); };
     if (expect_continue) {
       auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, 11);
-      http::async_write(stream_, *cont, [self = shared_from_this(), cont](beast::error_code ec, std::size_t) {
+      http::async_write(stream_, *cont, [self = shared_from_this(), cont, go](beast::error_code ec, std::size_t) {
         if (ec) return self->drop_stream();
-        self->read_chunk();
+        go();
       });
       return;
     }
-    read_chunk();
+    go();
+  }
+
+  bool sink(const char* p, std::size_t n) {
+    for (std::size_t left = n; left > 0;) {
+      const ssize_t w = ::write(fd_, p, left);
+      if (w < 0) {
+        if (errno == EINTR) continue;
+        return false;
+      }
+      p += w, left -= static_cast<std::size_t>(w);
+    }
+    EVP_DigestUpdate(sha_, p - n, n);
+    // Start writeback every 64 MiB so the final fsync does not wait for the whole body.
+    const std::uint64_t before = bytes_;
+    bytes_ += n;
+    if ((before >> 26) != (bytes_ >> 26)) ::sync_file_range(fd_, static_cast<off64_t>((before >> 26) << 26), 1 << 26, SYNC_FILE_RANGE_WRITE);
+    return true;
+  }
+
+  void read_raw_leftover() {
+    // Body bytes that arrived with the header.
+    const std::size_t have = std::min<std::uint64_t>(buf_.size(), remaining_);
+    if (have > 0) {
+      if (!sink(static_cast<const char*>(buf_.data().data()), have)) {
+        drop_stream();
+        return send(problem(http::status::insufficient_storage, "storage", "Cannot store the body", std::strerror(errno)), false);
+      }
+      buf_.consume(have);
+      remaining_ -= have;
+    }
+    read_raw();
+  }
+
+  void read_raw() {
+    if (remaining_ == 0) {
+      try {
+        finish_stream();
+      } catch (const std::exception& e) {
+        drop_stream();
+        send(problem(http::status::internal_server_error, "internal", "Internal error", e.what()), false);
+      }
+      return;
+    }
+    stream_.expires_after(std::chrono::seconds(app_.cfg.read_timeout_s));
+    stream_.async_read_some(asio::buffer(chunk_.data(), std::min<std::uint64_t>(chunk_.size(), remaining_)),
+                            [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+                              if (ec) return self->drop_stream();  // client went away or stalled: nothing is kept
+                              if (!self->sink(self->chunk_.data(), n)) {
+                                self->drop_stream();
+                                return self->send(problem(http::status::insufficient_storage, "storage", "Cannot store the body", std::strerror(errno)), false);
+                              }
+                              self->remaining_ -= n;
+                              self->read_raw();
+                            });
   }
 
   void read_chunk() {
@@ -409,19 +491,9 @@ class Session : public std::enable_shared_from_this<Session> {
   void on_chunk(beast::error_code ec, std::size_t) {
     if (ec == http::error::need_buffer) ec = {};
     const std::size_t got = chunk_.size() - bp_->get().body().size;
-    if (got > 0 && !ec) {
-      const char* p = chunk_.data();
-      for (std::size_t left = got; left > 0;) {
-        const ssize_t w = ::write(fd_, p, left);
-        if (w < 0) {
-          if (errno == EINTR) continue;
-          drop_stream();
-          return send(problem(http::status::insufficient_storage, "storage", "Cannot store the body", std::strerror(errno)), false);
-        }
-        p += w, left -= static_cast<std::size_t>(w);
-      }
-      EVP_DigestUpdate(sha_, chunk_.data(), got);
-      bytes_ += got;
+    if (got > 0 && !ec && !sink(chunk_.data(), got)) {
+      drop_stream();
+      return send(problem(http::status::insufficient_storage, "storage", "Cannot store the body", std::strerror(errno)), false);
     }
     if (ec == http::error::body_limit || bytes_ > (app_.cfg.max_upload_mb << 20)) {
       drop_stream();
@@ -450,7 +522,7 @@ class Session : public std::enable_shared_from_this<Session> {
     static const char* hex = "0123456789abcdef";
     std::string digest;
     for (unsigned i = 0; i < n; ++i) digest += hex[md[i] >> 4], digest += hex[md[i] & 15];
-    const bool keep = bp_->get().keep_alive();
+    const bool keep = keep_alive_;
     if (sink_ == Sink::upload) {
       Upload u{random_id("u_"), tenant_, digest, now_iso8601(), bytes_};
       const fs::path final_path = app_.data / "uploads" / u.id;
@@ -510,14 +582,16 @@ class Session : public std::enable_shared_from_this<Session> {
       std::string rest = path.substr(pre.size());
       const auto slash = rest.find('/');
       const std::string id = rest.substr(0, slash), sub = slash == std::string::npos ? "" : rest.substr(slash + 1);
-      auto j = app_.store->job(tenant, id);  // another tenant's job is simply not there
+      auto j = app_.store->job_cached(tenant, id);  // another tenant's job is simply not there
       if (!j) {
         route_ = "/v1/jobs/{id}";
         return send(problem(http::status::not_found, "not-found", "No such job", "no job '" + id + "'"), keep);
       }
       if (sub.empty() && verb == http::verb::get) {
         route_ = "/v1/jobs/{id}";
-        return send(json_reply(http::status::ok, job_json(*j)), keep);
+        Reply r;
+        r.body = app_.rendered(*j);
+        return send(std::move(r), keep);
       }
       if (sub.empty() && verb == http::verb::delete_) {
         route_ = "/v1/jobs/{id}";

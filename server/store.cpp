@@ -155,6 +155,35 @@ std::optional<Job> Store::job(const std::string& tenant, const std::string& id) 
   return read_job(q);
 }
 
+void Store::forget(const std::string& id) {
+  std::unique_lock<std::shared_mutex> l(cache_m_);
+  if (id.empty()) cache_.clear();
+  else cache_.erase(id);
+}
+
+std::shared_ptr<const Job> Store::job_cached(const std::string& tenant, const std::string& id) {
+  {
+    std::shared_lock<std::shared_mutex> l(cache_m_);
+    auto it = cache_.find(id);
+    if (it != cache_.end()) return it->second->tenant == tenant ? it->second : nullptr;
+  }
+  // Read and cache under the database lock: writers refresh the cache under it too, after
+  // their write, so a stale row can never be put back.
+  std::lock_guard<std::mutex> l(m_);
+  Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE id = ?").c_str());
+  q.bind(1, id);
+  if (!q.step()) return nullptr;
+  Job j = read_job(q);
+  j.version = ++version_;
+  auto p = std::make_shared<const Job>(std::move(j));
+  {
+    std::unique_lock<std::shared_mutex> cl(cache_m_);
+    if (cache_.size() > 10000) cache_.clear();  // bounded memory; a miss costs one query
+    cache_[id] = p;
+  }
+  return p->tenant == tenant ? p : nullptr;
+}
+
 std::optional<Job> Store::job_any(const std::string& id) {
   std::lock_guard<std::mutex> l(m_);
   Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE id = ?").c_str());
@@ -194,6 +223,7 @@ std::optional<Job> Store::claim() {
     Stmt u(db_, "UPDATE jobs SET status = 'running', started = ?, attempts = ?, stage = '', percent = 0 WHERE id = ?");
     u.bind(1, j.started).bind(2, static_cast<std::int64_t>(j.attempts)).bind(3, j.id).step();
     exec("COMMIT");
+    forget(j.id);
     return j;
   } catch (...) {
     exec("ROLLBACK");
@@ -205,12 +235,14 @@ void Store::progress(const std::string& id, const std::string& stage, double per
   std::lock_guard<std::mutex> l(m_);
   Stmt q(db_, "UPDATE jobs SET stage = ?, percent = ? WHERE id = ? AND status = 'running'");
   q.bind(1, stage).bind(2, percent).bind(3, id).step();
+  forget(id);
 }
 
 bool Store::finish(const std::string& id, const std::string& status, const std::string& error, const json& artifacts) {
   std::lock_guard<std::mutex> l(m_);
   Stmt q(db_, "UPDATE jobs SET status = ?, error = ?, artifacts = ?, finished = ?, percent = CASE WHEN ? = 'successful' THEN 100 ELSE percent END WHERE id = ? AND status = 'running'");
   q.bind(1, status).bind_null_or(2, error).bind(3, artifacts.dump()).bind(4, now_iso8601()).bind(5, status).bind(6, id).step();
+  forget(id);
   return sqlite3_changes(db_) > 0;
 }
 
@@ -223,6 +255,7 @@ std::optional<std::string> Store::dismiss(const std::string& tenant, const std::
   if (prev != "dismissed") {
     Stmt u(db_, "UPDATE jobs SET status = 'dismissed', finished = COALESCE(finished, ?) WHERE id = ?");
     u.bind(1, now_iso8601()).bind(2, id).step();
+    forget(id);
   }
   return prev;
 }
@@ -230,6 +263,7 @@ std::optional<std::string> Store::dismiss(const std::string& tenant, const std::
 int Store::requeue_running() {
   std::lock_guard<std::mutex> l(m_);
   exec("UPDATE jobs SET status = 'accepted', stage = '', percent = 0 WHERE status = 'running'");
+  forget("");
   return sqlite3_changes(db_);
 }
 
@@ -237,6 +271,7 @@ bool Store::requeue(const std::string& id) {
   std::lock_guard<std::mutex> l(m_);
   Stmt q(db_, "UPDATE jobs SET status = 'accepted', stage = '', percent = 0 WHERE id = ? AND status = 'running'");
   q.bind(1, id).step();
+  forget(id);
   return sqlite3_changes(db_) > 0;
 }
 

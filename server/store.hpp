@@ -1,7 +1,11 @@
 #pragma once
 // The durable job queue and upload registry: SQLite in WAL mode, one row per job, every
 // status change committed (synchronous=FULL) before the caller reports it.
+#include <atomic>
+#include <memory>
 #include <mutex>
+#include <shared_mutex>
+#include <unordered_map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -23,6 +27,7 @@ struct Job {
   nlohmann::json request;    // what was submitted (normalized)
   nlohmann::json artifacts;  // [{name, bytes, sha256, content_type}] once successful
   std::int64_t seq = 0;
+  std::uint64_t version = 0;  // changes whenever the cached row is refreshed
 };
 
 class Store {
@@ -39,6 +44,8 @@ class Store {
   // that job instead (and `created` is false).
   Job add_job(const Job& j, bool& created);
   std::optional<Job> job(const std::string& tenant, const std::string& id);
+  // The status hot path: served from memory (every write through this Store refreshes it).
+  std::shared_ptr<const Job> job_cached(const std::string& tenant, const std::string& id);
   std::optional<Job> job_any(const std::string& id);
   std::optional<Job> job_by_idempotency_key(const std::string& tenant, const std::string& key);
   // Newest first; status "" = any; cursor = seq of the last item of the previous page.
@@ -59,8 +66,12 @@ class Store {
 
  private:
   void exec(const std::string& sql);
+  void forget(const std::string& id);
   sqlite3* db_ = nullptr;
   std::mutex m_;
+  std::shared_mutex cache_m_;
+  std::unordered_map<std::string, std::shared_ptr<const Job>> cache_;
+  std::atomic<std::uint64_t> version_{0};
 };
 
 std::string now_iso8601();

@@ -23,6 +23,7 @@
 #include <thread>
 
 #include "pipeline/core/json_schema.hpp"
+#include "server/config.hpp"
 #include "server/http_server.hpp"
 
 namespace fs = std::filesystem;
@@ -552,4 +553,27 @@ TEST(Server, ConfigIsCheckedAtStart) {
   std::tie(rc, out) = run("--config " + dir + "/unknown.json --data " + dir + "/d");
   EXPECT_NE(out.find("max_qeue: unknown option"), std::string::npos) << out;
   fs::remove_all(dir);
+}
+
+TEST(ServerConfig, ExampleConfigLoadsAndEnvironmentOverrides) {
+  const std::string example = std::string(ROOMTRACE_TEST_DATA) + "/../../deploy/roomtrace.example.json";
+  roomtrace::server::ServerConfig c = roomtrace::server::load_config(example);
+  EXPECT_NO_THROW(c.check());
+  EXPECT_EQ(c.listen, "127.0.0.1:8080");
+  setenv("ROOMTRACE_MAX_QUEUE", "7", 1);
+  setenv("ROOMTRACE_LISTEN", "127.0.0.1:9999", 1);
+  c = roomtrace::server::load_config(example);
+  EXPECT_EQ(c.max_queue, 7);
+  EXPECT_EQ(c.port(), 9999);
+  setenv("ROOMTRACE_MAX_QUEUE", "many", 1);
+  EXPECT_THROW(roomtrace::server::load_config(example), std::exception);
+  unsetenv("ROOMTRACE_MAX_QUEUE");
+  unsetenv("ROOMTRACE_LISTEN");
+  c.tokens.push_back({"acme", "not-a-hash"});
+  try {
+    c.check();
+    FAIL();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("tokens[0].sha256"), std::string::npos) << e.what();
+  }
 }
