@@ -13,6 +13,7 @@ Run add_reconstruct(CLI::App& app) {
     InputArgs in;
     std::string out, config, method;
     std::uint64_t seed = 0;
+    bool debug = false;
   };
   auto a = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("reconstruct", "Reconstruct the room(s) from scans and write the artifacts into OUT/");
@@ -22,10 +23,12 @@ Run add_reconstruct(CLI::App& app) {
                   "JSON options: {\"method\", \"seed\", \"voxel\": {...}, \"rht\": {...}, \"ransac\": {...}, \"room\": {...}, \"occlusion\": {...}}");
   sub->add_option("--method", a->method, "plane detection: rht or ransac (default rht)")->check(CLI::IsMember({"rht", "ransac"}));
   sub->add_option("--seed", a->seed, "random seed of every randomized stage (default 1)");
+  sub->add_flag("--debug-images", a->debug, "write edge, line and candidate images per wall into OUT/debug/");
   return [a, sub]() {
     JobOptions o;
     if (!a->config.empty()) read_job_options(load_json_file(a->config), a->config, o);
     if (!a->method.empty()) o.method = a->method;
+    o.debug_images = a->debug;
     if (sub->count("--seed")) o.seed = a->seed, o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = a->seed;
     Context ctx;
     std::string last;

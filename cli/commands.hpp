@@ -12,4 +12,5 @@ Run add_planes(CLI::App& app);
 Run add_reconstruct(CLI::App& app);
 Run add_run_job(CLI::App& app);
 Run add_serve(CLI::App& app);
+Run add_train(CLI::App& app);
 }  // namespace roomtrace::cli

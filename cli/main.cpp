@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   reg(roomtrace::cli::add_reconstruct);
   reg(roomtrace::cli::add_run_job);
   reg(roomtrace::cli::add_serve);
+  reg(roomtrace::cli::add_train);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

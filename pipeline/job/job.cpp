@@ -9,6 +9,7 @@
 #include "pipeline/core/json_fields.hpp"
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/occlusion/occlusion_json.hpp"
+#include "pipeline/openings/openings_json.hpp"
 #include "pipeline/planes/planes_json.hpp"
 #include "pipeline/room/room_json.hpp"
 
@@ -22,6 +23,7 @@ void JobOptions::check() const {
   method == "rht" ? rht.check() : ransac.check();
   room.check();
   occlusion.check();
+  openings.check();
 }
 
 void read_job_options(const json& j, const std::string& where, JobOptions& o) {
@@ -33,6 +35,7 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
       .object("ransac", [&](JsonFields& s) { read_options(s, o.ransac); })
       .object("room", [&](JsonFields& s) { read_options(s, o.room); })
       .object("occlusion", [&](JsonFields& s) { read_options(s, o.occlusion); })
+      .object("openings", [&](JsonFields& s) { read_options(s, o.openings); })
       .finish();
 }
 
@@ -104,6 +107,9 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   for (auto& w : room.summary.warnings) warnings.push_back(w);
   OcclusionResult occ = stage("occlusion.raytrace", [&] { return label_occlusion(all, room, scan_origins, opt.occlusion, ctx); });
   for (auto& w : occ.summary.warnings) warnings.push_back(w);
+  OpeningOptions oo = opt.openings;
+  if (opt.debug_images && oo.debug_dir.empty()) oo.debug_dir = (fs::path(out_dir) / "debug").string();
+  OpeningsResult ops = stage("openings.svm", [&] { return detect_openings(occ, room, oo, ctx); });
 
   JobResult res;
   json jroom = to_json(room);
@@ -116,7 +122,11 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
       js["grid"] = to_json(s.grid);
       js["labels_image"] = "surfaces/" + s.id + "_labels.png";
       js["depth_image"] = "surfaces/" + s.id + "_depth.png";
-      js["labels"] = {{"occupied", s.occupied}, {"occluded", s.occluded}, {"empty", s.empty}};
+      js["labels"] = {{"occupied", s.occupied}, {"occluded", s.occluded}, {"empty", s.empty}, {"opening", s.opening}};
+      js["openings"] = json::array();
+      for (auto& w : ops.walls)
+        if (w.surface == s.id)
+          for (auto& o : w.openings) js["openings"].push_back(to_json(o));
       res.artifacts.push_back(js["labels_image"]);
       res.artifacts.push_back(js["depth_image"]);
     }
@@ -127,7 +137,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
                {"rooms", {jroom}}, {"warnings", warnings},
                {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans},
                           {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()},
-                          {"planes", to_json(pr.summary)}, {"room", to_json(room.summary)}, {"occlusion", to_json(occ.summary)}}}};
+                          {"planes", to_json(pr.summary)}, {"room", to_json(room.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)}}}};
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
   res.artifacts.insert(res.artifacts.begin(), "model.json");
   return res;

@@ -9,6 +9,7 @@
 #include "pipeline/core/context.hpp"
 #include "pipeline/io/manifest.hpp"
 #include "pipeline/occlusion/occlusion.hpp"
+#include "pipeline/openings/openings.hpp"
 #include "pipeline/planes/planes.hpp"
 #include "pipeline/preprocess/voxel.hpp"
 #include "pipeline/room/room.hpp"
@@ -29,11 +30,13 @@ struct JobOptions {
   RansacOptions ransac;
   RoomOptions room;
   OcclusionOptions occlusion;
+  OpeningOptions openings;
+  bool debug_images = false;   // OUT/debug/<wall>_{edges,lines,candidates}.png
   void check() const;
 };
 
 // Reads {"method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
-// "occlusion": {...}} over the defaults; OptionError naming `where` and the field.
+// "occlusion": {...}, "openings": {...}} over the defaults; OptionError naming `where` and the field.
 void read_job_options(const nlohmann::json& j, const std::string& where, JobOptions& o);
 
 // Reads every scan (one shared offset); InputError when nothing is given.

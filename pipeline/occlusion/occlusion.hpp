@@ -47,7 +47,7 @@ struct SurfaceLabels {
   SurfaceGrid grid;
   Image<std::uint8_t> labels;  // CellLabel values
   Image<float> depth;          // signed distance (m, + into the room) of the nearest point; NaN where none
-  double occupied = 0, occluded = 0, empty = 0;  // fractions of the surface's cells
+  double occupied = 0, occluded = 0, empty = 0, opening = 0;  // fractions of the surface's cells
 };
 
 struct OcclusionSummary {

@@ -265,7 +265,8 @@ TEST(OcclusionScenes, WindowWithNothingInFrontIsEmpty) {
           const Vec3d n = s["plane"]["normal"];
           if (std::fabs(n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + s["plane"]["d"].get<double>()) > 0.05) continue;
           SurfaceLabels sl = read_labels(tmp.file("office_out/") + s["labels_image"].get<std::string>(), s["grid"]);
-          EXPECT_EQ(label_at(sl, p), CellLabel::empty) << o.dump();
+          // Empty, and opening detection then explains it as an opening.
+          EXPECT_EQ(label_at(sl, p), CellLabel::opening) << o.dump();
           ++checked;
         }
       }

@@ -1,0 +1,23 @@
+# OpenCV's imgproc and ml are used here only; the trained SVM (models/openings_svm.yml,
+# written by `roomtrace train`) is embedded so reconstruct never depends on an install path.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc ml)
+set(RT_MODEL ${PROJECT_SOURCE_DIR}/models/openings_svm.yml)
+set(RT_MODEL_CPP ${CMAKE_CURRENT_BINARY_DIR}/embedded_model.cpp)
+if(EXISTS ${RT_MODEL})
+  file(READ ${RT_MODEL} body)
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${RT_MODEL})
+else()
+  set(body "")
+endif()
+# Raw string literals are capped by some compilers; split into 16 KiB pieces.
+string(LENGTH "${body}" len)
+set(pieces "")
+set(pos 0)
+while(pos LESS len)
+  string(SUBSTRING "${body}" ${pos} 16000 piece)
+  string(APPEND pieces "    R\"rtmodel(${piece})rtmodel\"\n")
+  math(EXPR pos "${pos} + 16000")
+endwhile()
+file(GENERATE OUTPUT ${RT_MODEL_CPP} CONTENT "// generated from models/openings_svm.yml\n#include <string>\nnamespace roomtrace {\nconst std::string& builtin_opening_model() {\n  static const std::string m = \"\"\n${pieces};\n  return m;\n}\n}  // namespace roomtrace\n")
+add_library(roomtrace_openings STATIC openings.cpp openings_json.cpp ${RT_MODEL_CPP})
+target_link_libraries(roomtrace_openings PUBLIC roomtrace_occlusion PRIVATE roomtrace_imageio opencv_core opencv_imgproc opencv_ml)

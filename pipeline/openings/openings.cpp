@@ -1,0 +1,598 @@
+#include "pipeline/openings/openings.hpp"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ml.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <numeric>
+
+#include "pipeline/core/error.hpp"
+#include "pipeline/core/parallel.hpp"
+#include "pipeline/core/sysinfo.hpp"
+#include "pipeline/imageio/png.hpp"
+
+namespace roomtrace {
+
+const std::string& builtin_opening_model();  // embedded models/openings_svm.yml
+
+void OpeningOptions::check() const {
+  auto bad = [](const char* f, double v, const char* rule) {
+    throw OptionError(std::string("openings.") + f + " = " + std::to_string(v) + ": " + rule);
+  };
+  if (!(min_width > 0)) bad("min_width", min_width, "must be positive");
+  if (!(max_width > min_width)) bad("max_width", max_width, "must be larger than min_width");
+  if (!(min_height > 0)) bad("min_height", min_height, "must be positive");
+  if (!(max_height > min_height)) bad("max_height", max_height, "must be larger than min_height");
+  if (!(min_area >= 0)) bad("min_area", min_area, "must be >= 0");
+  if (!(line_angle_deg > 0 && line_angle_deg < 45)) bad("line_angle_deg", line_angle_deg, "must be in (0, 45)");
+  if (!(min_line > 0)) bad("min_line", min_line, "must be positive");
+  if (!(line_gap >= 0)) bad("line_gap", line_gap, "must be >= 0");
+  if (!(min_side_support >= 0 && min_side_support <= 1)) bad("min_side_support", min_side_support, "must be in [0, 1]");
+  if (!(door_floor_tolerance >= 0)) bad("door_floor_tolerance", door_floor_tolerance, "must be >= 0");
+  if (max_positions < 2) bad("max_positions", max_positions, "must be at least 2");
+  if (max_candidates < 1) bad("max_candidates", max_candidates, "must be at least 1");
+}
+
+namespace {
+
+const auto kOcc = static_cast<std::uint8_t>(CellLabel::occupied);
+const auto kOccl = static_cast<std::uint8_t>(CellLabel::occluded);
+const auto kEmpty = static_cast<std::uint8_t>(CellLabel::empty);
+const auto kOpening = static_cast<std::uint8_t>(CellLabel::opening);
+
+// Summed-area table over a W x H bottom-up grid: sum over [x0, x1) x [y0, y1) in O(1).
+struct Integral {
+  int W = 0, H = 0;
+  std::vector<double> s;
+  template <class F>
+  void build(int w, int h, F&& value) {
+    W = w, H = h;
+    s.assign(static_cast<std::size_t>(w + 1) * (h + 1), 0.0);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) at(x + 1, y + 1) = value(x, y) + at(x, y + 1) + at(x + 1, y) - at(x, y);
+  }
+  double& at(int x, int y) { return s[static_cast<std::size_t>(y) * (W + 1) + x]; }
+  double get(int x, int y) const { return s[static_cast<std::size_t>(y) * (W + 1) + x]; }
+  double sum(int x0, int y0, int x1, int y1) const {
+    x0 = std::clamp(x0, 0, W), x1 = std::clamp(x1, 0, W), y0 = std::clamp(y0, 0, H), y1 = std::clamp(y1, 0, H);
+    if (x1 <= x0 || y1 <= y0) return 0;
+    return get(x1, y1) - get(x0, y1) - get(x1, y0) + get(x0, y0);
+  }
+};
+
+struct WallImages {
+  int W = 0, H = 0;
+  double cell = 0.02;
+  std::vector<std::uint8_t> lab;  // bottom-up
+  std::vector<float> depth;       // bottom-up, NaN where no point
+  cv::Mat edges;                  // top-down (image convention), 0/255
+  // occupied, occluded, empty, "opening-like" (empty or recessed), depth moments, edges
+  Integral occ, occl, emp, open_like, wall, n, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz, ecol, erow;
+};
+
+std::uint8_t lab_at(const WallImages& w, int x, int y) { return w.lab[static_cast<std::size_t>(y) * w.W + x]; }
+float depth_at(const WallImages& w, int x, int y) { return w.depth[static_cast<std::size_t>(y) * w.W + x]; }
+
+WallImages prepare(const SurfaceLabels& s) {
+  WallImages w;
+  w.W = s.labels.width, w.H = s.labels.height, w.cell = s.grid.cell;
+  w.lab.resize(static_cast<std::size_t>(w.W) * w.H);
+  w.depth.resize(w.lab.size());
+  for (int y = 0; y < w.H; ++y)
+    for (int x = 0; x < w.W; ++x) {
+      w.lab[static_cast<std::size_t>(y) * w.W + x] = s.labels.at(x, w.H - 1 - y);
+      w.depth[static_cast<std::size_t>(y) * w.W + x] = s.depth.at(x, w.H - 1 - y);
+    }
+  // The edge image: Canny plus Sobel x/y magnitude of an 8-bit image of the depth, where cells
+  // without points sit far below the surface (empty) or halfway (occluded).
+  cv::Mat img(w.H, w.W, CV_8U);
+  for (int y = 0; y < w.H; ++y)
+    for (int x = 0; x < w.W; ++x) {
+      const std::uint8_t l = lab_at(w, x, y);
+      const float d = depth_at(w, x, y);
+      std::uint8_t v = 0;
+      if (l == kOcc && !std::isnan(d)) v = static_cast<std::uint8_t>(std::clamp(160.0 + d * 1200.0, 40.0, 255.0));
+      else if (l == kOccl) v = 100;
+      img.at<std::uint8_t>(w.H - 1 - y, x) = v;
+    }
+  cv::Mat canny, gx, gy, mag;
+  cv::Canny(img, canny, 40, 120);
+  cv::Sobel(img, gx, CV_32F, 1, 0, 3);
+  cv::Sobel(img, gy, CV_32F, 0, 1, 3);
+  cv::magnitude(gx, gy, mag);
+  cv::Mat sob = mag > 200;  // a step of about 50 grey levels (4 cm of depth, or a hole)
+  cv::bitwise_or(canny, sob, w.edges);
+
+  auto E = [&](int x, int y) { return x >= 0 && y >= 0 && x < w.W && y < w.H && w.edges.at<std::uint8_t>(w.H - 1 - y, x) > 0; };
+  w.occ.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc ? 1.0 : 0.0; });
+  w.occl.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOccl ? 1.0 : 0.0; });
+  w.emp.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kEmpty ? 1.0 : 0.0; });
+  w.open_like.build(w.W, w.H, [&](int x, int y) {
+    const std::uint8_t l = lab_at(w, x, y);
+    const float d = depth_at(w, x, y);
+    return (l == kEmpty || (l == kOcc && d < -0.025f)) ? 1.0 : 0.0;
+  });
+  // Wall: measured on the plane; recessed cells (a closed door leaf, a mullion) are opening-
+  // like, protruding ones (a fan, a pipe) hide what is behind like occlusion does.
+  w.wall.build(w.W, w.H, [&](int x, int y) {
+    const float d = depth_at(w, x, y);
+    return lab_at(w, x, y) == kOcc && std::fabs(d) <= 0.025f ? 1.0 : 0.0;
+  });
+  auto occd = [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)); };
+  const double c = w.cell;
+  w.n.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? 1.0 : 0.0; });
+  w.sx.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? x * c : 0.0; });
+  w.sy.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? y * c : 0.0; });
+  w.sz.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? depth_at(w, x, y) : 0.0; });
+  w.sxx.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? x * c * x * c : 0.0; });
+  w.syy.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? y * c * y * c : 0.0; });
+  w.sxy.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? x * c * y * c : 0.0; });
+  w.sxz.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? x * c * depth_at(w, x, y) : 0.0; });
+  w.syz.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? y * c * depth_at(w, x, y) : 0.0; });
+  w.szz.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? double(depth_at(w, x, y)) * depth_at(w, x, y) : 0.0; });
+  // Edge support of sides: an edge pixel within one cell of the side counts.
+  w.ecol.build(w.W, w.H, [&](int x, int y) { return E(x - 1, y) || E(x, y) || E(x + 1, y) ? 1.0 : 0.0; });
+  w.erow.build(w.W, w.H, [&](int x, int y) { return E(x, y - 1) || E(x, y) || E(x, y + 1) ? 1.0 : 0.0; });
+  return w;
+}
+
+// RMS of the least-squares plane z = a x + b y + d over the measured cells of a rectangle,
+// from the summed moments (O(1) per candidate).
+double plane_rms(const WallImages& w, int x0, int y0, int x1, int y1) {
+  const double n = w.n.sum(x0, y0, x1, y1);
+  if (n < 6) return 0;
+  const double Sx = w.sx.sum(x0, y0, x1, y1), Sy = w.sy.sum(x0, y0, x1, y1), Sz = w.sz.sum(x0, y0, x1, y1);
+  cv::Matx33d A(w.sxx.sum(x0, y0, x1, y1), w.sxy.sum(x0, y0, x1, y1), Sx, w.sxy.sum(x0, y0, x1, y1), w.syy.sum(x0, y0, x1, y1), Sy, Sx, Sy, n);
+  cv::Vec3d b(w.sxz.sum(x0, y0, x1, y1), w.syz.sum(x0, y0, x1, y1), Sz);
+  cv::Vec3d p;
+  if (!cv::solve(A, b, p, cv::DECOMP_CHOLESKY)) return 0;
+  // Residual sum of squares = Szz - p·b for the normal-equation solution.
+  const double rss = w.szz.sum(x0, y0, x1, y1) - p.dot(b);
+  return std::sqrt(std::max(0.0, rss) / n);
+}
+
+struct Position {
+  double at = 0, length = 0;
+};
+
+// Line positions (cells) along one axis, merged within 2 cells, strongest first, capped.
+std::vector<int> positions(std::vector<Position> ps, int limit, int border) {
+  std::sort(ps.begin(), ps.end(), [](auto& a, auto& b) { return a.at < b.at; });
+  std::vector<Position> merged;
+  for (auto& p : ps) {
+    if (!merged.empty() && p.at - merged.back().at / std::max(merged.back().length, 1e-9) <= 2.0) {
+      merged.back().at += p.at * p.length, merged.back().length += p.length;
+    } else {
+      merged.push_back({p.at * p.length, p.length});
+    }
+  }
+  for (auto& m : merged) m.at /= std::max(m.length, 1e-9);
+  std::sort(merged.begin(), merged.end(), [](auto& a, auto& b) { return a.length > b.length; });
+  if (static_cast<int>(merged.size()) > limit) merged.resize(static_cast<std::size_t>(limit));
+  std::vector<int> out = {0, border};  // the wall's own borders bound openings too (a door's bottom)
+  for (auto& m : merged) out.push_back(static_cast<int>(std::lround(m.at)));
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+double side_v(const WallImages& w, int x, int y0, int y1) {  // vertical side at column boundary x
+  if (x <= 0 || x >= w.W) return 1.0;
+  const int c = std::clamp(x, 0, w.W - 1);
+  return w.ecol.sum(c, y0, c + 1, y1) / std::max(1, y1 - y0);
+}
+double side_h(const WallImages& w, int y, int x0, int x1) {
+  if (y <= 0 || y >= w.H) return 1.0;
+  const int r = std::clamp(y, 0, w.H - 1);
+  return w.erow.sum(x0, r, x1, r + 1) / std::max(1, x1 - x0);
+}
+
+void features(const WallImages& w, Candidate& c, double sl, double sr, double sb, double st) {
+  const double cell = w.cell;
+  const int x0 = c.x0, x1 = c.x1, y0 = c.y0, y1 = c.y1;
+  const double area_cells = static_cast<double>(x1 - x0) * (y1 - y0);
+  const double wd = (x1 - x0) * cell, ht = (y1 - y0) * cell;
+  const double occ = w.occ.sum(x0, y0, x1, y1) / area_cells, occl = w.occl.sum(x0, y0, x1, y1) / area_cells,
+               emp = w.emp.sum(x0, y0, x1, y1) / area_cells;
+  // Depth contrast: mean depth inside against a band of 3 cells around (measured cells only).
+  const double nin = w.n.sum(x0, y0, x1, y1), zin = w.sz.sum(x0, y0, x1, y1);
+  const double nall = w.n.sum(x0 - 3, y0 - 3, x1 + 3, y1 + 3) - nin, zall = w.sz.sum(x0 - 3, y0 - 3, x1 + 3, y1 + 3) - zin;
+  const double contrast = (nin > 10 && nall > 10) ? std::fabs(zin / nin - zall / nall) : 0.0;
+  c.f = {static_cast<float>(wd * ht),
+         static_cast<float>(wd / ht),
+         static_cast<float>(static_cast<double>(x1 - x0) / w.W),
+         static_cast<float>(static_cast<double>(y1 - y0) / w.H),
+         static_cast<float>((w.H - y1) * cell),
+         static_cast<float>(y0 * cell),
+         static_cast<float>(x0 * cell),
+         static_cast<float>((w.W - x1) * cell),
+         static_cast<float>(plane_rms(w, x0, y0, x1, y1)),
+         static_cast<float>(occ),
+         static_cast<float>(occl),
+         static_cast<float>(emp),
+         0.0f,  // interior rectangles (after all candidates exist)
+         (sl >= 0.5 && sr >= 0.5 && st >= 0.5 && sb < 0.3 && y0 > 0) || (y0 == 0 && st >= 0.5) ? 1.0f : 0.0f,  // inverted U (own)
+         static_cast<float>((sl + sr + sb + st) / 4),
+         static_cast<float>(contrast)};
+  // Selection score in m²: opening-like cells gained minus wall and unknown cells taken in,
+  // so the whole of a window with a mullion beats either half, and a frame too large loses.
+  const double like = w.open_like.sum(x0, y0, x1, y1), wall = w.wall.sum(x0, y0, x1, y1);
+  const double unknown = area_cells - like - wall;  // occluded or protruding
+  c.score = (like - 2.0 * wall - 0.2 * unknown) * cell * cell + 0.05 * c.f[14];
+}
+
+struct Model {
+  cv::Ptr<cv::ml::SVM> svm;
+  std::vector<double> mean, sd;
+};
+
+Model load_model(const std::string& path) {
+  Model m;
+  cv::FileStorage fs;
+  if (path.empty()) fs.open(builtin_opening_model(), cv::FileStorage::READ | cv::FileStorage::MEMORY);
+  else fs.open(path, cv::FileStorage::READ);
+  if (!fs.isOpened()) throw InputError((path.empty() ? std::string("built-in opening model") : path) + ": cannot read the SVM model");
+  if (static_cast<int>(fs["features"]) != kOpeningFeatures)
+    throw InputError((path.empty() ? std::string("built-in opening model") : path) + ": expects " + std::to_string(static_cast<int>(fs["features"])) +
+                     " features, this build computes " + std::to_string(kOpeningFeatures) + "; retrain with `roomtrace train`");
+  fs["mean"] >> m.mean;
+  fs["sd"] >> m.sd;
+  m.svm = cv::ml::SVM::create();
+  m.svm->read(fs["svm"]);
+  if (!m.svm->isTrained()) throw InputError("opening model: the SVM is not trained");
+  return m;
+}
+
+cv::Mat scaled(const std::vector<std::array<float, kOpeningFeatures>>& x, const std::vector<double>& mean, const std::vector<double>& sd) {
+  cv::Mat m(static_cast<int>(x.size()), kOpeningFeatures, CV_32F);
+  for (int i = 0; i < m.rows; ++i)
+    for (int k = 0; k < kOpeningFeatures; ++k) m.at<float>(i, k) = static_cast<float>((x[i][k] - mean[k]) / sd[k]);
+  return m;
+}
+
+double iou(const Candidate& a, const Candidate& b) {
+  const int ix = std::max(0, std::min(a.x1, b.x1) - std::max(a.x0, b.x0)), iy = std::max(0, std::min(a.y1, b.y1) - std::max(a.y0, b.y0));
+  const double inter = static_cast<double>(ix) * iy;
+  const double ua = static_cast<double>(a.x1 - a.x0) * (a.y1 - a.y0) + static_cast<double>(b.x1 - b.x0) * (b.y1 - b.y0) - inter;
+  return inter / std::max(ua, 1.0);
+}
+bool inside(const Candidate& a, const Candidate& b) {  // a within b
+  return a.x0 >= b.x0 && a.x1 <= b.x1 && a.y0 >= b.y0 && a.y1 <= b.y1;
+}
+
+// Moves each side by up to 3 cells to where "opening-like" cells start (the edge pixel may
+// lie on either side of the true boundary).
+void refine(const WallImages& w, Candidate& c) {
+  auto col = [&](int x) { return x < 0 || x >= w.W ? 0.0 : w.open_like.sum(x, c.y0, x + 1, c.y1) / std::max(1, c.y1 - c.y0); };
+  auto row = [&](int y) { return y < 0 || y >= w.H ? 0.0 : w.open_like.sum(c.x0, y, c.x1, y + 1) / std::max(1, c.x1 - c.x0); };
+  auto best = [](int at, auto&& in, auto&& out) {
+    int b = at;
+    double bv = -1e9;
+    for (int k = at - 3; k <= at + 3; ++k) {
+      const double v = in(k) - out(k);
+      if (v > bv + 1e-9) bv = v, b = k;
+    }
+    return b;
+  };
+  c.x0 = best(c.x0, [&](int k) { return col(k); }, [&](int k) { return col(k - 1); });
+  c.x1 = best(c.x1, [&](int k) { return col(k - 1); }, [&](int k) { return col(k); });
+  if (c.y0 > 0) c.y0 = best(c.y0, [&](int k) { return row(k); }, [&](int k) { return row(k - 1); });
+  c.y1 = best(c.y1, [&](int k) { return row(k - 1); }, [&](int k) { return row(k); });
+  c.x0 = std::clamp(c.x0, 0, w.W - 1), c.x1 = std::clamp(c.x1, c.x0 + 1, w.W);
+  c.y0 = std::clamp(c.y0, 0, w.H - 1), c.y1 = std::clamp(c.y1, c.y0 + 1, w.H);
+}
+
+void debug_images(const std::string& dir, const std::string& id, const WallImages& w, const std::vector<cv::Vec4i>& lines,
+                  const std::vector<Candidate>& cands, const std::vector<Candidate>& finals) {
+  namespace fs = std::filesystem;
+  fs::create_directories(dir);
+  Image<std::uint8_t> e(w.W, w.H);
+  std::copy(w.edges.datastart, w.edges.dataend, e.data.begin());
+  write_png((fs::path(dir) / (id + "_edges.png")).string(), e);
+  cv::Mat rgb(w.H, w.W, CV_8UC3, cv::Scalar(0, 0, 0));
+  for (auto& l : lines) cv::line(rgb, {l[0], l[1]}, {l[2], l[3]}, cv::Scalar(255, 255, 0), 1);
+  std::vector<std::uint8_t> buf(rgb.datastart, rgb.dataend);
+  write_png_rgb((fs::path(dir) / (id + "_lines.png")).string(), w.W, w.H, buf);
+  cv::Mat cr(w.H, w.W, CV_8UC3, cv::Scalar(0, 0, 0));
+  for (auto& c : cands)
+    if (c.accepted) cv::rectangle(cr, {c.x0, w.H - c.y1}, {c.x1 - 1, w.H - 1 - c.y0}, cv::Scalar(90, 90, 90), 1);
+  for (auto& c : finals) cv::rectangle(cr, {c.x0, w.H - c.y1}, {c.x1 - 1, w.H - 1 - c.y0}, cv::Scalar(0, 255, 0), 1);
+  std::vector<std::uint8_t> b2(cr.datastart, cr.dataend);
+  write_png_rgb((fs::path(dir) / (id + "_candidates.png")).string(), w.W, w.H, b2);
+}
+
+std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& opt, WallOpenings* st, std::vector<cv::Vec4i>* keep_lines) {
+  std::vector<cv::Vec4i> lines;
+  const double c = w.cell;
+  cv::HoughLinesP(w.edges, lines, 1, CV_PI / 180, std::max(8, static_cast<int>(opt.min_line / c / 2)), opt.min_line / c, opt.line_gap / c);
+  std::vector<Position> pu, pv;
+  const double tol = std::tan(opt.line_angle_deg * M_PI / 180);
+  std::vector<cv::Vec4i> kept;
+  for (auto& l : lines) {
+    const double dx = l[2] - l[0], dy = l[3] - l[1];
+    if (std::fabs(dx) <= tol * std::fabs(dy)) {
+      pu.push_back({(l[0] + l[2]) / 2.0, std::fabs(dy)}), kept.push_back(l);
+    } else if (std::fabs(dy) <= tol * std::fabs(dx)) {
+      pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
+    }
+  }
+  const std::vector<int> xs = positions(pu, opt.max_positions, w.W), ys = positions(pv, opt.max_positions, w.H);
+  if (st) st->lines = static_cast<int>(kept.size()), st->positions_u = static_cast<int>(xs.size()), st->positions_v = static_cast<int>(ys.size());
+  if (keep_lines) *keep_lines = kept;
+  std::vector<Candidate> out;
+  const int wmin = static_cast<int>(std::ceil(opt.min_width / c)), wmax = static_cast<int>(opt.max_width / c);
+  const int hmin = static_cast<int>(std::ceil(opt.min_height / c)), hmax = static_cast<int>(opt.max_height / c);
+  for (std::size_t a = 0; a < xs.size(); ++a)
+    for (std::size_t b = a + 1; b < xs.size(); ++b) {
+      const int x0 = xs[a], x1 = xs[b];
+      if (x1 - x0 < wmin) continue;
+      if (x1 - x0 > wmax) break;
+      for (std::size_t p = 0; p < ys.size(); ++p)
+        for (std::size_t q = p + 1; q < ys.size(); ++q) {
+          const int y0 = ys[p], y1 = ys[q];
+          if (y1 - y0 < hmin) continue;
+          if (y1 - y0 > hmax) break;
+          if ((x1 - x0) * c * (y1 - y0) * c < opt.min_area) continue;
+          if (x0 == 0 && x1 == w.W) continue;  // a whole-wall band is no opening
+          const double sl = side_v(w, x0, y0, y1), sr = side_v(w, x1, y0, y1), sb = side_h(w, y0, x0, x1), stp = side_h(w, y1, x0, x1);
+          if (sl < opt.min_side_support || sr < opt.min_side_support || stp < opt.min_side_support) continue;
+          if (sb < opt.min_side_support && y0 > 0) continue;
+          Candidate cd;
+          cd.x0 = x0, cd.x1 = x1, cd.y0 = y0, cd.y1 = y1;
+          features(w, cd, sl, sr, sb, stp);
+          out.push_back(cd);
+        }
+    }
+  if (static_cast<int>(out.size()) > opt.max_candidates) {
+    std::sort(out.begin(), out.end(), [](auto& a, auto& b) { return a.f[14] > b.f[14]; });
+    out.resize(static_cast<std::size_t>(opt.max_candidates));
+  }
+  // Interior rectangles and inverted-U shapes inside each candidate.
+  std::vector<std::size_t> order(out.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](auto a, auto b) { return out[a].x0 < out[b].x0; });
+  for (std::size_t ii = 0; ii < order.size(); ++ii) {
+    Candidate& o = out[order[ii]];
+    int interior = 0, us = static_cast<int>(o.f[13]);
+    for (std::size_t jj = ii + 1; jj < order.size() && out[order[jj]].x0 < o.x1; ++jj) {
+      const Candidate& i = out[order[jj]];
+      if (i.x0 > o.x0 && i.x1 < o.x1 && i.y0 >= o.y0 && i.y1 < o.y1) ++interior, us += static_cast<int>(i.f[13]);
+    }
+    o.f[12] = static_cast<float>(interior), o.f[13] = static_cast<float>(us);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOptions& opt, WallOpenings* stats) {
+  const WallImages w = prepare(s);
+  return candidates_of(w, opt, stats, nullptr);
+}
+
+OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx) {
+  opt.check();
+  const double t0 = now_seconds();
+  OpeningsResult res;
+  const Model model = load_model(opt.model);
+  res.summary.model = opt.model.empty() ? "built-in" : opt.model;
+  std::vector<std::size_t> walls;
+  for (std::size_t k = 0; k < occ.surfaces.size(); ++k)
+    if (occ.surfaces[k].kind == "wall") walls.push_back(k);
+  res.walls.resize(walls.size());
+  std::mutex svm_m;  // cv::ml::SVM::predict is const but not documented thread-safe
+  parallel_for(walls.size(), 0, [&](std::size_t wi) {
+    ctx.check_cancel();
+    const double tw = now_seconds();
+    SurfaceLabels& s = occ.surfaces[walls[wi]];
+    WallOpenings& out = res.walls[wi];
+    out.surface = s.id;
+    const WallImages w = prepare(s);
+    std::vector<cv::Vec4i> lines;
+    std::vector<Candidate> cands = candidates_of(w, opt, &out, opt.debug_dir.empty() ? nullptr : &lines);
+    out.candidates = static_cast<int>(cands.size());
+    std::vector<Candidate> acc;
+    if (!cands.empty()) {
+      std::vector<std::array<float, kOpeningFeatures>> x;
+      for (auto& c : cands) x.push_back(c.f);
+      cv::Mat X = scaled(x, model.mean, model.sd), raw;
+      {
+        std::lock_guard<std::mutex> l(svm_m);
+        model.svm->predict(X, raw, cv::ml::StatModel::RAW_OUTPUT);
+      }
+      for (std::size_t i = 0; i < cands.size(); ++i) {
+        // OpenCV's raw output is the signed distance with class 1 on the negative side.
+        cands[i].decision = -raw.at<float>(static_cast<int>(i));
+        cands[i].accepted = cands[i].decision > 0;
+        if (cands[i].accepted) acc.push_back(cands[i]);
+      }
+    }
+    out.accepted = static_cast<int>(acc.size());
+    std::vector<Candidate> finals;
+    if (!acc.empty()) {
+      // k from the data: connected groups of candidates overlapping by IoU > 0.5; then k-means on
+      // (centre, sqrt(area)) in metres.
+      std::vector<int> comp(acc.size(), -1);
+      int k = 0;
+      for (std::size_t i = 0; i < acc.size(); ++i) {
+        if (comp[i] >= 0) continue;
+        std::vector<std::size_t> stack = {i};
+        comp[i] = k;
+        while (!stack.empty()) {
+          const std::size_t a = stack.back();
+          stack.pop_back();
+          for (std::size_t b = 0; b < acc.size(); ++b)
+            if (comp[b] < 0 && iou(acc[a], acc[b]) > 0.5) comp[b] = k, stack.push_back(b);
+        }
+        ++k;
+      }
+      cv::Mat pts(static_cast<int>(acc.size()), 3, CV_32F), labels, centres;
+      for (std::size_t i = 0; i < acc.size(); ++i) {
+        const auto& c = acc[i];
+        pts.at<float>(static_cast<int>(i), 0) = static_cast<float>((c.x0 + c.x1) / 2.0 * w.cell);
+        pts.at<float>(static_cast<int>(i), 1) = static_cast<float>((c.y0 + c.y1) / 2.0 * w.cell);
+        pts.at<float>(static_cast<int>(i), 2) = static_cast<float>(std::sqrt(c.f[0]));
+      }
+      {
+        std::lock_guard<std::mutex> l(svm_m);  // cv::theRNG is per thread, but keep k-means runs ordered and seeded
+        cv::theRNG().state = 0x5eed;
+        cv::kmeans(pts, std::min<int>(k, pts.rows), labels, cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-4), 3,
+                   cv::KMEANS_PP_CENTERS, centres);
+      }
+      out.clusters = k;
+      std::map<int, std::size_t> best;
+      for (std::size_t i = 0; i < acc.size(); ++i) {
+        const int l = labels.at<int>(static_cast<int>(i));
+        auto it = best.find(l);
+        if (it == best.end() || acc[i].score > acc[it->second].score) best[l] = i;
+      }
+      for (auto& [l, i] : best) finals.push_back(acc[i]);
+      for (auto& f : finals) {
+        refine(w, f);
+        // A door whose lower part hides behind furniture: nothing measured between its
+        // bottom and the floor but occlusion means it may reach the floor.
+        if (f.y0 > 0) {
+          const double below = static_cast<double>(f.x1 - f.x0) * f.y0;
+          if (w.occ.sum(f.x0, 0, f.x1, f.y0) < 0.25 * below) f.y0 = 0;
+        }
+      }
+      // Overlaps: the better one stays.
+      std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.score > b.score; });
+      std::vector<Candidate> kept;
+      for (auto& f : finals) {
+        bool clash = false;
+        for (auto& g : kept) clash |= iou(f, g) > 0.1 || inside(f, g) || inside(g, f);
+        if (!clash) kept.push_back(f);
+      }
+      // Two windows side by side with the same sill and head and a bar between (a mullion, a
+      // pipe in front): one window. The other half may have lost its cluster to this one, so
+      // every accepted candidate can complete a final.
+      const int join = static_cast<int>(std::ceil(0.12 / w.cell)), same = static_cast<int>(std::ceil(0.06 / w.cell));
+      for (auto& A : kept)
+        for (const auto& B : acc) {
+          Candidate b = B;
+          refine(w, b);
+          const bool right = b.x0 >= A.x1 && b.x0 - A.x1 <= join, left = b.x1 <= A.x0 && A.x0 - b.x1 <= join;
+          if ((right || left) && std::abs(A.y0 - b.y0) <= same && std::abs(A.y1 - b.y1) <= same) {
+            bool clash = false;
+            for (auto& K : kept) clash |= &K != &A && (iou(b, K) > 0.1 || inside(b, K) || inside(K, b));
+            if (clash) continue;
+            A.x0 = std::min(A.x0, b.x0), A.x1 = std::max(A.x1, b.x1);
+          }
+        }
+      for (bool merged = true; merged;) {
+        merged = false;
+        for (std::size_t a = 0; a < kept.size() && !merged; ++a)
+          for (std::size_t b = 0; b < kept.size() && !merged; ++b) {
+            if (a == b) continue;
+            Candidate &A = kept[a], &B = kept[b];
+            if (B.x0 >= A.x1 && B.x0 - A.x1 <= join && std::abs(A.y0 - B.y0) <= same && std::abs(A.y1 - B.y1) <= same) {
+              A.x1 = B.x1, A.y0 = std::min(A.y0, B.y0), A.y1 = std::max(A.y1, B.y1), A.decision = std::max(A.decision, B.decision);
+              kept.erase(kept.begin() + static_cast<std::ptrdiff_t>(b));
+              merged = true;
+            }
+          }
+      }
+      finals = kept;
+    }
+    std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.x0 < b.x0; });
+    const double c = w.cell;
+    auto world = [&](double u, double v) {
+      return std::array<double, 3>{s.grid.origin[0] + u * s.grid.u[0] + v * s.grid.v[0], s.grid.origin[1] + u * s.grid.u[1] + v * s.grid.v[1],
+                                   s.grid.origin[2] + u * s.grid.u[2] + v * s.grid.v[2]};
+    };
+    for (auto& f : finals) {
+      Opening o;
+      o.u0 = f.x0 * c, o.u1 = f.x1 * c, o.v0 = f.y0 * c, o.v1 = f.y1 * c;
+      o.width = o.u1 - o.u0, o.height = o.v1 - o.v0;
+      const double floor_at_grid = room.floor_z - s.grid.origin[2];  // the grid starts at the wall's floor corner
+      o.sill = std::max(0.0, o.v0 - std::max(0.0, floor_at_grid));
+      o.kind = o.v0 <= opt.door_floor_tolerance ? "door" : "window";
+      if (o.kind == "door") o.sill = 0;
+      o.confidence = 1.0 / (1.0 + std::exp(-2.0 * f.decision));
+      o.corners = {world(o.u0, o.v0), world(o.u0, o.v1), world(o.u1, o.v1), world(o.u1, o.v0)};
+      out.openings.push_back(o);
+      // Relabel: the opening's empty cells are openings.
+      for (int y = f.y0; y < f.y1; ++y)
+        for (int x = f.x0; x < f.x1; ++x) {
+          std::uint8_t& l = s.labels.at(x, s.labels.height - 1 - y);
+          if (l == kEmpty || l == kOccl) l = kOpening;
+        }
+    }
+    // Every other empty cell is missing data: the inpainting mask.
+    for (auto& l : s.labels.data)
+      if (l == kEmpty) l = kOccl;
+    if (!opt.debug_dir.empty()) debug_images(opt.debug_dir, s.id, w, lines, cands, finals);
+    out.seconds = now_seconds() - tw;
+  });
+  // Floors and ceilings have no openings: their empty cells are missing data as well.
+  for (auto& s : occ.surfaces)
+    if (s.kind != "wall")
+      for (auto& l : s.labels.data)
+        if (l == kEmpty) l = kOccl;
+  int no = 0;
+  for (auto& w : res.walls) {
+    res.summary.candidates += w.candidates, res.summary.accepted += w.accepted;
+    for (auto& o : w.openings) o.id = "O" + std::to_string(++no);
+  }
+  res.summary.openings = no;
+  // Fractions after relabeling.
+  for (auto& s : occ.surfaces) {
+    std::size_t cnt[5] = {};
+    for (auto l : s.labels.data) ++cnt[l];
+    const double tot = static_cast<double>(cnt[1] + cnt[2] + cnt[3] + cnt[4]);
+    if (tot > 0) s.occupied = cnt[1] / tot, s.occluded = cnt[2] / tot, s.empty = cnt[3] / tot, s.opening = cnt[4] / tot;
+  }
+  res.summary.seconds = now_seconds() - t0;
+  return res;
+}
+
+TrainReport train_opening_svm(const std::vector<std::array<float, kOpeningFeatures>>& x, const std::vector<int>& y, std::uint64_t seed,
+                              const std::string& path) {
+  if (x.empty()) throw InputError("train: no candidates to learn from");
+  TrainReport rep;
+  rep.samples = static_cast<int>(x.size());
+  rep.positives = static_cast<int>(std::count(y.begin(), y.end(), 1));
+  if (rep.positives == 0 || rep.positives == rep.samples) throw InputError("train: need both positive and negative candidates");
+  std::vector<double> mean(kOpeningFeatures, 0), sd(kOpeningFeatures, 0);
+  for (auto& r : x)
+    for (int k = 0; k < kOpeningFeatures; ++k) mean[k] += r[k];
+  for (auto& m : mean) m /= x.size();
+  for (auto& r : x)
+    for (int k = 0; k < kOpeningFeatures; ++k) sd[k] += (r[k] - mean[k]) * (r[k] - mean[k]);
+  for (auto& s : sd) s = std::max(std::sqrt(s / x.size()), 1e-6);
+  cv::Mat X = scaled(x, mean, sd), Y(static_cast<int>(y.size()), 1, CV_32S);
+  for (std::size_t i = 0; i < y.size(); ++i) Y.at<int>(static_cast<int>(i)) = y[i];
+  auto svm = cv::ml::SVM::create();
+  svm->setType(cv::ml::SVM::C_SVC);
+  svm->setKernel(cv::ml::SVM::RBF);
+  svm->setTermCriteria(cv::TermCriteria(cv::TermCriteria::MAX_ITER + cv::TermCriteria::EPS, 20000, 1e-6));
+  cv::theRNG().state = seed;  // the k-fold split
+  auto data = cv::ml::TrainData::create(X, cv::ml::ROW_SAMPLE, Y);
+  using G = cv::ml::SVM;
+  svm->trainAuto(data, 5, G::getDefaultGrid(G::C), G::getDefaultGrid(G::GAMMA), G::getDefaultGrid(G::P), G::getDefaultGrid(G::NU),
+                 G::getDefaultGrid(G::COEF), G::getDefaultGrid(G::DEGREE), true);
+  rep.c = svm->getC(), rep.gamma = svm->getGamma();
+  cv::Mat pred;
+  svm->predict(X, pred);
+  int ok = 0;
+  for (int i = 0; i < pred.rows; ++i) ok += static_cast<int>(pred.at<float>(i)) == y[i];
+  rep.cv_accuracy = static_cast<double>(ok) / pred.rows;  // training accuracy of the chosen model
+  cv::FileStorage fs(path + ".tmp.yml", cv::FileStorage::WRITE);
+  fs << "format" << "roomtrace.openings_svm/1";
+  fs << "features" << kOpeningFeatures;
+  fs << "mean" << mean << "sd" << sd;
+  fs << "svm" << "{";
+  svm->write(fs);
+  fs << "}";
+  fs.release();
+  std::filesystem::rename(path + ".tmp.yml", path);
+  return rep;
+}
+
+}  // namespace roomtrace

@@ -1,0 +1,84 @@
+#pragma once
+// Opening detection (stage `openings.svm`, after Adan & Huber 2011): rectangles from the
+// edges of each wall's depth image, 14 (+2) features each, an RBF SVM, clustering, one
+// best candidate per cluster, window or door.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/context.hpp"
+#include "pipeline/occlusion/occlusion.hpp"
+#include "pipeline/room/room.hpp"
+
+namespace roomtrace {
+
+struct OpeningOptions {
+  double min_width = 0.4, max_width = 3.0;    // m
+  double min_height = 0.4, max_height = 2.6;  // m
+  double min_area = 0.25;                     // m²
+  double line_angle_deg = 5;                  // deg, lines this close to vertical/horizontal are kept
+  double min_line = 0.2;                      // m, shortest Hough segment
+  double line_gap = 0.06;                     // m, Hough gap bridged inside a segment
+  double min_side_support = 0.5;              // fraction of each candidate side on edge pixels
+  double door_floor_tolerance = 0.10;         // m, an opening whose bottom is this close to the floor is a door
+  int max_positions = 60;                     // distinct line positions per direction and wall (cap: pairs grow quadratically)
+  int max_candidates = 20000;                 // per wall, after pruning (the best supported are kept)
+  std::string model;                          // SVM file; empty = the model built into the binary
+  std::string debug_dir;                      // when set: <id>_edges.png, _lines.png, _candidates.png per wall
+  void check() const;
+};
+
+constexpr int kOpeningFeatures = 16;
+
+struct Candidate {
+  int x0 = 0, x1 = 0, y0 = 0, y1 = 0;  // cell columns [x0, x1), rows from the bottom [y0, y1)
+  std::array<float, kOpeningFeatures> f{};
+  double score = 0, decision = 0;
+  bool accepted = false;
+};
+
+struct Opening {
+  std::string id, kind;  // window | door
+  double u0 = 0, u1 = 0, v0 = 0, v1 = 0;  // m in the wall's grid frame (v up from the grid origin)
+  double confidence = 0;
+  std::vector<std::array<double, 3>> corners;  // world: bottom-left, top-left, top-right, bottom-right
+  double width = 0, height = 0, sill = 0;
+};
+
+struct WallOpenings {
+  std::string surface;
+  int lines = 0, positions_u = 0, positions_v = 0, candidates = 0, accepted = 0, clusters = 0;
+  double seconds = 0;
+  std::vector<Opening> openings;
+};
+
+struct OpeningsSummary {
+  int candidates = 0, accepted = 0, openings = 0;
+  double seconds = 0;
+  std::string model;
+  std::vector<std::string> warnings;
+};
+
+struct OpeningsResult {
+  std::vector<WallOpenings> walls;  // one per wall surface, in the occlusion result's order
+  OpeningsSummary summary;
+};
+
+// The features of every candidate of one wall (no SVM): what training and detection share.
+std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOptions& opt, WallOpenings* stats = nullptr);
+
+// Detects openings on the walls of `occ` and relabels their cells: opening cells become
+// CellLabel::opening, every other empty cell becomes occluded (the inpainting mask).
+OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx = {});
+
+// Training: features and labels -> an RBF SVM with C and gamma by k-fold cross-validation;
+// the scaling is stored in the file. Same inputs and seed, same file.
+struct TrainReport {
+  int samples = 0, positives = 0;
+  double c = 0, gamma = 0, cv_accuracy = 0;
+};
+TrainReport train_opening_svm(const std::vector<std::array<float, kOpeningFeatures>>& x, const std::vector<int>& y,
+                              std::uint64_t seed, const std::string& path);
+
+}  // namespace roomtrace

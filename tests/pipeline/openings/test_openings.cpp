@@ -1,0 +1,181 @@
+// Opening detection: the features on a hand-made wall, the SVM file, and generated scenes
+// (seeds the training never saw: it uses 1001+) scored by eval.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "pipeline/core/error.hpp"
+#include "pipeline/eval/eval.hpp"
+#include "pipeline/job/job.hpp"
+#include "pipeline/openings/openings.hpp"
+#include "pipeline/synth/synth.hpp"
+#include "tests/test_util.hpp"
+
+using namespace roomtrace;
+using nlohmann::json;
+
+namespace {
+
+// A 4 x 2.5 m wall at 2 cm: measured everywhere (depth noise 2 mm, plus a 1 cm tilt over
+// the window's width) except an empty 1.2 x 1.0 m window at u 1.0, sill 1.0.
+SurfaceLabels wall_with_window(double tilt = 0) {
+  SurfaceLabels s;
+  s.id = "W", s.kind = "wall";
+  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.02, 200, 125};
+  s.labels = Image<std::uint8_t>(200, 125, static_cast<std::uint8_t>(CellLabel::occupied));
+  s.depth = Image<float>(200, 125, 0.0f);
+  std::mt19937 rng(3);
+  std::normal_distribution<float> noise(0, 0.002f);
+  for (int r = 0; r < 125; ++r)
+    for (int c = 0; c < 200; ++c) {
+      const int y = 124 - r;
+      s.depth.at(c, r) = noise(rng) + static_cast<float>(tilt * c / 200.0);
+      if (c >= 50 && c < 110 && y >= 50 && y < 100) {
+        s.labels.at(c, r) = static_cast<std::uint8_t>(CellLabel::empty);
+        s.depth.at(c, r) = std::numeric_limits<float>::quiet_NaN();
+      }
+    }
+  return s;
+}
+
+const Candidate* exact(const std::vector<Candidate>& cs, int x0, int x1, int y0, int y1, int tol = 1) {
+  for (auto& c : cs)
+    if (std::abs(c.x0 - x0) <= tol && std::abs(c.x1 - x1) <= tol && std::abs(c.y0 - y0) <= tol && std::abs(c.y1 - y1) <= tol) return &c;
+  return nullptr;
+}
+
+}  // namespace
+
+TEST(Openings, FourteenFeaturesOfTheTrueWindowCandidate) {
+  const SurfaceLabels s = wall_with_window();
+  WallOpenings st;
+  std::vector<Candidate> cs = wall_candidates(s, OpeningOptions{}, &st);
+  ASSERT_FALSE(cs.empty());
+  EXPECT_GE(st.lines, 4);
+  const Candidate* c = exact(cs, 50, 110, 50, 100);
+  ASSERT_NE(c, nullptr) << cs.size() << " candidates";
+  const auto& f = c->f;
+  const double w = (c->x1 - c->x0) * 0.02, h = (c->y1 - c->y0) * 0.02;
+  EXPECT_NEAR(f[0], w * h, 1e-4);                 // area
+  EXPECT_NEAR(f[1], w / h, 1e-4);                 // aspect
+  EXPECT_NEAR(f[2], (c->x1 - c->x0) / 200.0, 1e-5);
+  EXPECT_NEAR(f[3], (c->y1 - c->y0) / 125.0, 1e-5);
+  EXPECT_NEAR(f[4], (125 - c->y1) * 0.02, 1e-5);  // to the top
+  EXPECT_NEAR(f[5], c->y0 * 0.02, 1e-5);          // to the bottom
+  EXPECT_NEAR(f[6], c->x0 * 0.02, 1e-5);          // to the left
+  EXPECT_NEAR(f[7], (200 - c->x1) * 0.02, 1e-5);  // to the right
+  EXPECT_NEAR(f[8], 0.002, 0.0006);               // plane-fit RMS = the depth noise
+  EXPECT_GT(f[11], 0.9f);                         // empty
+  EXPECT_LT(f[9], 0.1f);                          // occupied
+  EXPECT_NEAR(f[10], 0.0, 1e-6);                  // occluded
+  EXPECT_GT(f[14], 0.8f);                         // edges along all four sides
+  // The plane fit removes a tilt: RMS stays the noise, not the 1 cm ramp.
+  const SurfaceLabels tilted = wall_with_window(0.05);
+  std::vector<Candidate> ct = wall_candidates(tilted, OpeningOptions{});
+  const Candidate* t = exact(ct, 50, 110, 50, 100);
+  ASSERT_NE(t, nullptr);
+  EXPECT_NEAR(t->f[8], 0.002, 0.0008);
+}
+
+TEST(Openings, DetectsTheWindowAndRelabelsItsCells) {
+  OcclusionResult occ;
+  occ.surfaces.push_back(wall_with_window());
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(occ, room, OpeningOptions{});
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "window");
+  EXPECT_NEAR(o.u0, 1.0, 0.03);
+  EXPECT_NEAR(o.width, 1.2, 0.04);
+  EXPECT_NEAR(o.height, 1.0, 0.04);
+  EXPECT_NEAR(o.sill, 1.0, 0.03);
+  EXPECT_GT(o.confidence, 0.5);
+  ASSERT_EQ(o.corners.size(), 4u);
+  EXPECT_NEAR(o.corners[2][0], o.u0 + o.width, 1e-9);
+  EXPECT_NEAR(o.corners[2][2], o.sill + o.height, 1e-9);
+  // No empty cell is left: the window's are openings, any other would be occluded.
+  std::size_t opening = 0, empty = 0;
+  for (auto l : occ.surfaces[0].labels.data) opening += l == static_cast<std::uint8_t>(CellLabel::opening), empty += l == static_cast<std::uint8_t>(CellLabel::empty);
+  EXPECT_EQ(empty, 0u);
+  EXPECT_NEAR(static_cast<double>(opening), 60.0 * 50.0, 300.0);
+  EXPECT_NEAR(occ.surfaces[0].opening, 3000.0 / 25000.0, 0.015);
+}
+
+TEST(Openings, ABadModelFileIsAClearError) {
+  OcclusionResult occ;
+  occ.surfaces.push_back(wall_with_window());
+  OpeningOptions o;
+  o.model = "/nonexistent/svm.yml";
+  try {
+    detect_openings(occ, RoomModel{}, o);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/svm.yml: cannot read the SVM model"), std::string::npos) << e.what();
+  }
+  o = {};
+  o.max_width = 0.1;
+  EXPECT_THROW(o.check(), OptionError);
+}
+
+TEST(Openings, TrainingIsReproducible) {
+  rt_test::TempDir tmp;
+  std::vector<std::array<float, kOpeningFeatures>> x;
+  std::vector<int> y;
+  std::mt19937 rng(5);
+  std::normal_distribution<float> n(0, 1);
+  for (int i = 0; i < 300; ++i) {
+    std::array<float, kOpeningFeatures> f;
+    const int label = i % 3 == 0 ? 1 : -1;
+    for (auto& v : f) v = n(rng) + (label == 1 ? 1.5f : 0.0f);
+    x.push_back(f), y.push_back(label);
+  }
+  const TrainReport a = train_opening_svm(x, y, 7, tmp.file("a.yml")), b = train_opening_svm(x, y, 7, tmp.file("b.yml"));
+  auto slurp = [](const std::string& p) {
+    std::ifstream f(p);
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+  };
+  EXPECT_EQ(slurp(tmp.file("a.yml")), slurp(tmp.file("b.yml")));
+  EXPECT_EQ(a.c, b.c);
+  EXPECT_GT(a.cv_accuracy, 0.9);
+  EXPECT_EQ(a.positives, 100);
+  EXPECT_THROW(train_opening_svm({}, {}, 1, tmp.file("c.yml")), InputError);
+}
+
+TEST(OpeningScenes, PrecisionRecallKindAndSizeOnUnseenSeeds) {
+  rt_test::TempDir tmp;
+  int truth = 0, model = 0, matched = 0, kind_ok = 0, in_empty = 0;
+  double ew = 0, eh = 0;
+  for (auto [preset, seed] : {std::pair{"office", 203}, {"office", 204}, {"seminar", 203}, {"skewed", 202}, {"multiscan", 202}}) {
+    SynthOptions so;
+    so.preset = preset, so.seed = seed;
+    const std::string scene = tmp.file(std::string(preset) + std::to_string(seed)), out = scene + "_out";
+    run_synth(so, scene);
+    JobInputs in;
+    in.manifest = scene + "/scans.json";
+    run_job(in, JobOptions{}, out);
+    const json rep = run_eval(scene + "/truth.json", out + "/model.json");
+    const json& o = rep["openings"];
+    truth += o["truth"].get<int>(), model += o["model"].get<int>(), matched += o["matched"].get<int>();
+    in_empty += o["in_walls_without_openings"].get<int>();
+    for (auto& m : o["matches"]) {
+      kind_ok += m["kind_truth"] == m["kind_model"];
+      ew += m["width_error_m"].get<double>(), eh += m["height_error_m"].get<double>();
+    }
+    // Each office has a window with a mullion: found as one window, so nothing spurious.
+    if (std::string(preset) == "office") EXPECT_EQ(o["model"], o["matched"]) << preset << seed << "\n" << o.dump(1);
+  }
+  ASSERT_GT(matched, 0);
+  EXPECT_GE(double(matched) / model, 0.9) << matched << "/" << model;
+  EXPECT_GE(double(matched) / truth, 0.9) << matched << "/" << truth;
+  EXPECT_GE(double(kind_ok) / matched, 0.95);
+  EXPECT_LE(ew / matched, 0.05);
+  EXPECT_LE(eh / matched, 0.05);
+  EXPECT_EQ(in_empty, 0);
+}
