@@ -8,6 +8,7 @@
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/json_fields.hpp"
 #include "pipeline/core/sysinfo.hpp"
+#include "pipeline/io/ply_writer.hpp"
 #include "pipeline/occlusion/occlusion_json.hpp"
 #include "pipeline/openings/openings_json.hpp"
 #include "pipeline/planes/planes_json.hpp"
@@ -24,18 +25,22 @@ void JobOptions::check() const {
   room.check();
   occlusion.check();
   openings.check();
+  inpaint.check();
 }
 
 void read_job_options(const json& j, const std::string& where, JobOptions& o) {
   JsonFields root(j, where);
   root.get("method", o.method).get("seed", o.seed);
-  o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = o.seed;
+  o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = o.inpaint.random_seed = o.seed;
   root.object("voxel", [&](JsonFields& s) { s.get("voxel_size", o.voxel.voxel_size).get("random_seed", o.voxel.random_seed); })
       .object("rht", [&](JsonFields& s) { read_options(s, o.rht); })
       .object("ransac", [&](JsonFields& s) { read_options(s, o.ransac); })
       .object("room", [&](JsonFields& s) { read_options(s, o.room); })
       .object("occlusion", [&](JsonFields& s) { read_options(s, o.occlusion); })
       .object("openings", [&](JsonFields& s) { read_options(s, o.openings); })
+      .object("inpaint", [&](JsonFields& s) {
+        s.get("method", o.inpaint.method).get("radius", o.inpaint.radius).get("keep_band", o.inpaint.keep_band).get("random_seed", o.inpaint.random_seed);
+      })
       .finish();
 }
 
@@ -132,12 +137,22 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
     }
     return 0;
   });
+  InpaintSummary isum;
+  stage("reconstruct.inpaint", [&] {
+    PointCloud rec = reconstruct_surfaces(all, occ, opt.inpaint, isum, ctx);
+    io::write_ply((fs::path(out_dir) / "reconstructed.ply").string(), rec);
+    res.artifacts.push_back("reconstructed.ply");
+    return 0;
+  });
+  json sig = json::object();
+  for (auto& [id, v] : isum.sigma) sig[id] = v;
   const auto& off = all.offset();
   res.model = {{"schema", "roomtrace.model/1"}, {"units", "m"}, {"origin_offset", {off[0], off[1], off[2]}},
                {"rooms", {jroom}}, {"warnings", warnings},
                {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans},
                           {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()},
-                          {"planes", to_json(pr.summary)}, {"room", to_json(room.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)}}}};
+                          {"planes", to_json(pr.summary)}, {"room", to_json(room.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)},
+                          {"inpaint", {{"measured_points", isum.measured}, {"filled_points", isum.filled}, {"surface_sigma_m", sig}, {"seconds", isum.seconds}}}}}};
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
   res.artifacts.insert(res.artifacts.begin(), "model.json");
   return res;

@@ -10,6 +10,7 @@
 #include "pipeline/io/manifest.hpp"
 #include "pipeline/occlusion/occlusion.hpp"
 #include "pipeline/openings/openings.hpp"
+#include "pipeline/reconstruct/inpaint.hpp"
 #include "pipeline/planes/planes.hpp"
 #include "pipeline/preprocess/voxel.hpp"
 #include "pipeline/room/room.hpp"
@@ -31,12 +32,13 @@ struct JobOptions {
   RoomOptions room;
   OcclusionOptions occlusion;
   OpeningOptions openings;
+  InpaintOptions inpaint;
   bool debug_images = false;   // OUT/debug/<wall>_{edges,lines,candidates}.png
   void check() const;
 };
 
 // Reads {"method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
-// "occlusion": {...}, "openings": {...}} over the defaults; OptionError naming `where` and the field.
+// "occlusion": {...}, "openings": {...}, "inpaint": {...}} over the defaults; OptionError naming `where` and the field.
 void read_job_options(const nlohmann::json& j, const std::string& where, JobOptions& o);
 
 // Reads every scan (one shared offset); InputError when nothing is given.

@@ -231,7 +231,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   parallel_for(frames.size(), nt, [&](std::size_t k) {
     const Frame& f = frames[k];
     SurfaceLabels& out = res.surfaces[k];
-    out.id = room.surfaces[k].id, out.kind = room.surfaces[k].kind, out.grid = f.grid;
+    out.id = room.surfaces[k].id, out.kind = room.surfaces[k].kind, out.grid = f.grid, out.normal = a3(f.n);
     const int W = f.grid.width, H = f.grid.height;
     out.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::none));
     out.depth = Image<float>(W, H, std::numeric_limits<float>::quiet_NaN());

@@ -45,6 +45,7 @@ struct SurfaceGrid {
 struct SurfaceLabels {
   std::string id, kind;
   SurfaceGrid grid;
+  Vec3d normal{0, 0, 1};       // unit, into the room (depth is measured along it)
   Image<std::uint8_t> labels;  // CellLabel values
   Image<float> depth;          // signed distance (m, + into the room) of the nearest point; NaN where none
   double occupied = 0, occluded = 0, empty = 0, opening = 0;  // fractions of the surface's cells

@@ -507,6 +507,16 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
                                    s.grid.origin[2] + u * s.grid.u[2] + v * s.grid.v[2]};
     };
     for (auto& f : finals) {
+      // Grow each side over strips that are still mostly empty (a cell or two the edge
+      // image put on the wrong side), at most 3 cells.
+      auto strip_empty = [&](int x0, int y0, int x1, int y1) {
+        const double a = static_cast<double>(x1 - x0) * (y1 - y0);
+        return a > 0 && x0 >= 0 && y0 >= 0 && x1 <= w.W && y1 <= w.H && w.emp.sum(x0, y0, x1, y1) >= 0.5 * a;
+      };
+      for (int k = 0; k < 3 && strip_empty(f.x0 - 1, f.y0, f.x0, f.y1); ++k) --f.x0;
+      for (int k = 0; k < 3 && strip_empty(f.x1, f.y0, f.x1 + 1, f.y1); ++k) ++f.x1;
+      for (int k = 0; k < 3 && f.y0 > 0 && strip_empty(f.x0, f.y0 - 1, f.x1, f.y0); ++k) --f.y0;
+      for (int k = 0; k < 3 && strip_empty(f.x0, f.y1, f.x1, f.y1 + 1); ++k) ++f.y1;
       Opening o;
       o.u0 = f.x0 * c, o.u1 = f.x1 * c, o.v0 = f.y0 * c, o.v1 = f.y1 * c;
       o.width = o.u1 - o.u0, o.height = o.v1 - o.v0;
@@ -517,11 +527,12 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
       o.confidence = 1.0 / (1.0 + std::exp(-2.0 * f.decision));
       o.corners = {world(o.u0, o.v0), world(o.u0, o.v1), world(o.u1, o.v1), world(o.u1, o.v0)};
       out.openings.push_back(o);
-      // Relabel: the opening's empty cells are openings.
+      // Relabel: every cell of the opening is opening (a closed leaf, a mullion or a fan
+      // inside it included), so nothing is inpainted there.
       for (int y = f.y0; y < f.y1; ++y)
         for (int x = f.x0; x < f.x1; ++x) {
           std::uint8_t& l = s.labels.at(x, s.labels.height - 1 - y);
-          if (l == kEmpty || l == kOccl) l = kOpening;
+          if (l != static_cast<std::uint8_t>(CellLabel::none)) l = kOpening;
         }
     }
     // Every other empty cell is missing data: the inpainting mask.

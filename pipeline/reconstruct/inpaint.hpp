@@ -1,0 +1,34 @@
+#pragma once
+// Occlusion reconstruction (stage `reconstruct.inpaint`): the occluded cells of each
+// surface's depth image are inpainted (OpenCV, Telea or Navier-Stokes), given the measured
+// depth spread of that surface as Gaussian noise, and put back in 3D; with the measured
+// surface points (clutter removed) they make the reconstructed cloud.
+#include <cstdint>
+#include <string>
+
+#include "pipeline/core/context.hpp"
+#include "pipeline/occlusion/occlusion.hpp"
+
+namespace roomtrace {
+
+struct InpaintOptions {
+  std::string method = "telea";  // telea | ns
+  double radius = 0.06;          // m, neighbourhood the inpainting draws from
+  double keep_band = 0.0;        // m, measured points within this of the plane are kept; 0 = 3 x the surface's spread (>= 1 cm)
+  std::uint64_t random_seed = 1; // the added noise
+  void check() const;
+};
+
+struct InpaintSummary {
+  std::size_t measured = 0, filled = 0;
+  double seconds = 0;
+  std::vector<std::pair<std::string, double>> sigma;  // per surface: measured depth spread (m)
+};
+
+// Returns the cloud (world offset of `full`) with attributes label (0 floor, 1 ceiling,
+// 2 wall), surface (index into occ.surfaces) and source (0 measured, 1 reconstructed).
+// Opening cells stay empty. The labels of `occ` must already have their openings.
+PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
+                                const Context& ctx = {});
+
+}  // namespace roomtrace
