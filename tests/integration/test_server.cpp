@@ -209,9 +209,10 @@ class Daemon {
   int port_ = 0;
 };
 
-std::string make_archive(const std::string& path, const std::vector<std::pair<std::string, std::string>>& files, const std::string& symlink = "") {
+std::string make_archive(const std::string& path, const std::vector<std::pair<std::string, std::string>>& files, const std::string& symlink = "",
+                         bool zip = false) {
   archive* a = archive_write_new();
-  archive_write_set_format_pax_restricted(a);
+  zip ? archive_write_set_format_zip(a) : archive_write_set_format_pax_restricted(a);
   archive_write_open_filename(a, path.c_str());
   for (auto& [name, data] : files) {
     archive_entry* e = archive_entry_new();
@@ -333,6 +334,11 @@ TEST(Server, BundlesAreUnpackedSafely) {
   Response r = d.post("/v1/jobs", tar, {{"Content-Type", "application/x-tar"}});
   ASSERT_EQ(r.status, 201) << r.body;
   EXPECT_EQ(d.wait(r.js()["id"], {"successful", "failed"})["status"], "successful");
+
+  std::string zip = make_archive(dir + "/ok.zip", {{"scans.json", manifest.dump()}, {"scan_000.ply", slurp(scenes().small)}}, "", true);
+  Response z = d.post("/v1/jobs", zip, {{"Content-Type", "application/zip"}});
+  ASSERT_EQ(z.status, 201) << z.body;
+  EXPECT_EQ(d.wait(z.js()["id"], {"successful", "failed"})["status"], "successful");
 
   auto refused = [&](const std::string& body, const std::string& expect) {
     Response b = d.post("/v1/jobs", body, {{"Content-Type", "application/x-tar"}});

@@ -211,11 +211,9 @@ TEST(OcclusionScenes, BasementLabelsAndFourScansUncoverTheWorstWall) {
   json m1, m4;
   json r1 = labels_report("basement", 202, tmp, &m1), r4 = labels_report("multiscan", 202, tmp, &m4);
   for (auto* rep : {&r1, &r4}) {
-    // Occupied and occluded meet the 95 % target; the few empty cells (one window, one door)
-    // lose up to a cell at each edge, which costs up to 11 % of that class (see the note).
-    EXPECT_GE((*rep)["labels"]["accuracy"]["occupied"].get<double>(), 0.95) << (*rep)["labels"].dump(1);
-    EXPECT_GE((*rep)["labels"]["accuracy"]["occluded"].get<double>(), 0.95) << (*rep)["labels"].dump(1);
-    EXPECT_GE((*rep)["labels"]["accuracy"]["empty"].get<double>(), 0.85) << (*rep)["labels"].dump(1);
+    // The final labels (opening cells count as empty): every class at 95 %.
+    for (const char* cls : {"occupied", "occluded", "empty"})
+      EXPECT_GE((*rep)["labels"]["accuracy"][cls].get<double>(), 0.95) << cls << "\n" << (*rep)["labels"].dump(1);
   }
   // The basement's worst wall (most occluded from one scanner) with four scanners.
   std::string worst;
