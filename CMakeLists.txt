@@ -42,6 +42,7 @@ find_path(LZF_INCLUDE_DIR lzf.h PATH_SUFFIXES liblzf REQUIRED)
 
 add_subdirectory(schemas)
 add_subdirectory(pipeline)
+add_subdirectory(export)
 add_subdirectory(server)
 add_subdirectory(cli)
 

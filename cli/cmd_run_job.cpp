@@ -39,7 +39,8 @@ Run add_run_job(CLI::App& app) {
       ctx.on_progress = [&](const std::string& stage, double pct) {
         static const std::map<std::string, std::pair<double, double>> share = {
             {"io", {0, 15}}, {"preprocess.voxel", {15, 20}}, {"planes.rht", {20, 50}}, {"planes.ransac", {20, 50}},
-            {"room", {50, 58}}, {"occlusion.raytrace", {58, 85}}, {"openings.svm", {85, 90}}, {"export.images", {90, 94}}, {"reconstruct.inpaint", {94, 99}}};
+            {"room", {50, 58}}, {"occlusion.raytrace", {58, 85}}, {"openings.svm", {85, 90}}, {"export.images", {90, 93}}, {"reconstruct.inpaint", {93, 97}},
+            {"export.glb", {97, 98}}, {"export.obj", {98, 99}}};
         auto it = share.find(stage);
         const double total = it == share.end() ? pct : it->second.first + (it->second.second - it->second.first) * pct / 100;
         char buf[32];

@@ -47,3 +47,10 @@ target_link_libraries(roomtrace_server_tests PRIVATE roomtrace_server roomtrace_
   Boost::system Threads::Threads GTest::gtest_main)
 add_dependencies(roomtrace_server_tests roomtrace)
 gtest_discover_tests(roomtrace_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
+find_package(assimp REQUIRED)
+add_executable(roomtrace_export_tests integration/test_exports.cpp)
+target_compile_definitions(roomtrace_export_tests PRIVATE ${RT_TEST_DEFS})
+target_link_libraries(roomtrace_export_tests PRIVATE nlohmann_json::nlohmann_json assimp::assimp GTest::gtest_main)
+add_dependencies(roomtrace_export_tests roomtrace)
+gtest_discover_tests(roomtrace_export_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

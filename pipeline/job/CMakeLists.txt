@@ -1,2 +1,2 @@
 add_library(roomtrace_job STATIC job.cpp)
-target_link_libraries(roomtrace_job PUBLIC roomtrace_io roomtrace_preprocess roomtrace_planes roomtrace_room roomtrace_occlusion roomtrace_openings roomtrace_reconstruct)
+target_link_libraries(roomtrace_job PUBLIC roomtrace_io roomtrace_preprocess roomtrace_planes roomtrace_room roomtrace_occlusion roomtrace_openings roomtrace_reconstruct roomtrace_export)

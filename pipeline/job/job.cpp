@@ -4,6 +4,7 @@
 #include <fstream>
 #include <memory>
 
+#include "export/exporters.hpp"
 #include "pipeline/core/atomic_file.hpp"
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/json_fields.hpp"
@@ -153,8 +154,18 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
                           {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()},
                           {"planes", to_json(pr.summary)}, {"room", to_json(room.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)},
                           {"inpaint", {{"measured_points", isum.measured}, {"filled_points", isum.filled}, {"surface_sigma_m", sig}, {"seconds", isum.seconds}}}}}};
+  // The exports are made from model.json's content alone (the daemon can make them too).
+  stage("export.glb", [&] {
+    exporter::write_glb(res.model, (fs::path(out_dir) / "model.glb").string());
+    return 0;
+  });
+  stage("export.obj", [&] {
+    exporter::write_obj(res.model, (fs::path(out_dir) / "model.obj").string());
+    return 0;
+  });
+  res.model["stats"]["timings_s"] = timings;
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
-  res.artifacts.insert(res.artifacts.begin(), "model.json");
+  res.artifacts.insert(res.artifacts.begin(), {"model.json", "model.glb", "model.obj", "model.mtl"});
   return res;
 }
 
