@@ -1,4 +1,5 @@
 // roomtrace reconstruct: the whole job (pipeline/job) on local files, into OUT/.
+#include <filesystem>
 #include <iostream>
 #include <memory>
 
@@ -29,6 +30,7 @@ Run add_reconstruct(CLI::App& app) {
     if (!a->config.empty()) read_job_options(load_json_file(a->config), a->config, o);
     if (!a->method.empty()) o.method = a->method;
     o.debug_images = a->debug;
+    o.job_id = std::filesystem::absolute(a->out).lexically_normal().filename().string();
     if (sub->count("--seed")) o.seed = a->seed, o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = a->seed;
     Context ctx;
     std::string last;

@@ -33,6 +33,7 @@ Run add_run_job(CLI::App& app) {
       const nlohmann::json job = load_json_file((d / "job.json").string());
       JobOptions o;
       read_job_options(job.value("options", nlohmann::json::object()), "options", o);
+      o.job_id = fs::absolute(d).filename().string();
       Context ctx;
       ctx.cancel = &g_cancel;
       // The job's percent: each stage owns a share of 0-100 (roughly its usual cost).
@@ -40,7 +41,7 @@ Run add_run_job(CLI::App& app) {
         static const std::map<std::string, std::pair<double, double>> share = {
             {"io", {0, 15}}, {"preprocess.voxel", {15, 20}}, {"planes.rht", {20, 50}}, {"planes.ransac", {20, 50}},
             {"room", {50, 58}}, {"occlusion.raytrace", {58, 85}}, {"openings.svm", {85, 90}}, {"export.images", {90, 93}}, {"reconstruct.inpaint", {93, 97}},
-            {"export.glb", {97, 98}}, {"export.obj", {98, 99}}};
+            {"export.glb", {97, 98}}, {"export.obj", {98, 98.5}}, {"export.ifc", {98.5, 99}}};
         auto it = share.find(stage);
         const double total = it == share.end() ? pct : it->second.first + (it->second.second - it->second.first) * pct / 100;
         char buf[32];

@@ -1,6 +1,7 @@
 # The exporters: tinygltf (GLB) and assimp (OBJ) are included only here.
 find_package(TinyGLTF REQUIRED)
 find_package(assimp REQUIRED)
-add_library(roomtrace_export STATIC mesh.cpp glb.cpp obj.cpp)
+find_package(OpenSSL REQUIRED)
+add_library(roomtrace_export STATIC mesh.cpp glb.cpp obj.cpp ifc.cpp)
 target_include_directories(roomtrace_export PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(roomtrace_export PUBLIC nlohmann_json::nlohmann_json PRIVATE roomtrace_core TinyGLTF::TinyGLTF assimp::assimp)
+target_link_libraries(roomtrace_export PUBLIC nlohmann_json::nlohmann_json PRIVATE roomtrace_core TinyGLTF::TinyGLTF assimp::assimp OpenSSL::Crypto)

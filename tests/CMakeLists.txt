@@ -51,6 +51,6 @@ gtest_discover_tests(roomtrace_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIME
 find_package(assimp REQUIRED)
 add_executable(roomtrace_export_tests integration/test_exports.cpp)
 target_compile_definitions(roomtrace_export_tests PRIVATE ${RT_TEST_DEFS})
-target_link_libraries(roomtrace_export_tests PRIVATE nlohmann_json::nlohmann_json assimp::assimp GTest::gtest_main)
+target_link_libraries(roomtrace_export_tests PRIVATE roomtrace_export nlohmann_json::nlohmann_json assimp::assimp GTest::gtest_main)
 add_dependencies(roomtrace_export_tests roomtrace)
 gtest_discover_tests(roomtrace_export_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

@@ -27,11 +27,14 @@ void JobOptions::check() const {
   occlusion.check();
   openings.check();
   inpaint.check();
+  if (!(wall_thickness > 0)) throw OptionError("ifc.wall_thickness = " + std::to_string(wall_thickness) + ": must be positive");
+  if (!(slab_thickness > 0)) throw OptionError("ifc.slab_thickness = " + std::to_string(slab_thickness) + ": must be positive");
 }
 
 void read_job_options(const json& j, const std::string& where, JobOptions& o) {
   JsonFields root(j, where);
   root.get("method", o.method).get("seed", o.seed);
+  root.object("ifc", [&](JsonFields& s) { s.get("wall_thickness", o.wall_thickness).get("slab_thickness", o.slab_thickness); });
   o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = o.inpaint.random_seed = o.seed;
   root.object("voxel", [&](JsonFields& s) { s.get("voxel_size", o.voxel.voxel_size).get("random_seed", o.voxel.random_seed); })
       .object("rht", [&](JsonFields& s) { read_options(s, o.rht); })
@@ -163,9 +166,13 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
     exporter::write_obj(res.model, (fs::path(out_dir) / "model.obj").string());
     return 0;
   });
+  stage("export.ifc", [&] {
+    exporter::write_ifc(res.model, (fs::path(out_dir) / "model.ifc").string(), opt.job_id, {opt.wall_thickness, opt.slab_thickness});
+    return 0;
+  });
   res.model["stats"]["timings_s"] = timings;
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
-  res.artifacts.insert(res.artifacts.begin(), {"model.json", "model.glb", "model.obj", "model.mtl"});
+  res.artifacts.insert(res.artifacts.begin(), {"model.json", "model.glb", "model.obj", "model.mtl", "model.ifc"});
   return res;
 }
 

@@ -34,6 +34,9 @@ struct JobOptions {
   OpeningOptions openings;
   InpaintOptions inpaint;
   bool debug_images = false;   // OUT/debug/<wall>_{edges,lines,candidates}.png
+  double wall_thickness = 0.20;  // m, IFC walls (model.ifc)
+  double slab_thickness = 0.20;  // m, IFC floor slab
+  std::string job_id = "local";  // seeds the IFC GlobalIds (the daemon: the job id)
   void check() const;
 };
 

@@ -16,6 +16,8 @@
 #include <set>
 #include <string>
 
+#include "export/exporters.hpp"
+
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -127,4 +129,116 @@ TEST(Exports, AssimpReadsGlbAndObjWithEverySurfaceAndOpening) {
   for (unsigned k = 0; k < g->mNumMeshes; ++k)
     if (std::string(g->mMeshes[k]->mName.C_Str()) == "R1.F") floor_y = g->mMeshes[k]->mVertices[0].y;
   EXPECT_NEAR(floor_y + m["origin_offset"][2].get<double>(), m["rooms"][0]["floor_z"].get<double>(), 0.01);
+}
+
+namespace {
+// IFC4 attribute counts of the entity types roomtrace writes.
+const std::map<std::string, int> kIfcAttributes = {
+    {"IFCCARTESIANPOINT", 1}, {"IFCDIRECTION", 1}, {"IFCAXIS2PLACEMENT3D", 3}, {"IFCAXIS2PLACEMENT2D", 2},
+    {"IFCGEOMETRICREPRESENTATIONCONTEXT", 6}, {"IFCGEOMETRICREPRESENTATIONSUBCONTEXT", 10}, {"IFCSIUNIT", 4},
+    {"IFCUNITASSIGNMENT", 1}, {"IFCPROJECT", 9}, {"IFCLOCALPLACEMENT", 2}, {"IFCSITE", 14}, {"IFCBUILDING", 12},
+    {"IFCBUILDINGSTOREY", 10}, {"IFCRELAGGREGATES", 6}, {"IFCSHAPEREPRESENTATION", 4}, {"IFCPRODUCTDEFINITIONSHAPE", 3},
+    {"IFCRECTANGLEPROFILEDEF", 5}, {"IFCEXTRUDEDAREASOLID", 4}, {"IFCPOLYLINE", 1}, {"IFCARBITRARYCLOSEDPROFILEDEF", 3},
+    {"IFCSPACE", 11}, {"IFCPROPERTYSINGLEVALUE", 4}, {"IFCPROPERTYSET", 5}, {"IFCRELDEFINESBYPROPERTIES", 6},
+    {"IFCQUANTITYAREA", 5}, {"IFCQUANTITYLENGTH", 5}, {"IFCELEMENTQUANTITY", 6}, {"IFCWALL", 9}, {"IFCOPENINGELEMENT", 9},
+    {"IFCRELVOIDSELEMENT", 6}, {"IFCDOOR", 13}, {"IFCWINDOW", 13}, {"IFCRELFILLSELEMENT", 6}, {"IFCSLAB", 9},
+    {"IFCCOVERING", 9}, {"IFCRELSPACEBOUNDARY", 9}, {"IFCRELCONTAINEDINSPATIALSTRUCTURE", 6}};
+const std::set<std::string> kRooted = {"IFCPROJECT", "IFCSITE", "IFCBUILDING", "IFCBUILDINGSTOREY", "IFCSPACE", "IFCWALL", "IFCOPENINGELEMENT",
+                                       "IFCDOOR", "IFCWINDOW", "IFCSLAB", "IFCCOVERING", "IFCRELAGGREGATES", "IFCRELVOIDSELEMENT",
+                                       "IFCRELFILLSELEMENT", "IFCRELSPACEBOUNDARY", "IFCRELCONTAINEDINSPATIALSTRUCTURE", "IFCPROPERTYSET",
+                                       "IFCRELDEFINESBYPROPERTIES", "IFCELEMENTQUANTITY"};
+}  // namespace
+
+TEST(Exports, IfcOpensInWebIfcWithEveryElementAndRelation) {
+  const json& m = scene().model;
+  int walls = 0, windows = 0, doors = 0;
+  for (auto& s : m["rooms"][0]["surfaces"]) {
+    walls += s["kind"] == "wall";
+    for (auto& o : s["openings"]) (o["kind"] == "door" ? doors : windows) += 1;
+  }
+  const std::string tools = std::string(ROOMTRACE_TEST_DATA) + "/../../tools/node_modules";
+  ASSERT_TRUE(fs::is_directory(tools + "/web-ifc")) << "run deploy/install-deps.sh (it installs web-ifc)";
+  const std::string out = run("NODE_PATH=" + tools + " node " + std::string(ROOMTRACE_TEST_DATA) + "/../integration/ifc_check.cjs " + scene().dir +
+                              "/out/model.ifc");
+  const json r = json::parse(out, nullptr, false);
+  ASSERT_FALSE(r.is_discarded()) << out;
+  EXPECT_EQ(r["schema"], "IFC4");
+  EXPECT_EQ(r["IfcSpace"], m["rooms"].size());
+  EXPECT_EQ(r["IfcWall"], walls);
+  EXPECT_EQ(r["IfcWindow"], windows);
+  EXPECT_EQ(r["IfcDoor"], doors);
+  EXPECT_EQ(r["IfcOpeningElement"], windows + doors);
+  EXPECT_EQ(r["IfcRelVoidsElement"], windows + doors);
+  EXPECT_EQ(r["IfcRelFillsElement"], windows + doors);
+  EXPECT_EQ(r["IfcSlab"], 1);
+  EXPECT_EQ(r["IfcCovering"], 1);
+  EXPECT_EQ(r["IfcRelSpaceBoundary"], m["rooms"][0]["surfaces"].size());
+  EXPECT_EQ(r["geometry"], walls + 2 + windows + doors);  // bodies web-ifc could mesh
+  // Each void relation links the opening to the wall model.json puts it in; fills carry the sizes.
+  std::map<std::string, std::string> wall_of;
+  std::map<std::string, std::pair<double, double>> size_of;
+  for (auto& s : m["rooms"][0]["surfaces"])
+    for (auto& o : s["openings"]) wall_of["Opening " + o["id"].get<std::string>()] = s["id"], size_of[o["id"]] = {o["width"], o["height"]};
+  for (auto& v : r["voids"]) EXPECT_EQ(wall_of[v[1]], v[0]) << v.dump();
+  for (auto& f : r["fills"]) {
+    EXPECT_NEAR(f[2].get<double>(), size_of[f[1]].first, 1e-5);
+    EXPECT_NEAR(f[3].get<double>(), size_of[f[1]].second, 1e-5);
+  }
+}
+
+TEST(Exports, IfcEntityLinesAreWellFormedAndGlobalIdsStable) {
+  std::ifstream f(scene().dir + "/out/model.ifc");
+  std::string line, text;
+  std::map<int, std::string> types;
+  std::vector<std::pair<int, std::string>> bodies;
+  std::set<std::string> guids;
+  int lines = 0;
+  while (std::getline(f, line)) {
+    text += line + "\n";
+    if (line.empty() || line[0] != '#') continue;
+    ++lines;
+    const auto eq = line.find('='), par = line.find('(');
+    ASSERT_NE(eq, std::string::npos) << line;
+    ASSERT_EQ(line.back(), ';') << line;
+    const int id = std::stoi(line.substr(1, eq - 1));
+    const std::string type = line.substr(eq + 1, par - eq - 1);
+    EXPECT_FALSE(types.count(id)) << "duplicate #" << id;
+    types[id] = type;
+    // Top-level attributes: commas at depth 1 outside strings.
+    int depth = 0, attrs = 1;
+    bool in_str = false;
+    const std::string args = line.substr(par, line.size() - par - 1);
+    for (std::size_t i = 0; i < args.size(); ++i) {
+      const char c = args[i];
+      if (c == '\'') in_str = !in_str;
+      if (in_str) continue;
+      if (c == '(') ++depth;
+      if (c == ')') --depth;
+      if (c == ',' && depth == 1) ++attrs;
+    }
+    EXPECT_EQ(depth, 0) << line;
+    ASSERT_TRUE(kIfcAttributes.count(type)) << type;
+    EXPECT_EQ(attrs, kIfcAttributes.at(type)) << line;
+    if (kRooted.count(type)) {
+      const std::string g = args.substr(2, 22);
+      EXPECT_EQ(args.substr(1, 1), "'") << line;
+      EXPECT_EQ(args.substr(24, 1), "'") << line;
+      EXPECT_EQ(g.find_first_not_of("0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz_$"), std::string::npos) << g;
+      EXPECT_TRUE(g[0] >= '0' && g[0] <= '3') << g;  // the first character carries 2 bits
+      EXPECT_TRUE(guids.insert(g).second) << "GlobalId used twice: " << g;
+    }
+    bodies.push_back({id, args});
+  }
+  EXPECT_GT(lines, 100);
+  for (auto& [id, args] : bodies)  // every reference resolves to an earlier entity
+    for (std::size_t at = args.find('#'); at != std::string::npos; at = args.find('#', at + 1)) {
+      const int ref = std::stoi(args.substr(at + 1));
+      EXPECT_TRUE(types.count(ref) && ref < id) << "#" << id << " refers to #" << ref;
+    }
+  // A re-run of the same job gives the same ids (only the header's timestamp differs).
+  const std::string again = scene().dir + "/again.ifc";
+  roomtrace::exporter::write_ifc(scene().model, again, "out");
+  std::ifstream g(again);
+  std::string text2((std::istreambuf_iterator<char>(g)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(text.substr(text.find("DATA;")), text2.substr(text2.find("DATA;")));
 }
