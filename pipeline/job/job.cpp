@@ -43,7 +43,8 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
       .object("occlusion", [&](JsonFields& s) { read_options(s, o.occlusion); })
       .object("openings", [&](JsonFields& s) { read_options(s, o.openings); })
       .object("inpaint", [&](JsonFields& s) {
-        s.get("method", o.inpaint.method).get("radius", o.inpaint.radius).get("keep_band", o.inpaint.keep_band).get("random_seed", o.inpaint.random_seed);
+        s.get("method", o.inpaint.method).get("radius", o.inpaint.radius).get("keep_band", o.inpaint.keep_band).get("random_seed", o.inpaint.random_seed)
+            .get("opening_margin", o.inpaint.opening_margin);
       })
       .finish();
 }

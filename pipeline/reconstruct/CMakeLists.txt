@@ -1,3 +1,3 @@
 find_package(OpenCV REQUIRED COMPONENTS core imgproc photo)
 add_library(roomtrace_reconstruct STATIC inpaint.cpp)
-target_link_libraries(roomtrace_reconstruct PUBLIC roomtrace_occlusion PRIVATE opencv_core opencv_photo)
+target_link_libraries(roomtrace_reconstruct PUBLIC roomtrace_occlusion PRIVATE opencv_core opencv_imgproc opencv_photo)

@@ -1,6 +1,7 @@
 #include "pipeline/reconstruct/inpaint.hpp"
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <opencv2/photo.hpp>
 
 #include <algorithm>
@@ -16,6 +17,7 @@ void InpaintOptions::check() const {
   if (method != "telea" && method != "ns") throw OptionError("inpaint.method = \"" + method + "\": must be telea or ns");
   if (!(radius > 0)) throw OptionError("inpaint.radius = " + std::to_string(radius) + ": must be positive");
   if (!(keep_band >= 0)) throw OptionError("inpaint.keep_band = " + std::to_string(keep_band) + ": must be >= 0");
+  if (!(opening_margin >= 0)) throw OptionError("inpaint.opening_margin = " + std::to_string(opening_margin) + ": must be >= 0");
 }
 
 namespace {
@@ -94,6 +96,16 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
           mask.at<std::uint8_t>(r, c) = 255, any = true;
       }
     if (!any) continue;
+    // Keep a margin around openings empty: their detected edge may be a cell or two inside
+    // the true one, and a filled point there would stand in the opening.
+    const int margin = static_cast<int>(std::ceil(opt.opening_margin / g.cell - 1e-9));
+    if (margin > 0) {
+      cv::Mat open(H, W, CV_8U, cv::Scalar(0));
+      for (int r = 0; r < H; ++r)
+        for (int c = 0; c < W; ++c) open.at<std::uint8_t>(r, c) = s.labels.at(c, r) == static_cast<std::uint8_t>(CellLabel::opening) ? 255 : 0;
+      cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * margin + 1, 2 * margin + 1)));
+      mask.setTo(0, open);
+    }
     cv::Mat filled;
     cv::inpaint(depth, mask, filled, std::max(1.0, opt.radius / g.cell), opt.method == "ns" ? cv::INPAINT_NS : cv::INPAINT_TELEA);
     std::normal_distribution<double> noise(0, sigma);

@@ -15,6 +15,7 @@ struct InpaintOptions {
   std::string method = "telea";  // telea | ns
   double radius = 0.06;          // m, neighbourhood the inpainting draws from
   double keep_band = 0.0;        // m, measured points within this of the plane are kept; 0 = 3 x the surface's spread (>= 1 cm)
+  double opening_margin = 0.04;  // m, cells this close to an opening are not filled (its edge may be a cell off)
   std::uint64_t random_seed = 1; // the added noise
   void check() const;
 };

@@ -242,3 +242,22 @@ TEST(Exports, IfcEntityLinesAreWellFormedAndGlobalIdsStable) {
   std::string text2((std::istreambuf_iterator<char>(g)), std::istreambuf_iterator<char>());
   EXPECT_EQ(text.substr(text.find("DATA;")), text2.substr(text2.find("DATA;")));
 }
+
+TEST(Exports, GlbOfEveryPresetPassesTheValidator) {
+  const std::string tools = std::string(ROOMTRACE_TEST_DATA) + "/../../tools/node_modules", bin = ROOMTRACE_BIN;
+  char tmpl[] = "/tmp/roomtrace-presets-XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  for (const char* preset : {"seminar", "basement", "lshape", "skewed", "multiscan"}) {
+    const std::string scene = dir + "/" + preset, out = scene + "_out";
+    ASSERT_EQ(std::system((bin + " synth --preset " + preset + " --seed 202 -o " + scene + " > /dev/null 2>&1").c_str()), 0);
+    ASSERT_EQ(std::system((bin + " reconstruct --manifest " + scene + "/scans.json -o " + out + " > /dev/null 2>&1").c_str()), 0) << preset;
+    const json r = json::parse(run("NODE_PATH=" + tools + " node " + std::string(ROOMTRACE_TEST_DATA) + "/../integration/gltf_validate.cjs " + out +
+                                   "/model.glb"),
+                               nullptr, false);
+    ASSERT_FALSE(r.is_discarded()) << preset;
+    EXPECT_EQ(r["errors"], 0) << preset << " " << r.dump(1);
+    Assimp::Importer im;
+    EXPECT_NE(im.ReadFile(out + "/model.obj", 0), nullptr) << preset;
+  }
+  fs::remove_all(dir);
+}

@@ -78,8 +78,8 @@ TEST(InpaintScenes, ReconstructedCloudIsOnTheTrueSurfaces) {
     const auto& r = rep["reconstructed"];
     EXPECT_GT(r["points"].get<int>(), 10000) << preset;
     EXPECT_LE(r["rms_m"].get<double>(), 1.5 * so.noise_sigma) << preset;
-    // Filled points in true openings: only along the edges of detected ones (a cell or two).
-    EXPECT_LT(r["in_openings"].get<double>(), 0.01 * r["points"].get<double>()) << preset << " " << r.dump();
+    // No filled point stands in an opening (both scenes' openings are all detected).
+    EXPECT_EQ(r["in_openings"].get<int>(), 0) << preset << " " << r.dump();
     io::Scan back = io::read_scan(out + "/reconstructed.ply");
     for (const char* a : {"label", "surface", "source"}) EXPECT_NE(back.cloud.find(a), nullptr) << a;
   }
