@@ -321,7 +321,12 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
       for (auto& o : refs) has = has || inside(poly, o[0], o[1]);
       if (has && loop_area(l) >= 0.3 * floor_area && (!outline || loop_area(l) < loop_area(*outline))) outline = &l;
     }
-    std::map<int, double> support, position;  // plane → outline length it carries, mean position along the outline
+    std::map<int, double> support;  // plane → outline length it carries
+    struct Step {
+      int plane;
+      double len, pos;  // outline length, position along the walk
+    };
+    std::vector<Step> seq;  // the walk along the outline, in order
     double min_support = opt.min_support;
     if (outline) {
       double perimeter = 0;
@@ -336,7 +341,7 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
         const double len = std::hypot(pts[b][0] - pts[a][0], pts[b][1] - pts[a][1]);
         if (owner[a] == owner[b]) {
           support[owner[a]] += len;
-          position[owner[a]] += (perimeter + len / 2) * len;
+          seq.push_back({owner[a], len, perimeter + len / 2});
         }
         perimeter += len;
       }
@@ -363,7 +368,7 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
         if (own[b] < 0) continue;
         const double len = dist[b] * 2 * M_PI / nb;
         support[own[b]] += len;
-        position[own[b]] += q * len;
+        seq.push_back({own[b], len, static_cast<double>(q)});
       }
       min_support = std::max(opt.min_support, 0.5);
     }
@@ -372,10 +377,40 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
       int plane;
       double pos, support;
     };
-    std::vector<Piece> pieces;
-    for (auto& [k, s] : support) {
-      if (s >= min_support) pieces.push_back({k, position[k] / s, s});
+    // Contiguous runs of one plane along the walk are the pieces: a plane seen in two places
+    // (on both sides of a column) gives two, each at its own position, never an average
+    // between them that would put it out of order.
+    std::vector<Piece> runs, pieces;
+    for (std::size_t i = 0; i < seq.size();) {
+      std::size_t j = i;
+      double len = 0, at = 0;
+      for (; j < seq.size() && seq[j].plane == seq[i].plane; ++j) len += seq[j].len, at += seq[j].pos * seq[j].len;
+      runs.push_back({seq[i].plane, at / len, len});
+      i = j;
     }
+    // A short run between two runs of one wall (a column, a pipe, a shelf end in front of
+    // it) interrupts that wall; it is no wall of its own.
+    const double ma_run = std::cos(opt.merge_angle_deg * M_PI / 180);
+    auto same_wall = [&](int a, int b) {
+      if (a == b) return true;
+      const double dot = nrm(planes[a]).dot(nrm(planes[b]));
+      return std::fabs(dot) >= ma_run &&
+             std::fabs(nrm(planes[a]).dot(Vector3d(planes[b].centroid[0], planes[b].centroid[1], planes[b].centroid[2])) + planes[a].d) <= opt.merge_offset;
+    };
+    for (bool changed = true; changed && runs.size() > 3;) {
+      changed = false;
+      for (std::size_t i = 0; i < runs.size() && runs.size() > 3; ++i) {
+        const std::size_t a = (i + runs.size() - 1) % runs.size(), b = (i + 1) % runs.size();
+        if (runs[i].support < 1.0 && same_wall(runs[a].plane, runs[b].plane) && runs[a].support > runs[i].support &&
+            runs[b].support > runs[i].support) {
+          runs.erase(runs.begin() + static_cast<std::ptrdiff_t>(i));
+          changed = true;
+          break;
+        }
+      }
+    }
+    for (auto& r : runs)
+      if (r.support >= min_support) pieces.push_back(r);
     for (int k : vert)
       if (!support.count(k) || support[k] < min_support) ++band_discarded["vertical, not on the room outline (clutter or outside)"];
     std::sort(pieces.begin(), pieces.end(), [](auto& a, auto& b) { return a.pos < b.pos; });

@@ -85,11 +85,14 @@ TEST_P(RoomQuality, EveryWallFloorAndCeilingNoneSpuriousWithinTolerance) {
 INSTANTIATE_TEST_SUITE_P(Presets, RoomQuality,
                          ::testing::Combine(::testing::Values("office", "seminar", "lshape", "skewed"), ::testing::Values(1, 2)),
                          [](const auto& i) { return std::get<0>(i.param) + "_seed" + std::to_string(std::get<1>(i.param)); });
-INSTANTIATE_TEST_SUITE_P(Occluded, RoomQuality, ::testing::Values(std::tuple<std::string, int>{"basement", 2}, std::tuple<std::string, int>{"multiscan", 2}),
+INSTANTIATE_TEST_SUITE_P(Occluded, RoomQuality,
+                         ::testing::Values(std::tuple<std::string, int>{"basement", 2}, std::tuple<std::string, int>{"multiscan", 2},
+                                           std::tuple<std::string, int>{"basement", 4}, std::tuple<std::string, int>{"multiscan", 4},
+                                           std::tuple<std::string, int>{"basement", 101}),
                          [](const auto& i) { return std::get<0>(i.param) + "_seed" + std::to_string(std::get<1>(i.param)); });
-// Known failures (issue 5 stays open): in basement seed 201 the ring of wall points in every
-// band is broken at a corner by pipe and column shadows wider than the alpha shape bridges,
-// so no closed outline is found; in multiscan seed 201 a shelf side panel joins the outline.
+// Known failures (issue 5 stays open): in basement seed 201 a shelf reaching the ceiling
+// hides the east wall in every band and its front becomes the wall; in multiscan seed 201
+// shelf side panels join the outline as short walls.
 INSTANTIATE_TEST_SUITE_P(DISABLED_KnownFailures, RoomQuality,
                          ::testing::Values(std::tuple<std::string, int>{"basement", 1}, std::tuple<std::string, int>{"multiscan", 1}),
                          [](const auto& i) { return std::get<0>(i.param) + "_seed" + std::to_string(std::get<1>(i.param)); });
