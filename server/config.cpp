@@ -12,14 +12,18 @@
 
 namespace roomtrace::server {
 
-std::string sha256_hex(const std::string& data) {
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int n = 0;
-  EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr);
+std::string hex_digest(const unsigned char* md, unsigned n) {
   static const char* hex = "0123456789abcdef";
   std::string out;
   for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
   return out;
+}
+
+std::string sha256_hex(const std::string& data) {
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr);
+  return hex_digest(md, n);
 }
 
 std::string ServerConfig::host() const { return listen.substr(0, listen.rfind(':')); }

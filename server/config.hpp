@@ -39,5 +39,7 @@ struct ServerConfig {
 ServerConfig load_config(const std::string& path);
 
 std::string sha256_hex(const std::string& data);
+// Lower-case hex of a digest.
+std::string hex_digest(const unsigned char* md, unsigned n);
 
 }  // namespace roomtrace::server

@@ -519,9 +519,7 @@ class Session : public std::enable_shared_from_this<Session> {
     EVP_DigestFinal_ex(sha_, md, &n);
     EVP_MD_CTX_free(sha_);
     sha_ = nullptr;
-    static const char* hex = "0123456789abcdef";
-    std::string digest;
-    for (unsigned i = 0; i < n; ++i) digest += hex[md[i] >> 4], digest += hex[md[i] & 15];
+    const std::string digest = hex_digest(md, n);
     const bool keep = keep_alive_;
     if (sink_ == Sink::upload) {
       Upload u{random_id("u_"), tenant_, digest, now_iso8601(), bytes_};

@@ -33,10 +33,7 @@ std::string sha256_file(const std::string& path) {
   unsigned int n = 0;
   EVP_DigestFinal_ex(ctx, md, &n);
   EVP_MD_CTX_free(ctx);
-  static const char* hex = "0123456789abcdef";
-  std::string out;
-  for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
-  return out;
+  return hex_digest(md, n);
 }
 
 std::string content_type_of(const std::string& name) {

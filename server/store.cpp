@@ -17,7 +17,7 @@ std::string now_iso8601() {
   const int ms = static_cast<int>(duration_cast<milliseconds>(now.time_since_epoch()).count() % 1000);
   std::tm tm{};
   gmtime_r(&t, &tm);
-  char buf[40];
+  char buf[80];
   std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday, tm.tm_hour,
                 tm.tm_min, tm.tm_sec, ms);
   return buf;
@@ -128,16 +128,21 @@ std::optional<Upload> Store::upload(const std::string& tenant, const std::string
   return Upload{q.text(0), q.text(1), q.text(3), q.text(4), static_cast<std::uint64_t>(q.i64(2))};
 }
 
+// One job row by a WHERE clause over text parameters; the caller holds m_.
+std::optional<Job> Store::one(const char* where, const std::vector<std::string>& args) {
+  Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE " + where).c_str());
+  for (std::size_t i = 0; i < args.size(); ++i) q.bind(static_cast<int>(i + 1), args[i]);
+  if (!q.step()) return std::nullopt;
+  return read_job(q);
+}
+
 Job Store::add_job(const Job& j, bool& created) {
   std::lock_guard<std::mutex> l(m_);
-  if (!j.idempotency_key.empty()) {
-    Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE tenant = ? AND idem_key = ?").c_str());
-    q.bind(1, j.tenant).bind(2, j.idempotency_key);
-    if (q.step()) {
+  if (!j.idempotency_key.empty())
+    if (auto prior = one("tenant = ? AND idem_key = ?", {j.tenant, j.idempotency_key})) {
       created = false;
-      return read_job(q);
+      return *prior;
     }
-  }
   Stmt q(db_, "INSERT INTO jobs(id, tenant, status, stage, percent, created, request, idem_key, artifacts) VALUES(?,?,'accepted','',0,?,?,?,'[]')");
   q.bind(1, j.id).bind(2, j.tenant).bind(3, j.created).bind(4, j.request.dump()).bind_null_or(5, j.idempotency_key).step();
   created = true;
@@ -149,10 +154,7 @@ Job Store::add_job(const Job& j, bool& created) {
 
 std::optional<Job> Store::job(const std::string& tenant, const std::string& id) {
   std::lock_guard<std::mutex> l(m_);
-  Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE id = ? AND tenant = ?").c_str());
-  q.bind(1, id).bind(2, tenant);
-  if (!q.step()) return std::nullopt;
-  return read_job(q);
+  return one("id = ? AND tenant = ?", {id, tenant});
 }
 
 void Store::forget(const std::string& id) {
@@ -170,12 +172,10 @@ std::shared_ptr<const Job> Store::job_cached(const std::string& tenant, const st
   // Read and cache under the database lock: writers refresh the cache under it too, after
   // their write, so a stale row can never be put back.
   std::lock_guard<std::mutex> l(m_);
-  Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE id = ?").c_str());
-  q.bind(1, id);
-  if (!q.step()) return nullptr;
-  Job j = read_job(q);
-  j.version = ++version_;
-  auto p = std::make_shared<const Job>(std::move(j));
+  auto j = one("id = ?", {id});
+  if (!j) return nullptr;
+  j->version = ++version_;
+  auto p = std::make_shared<const Job>(std::move(*j));
   {
     std::unique_lock<std::shared_mutex> cl(cache_m_);
     if (cache_.size() > 10000) cache_.clear();  // bounded memory; a miss costs one query
@@ -184,20 +184,9 @@ std::shared_ptr<const Job> Store::job_cached(const std::string& tenant, const st
   return p->tenant == tenant ? p : nullptr;
 }
 
-std::optional<Job> Store::job_any(const std::string& id) {
-  std::lock_guard<std::mutex> l(m_);
-  Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE id = ?").c_str());
-  q.bind(1, id);
-  if (!q.step()) return std::nullopt;
-  return read_job(q);
-}
-
 std::optional<Job> Store::job_by_idempotency_key(const std::string& tenant, const std::string& key) {
   std::lock_guard<std::mutex> l(m_);
-  Stmt q(db_, (std::string("SELECT ") + kJobCols + " FROM jobs WHERE tenant = ? AND idem_key = ?").c_str());
-  q.bind(1, tenant).bind(2, key);
-  if (!q.step()) return std::nullopt;
-  return read_job(q);
+  return one("tenant = ? AND idem_key = ?", {tenant, key});
 }
 
 std::vector<Job> Store::list(const std::string& tenant, const std::string& status, int limit, std::int64_t cursor) {

@@ -46,7 +46,6 @@ class Store {
   std::optional<Job> job(const std::string& tenant, const std::string& id);
   // The status hot path: served from memory (every write through this Store refreshes it).
   std::shared_ptr<const Job> job_cached(const std::string& tenant, const std::string& id);
-  std::optional<Job> job_any(const std::string& id);
   std::optional<Job> job_by_idempotency_key(const std::string& tenant, const std::string& key);
   // Newest first; status "" = any; cursor = seq of the last item of the previous page.
   std::vector<Job> list(const std::string& tenant, const std::string& status, int limit, std::int64_t cursor);
@@ -67,6 +66,7 @@ class Store {
  private:
   void exec(const std::string& sql);
   void forget(const std::string& id);
+  std::optional<Job> one(const char* where, const std::vector<std::string>& args);
   sqlite3* db_ = nullptr;
   std::mutex m_;
   std::shared_mutex cache_m_;

@@ -351,10 +351,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
       for (std::size_t i = 0; i < fill.data.size(); ++i)
         if (fill.data[i]) s.labels.data[i] = O;
     }
-    std::size_t cnt[5] = {};
-    for (auto l : s.labels.data) ++cnt[l];
-    const double tot = static_cast<double>(cnt[1] + cnt[2] + cnt[3] + cnt[4]);
-    if (tot > 0) s.occupied = cnt[1] / tot, s.occluded = cnt[2] / tot, s.empty = (cnt[3] + cnt[4]) / tot;
+    update_fractions(s);
   });
   sum.cells = 0;
   for (auto& s : res.surfaces)
@@ -362,6 +359,13 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   sum.seconds = now_seconds() - t_start;
   ctx.progress("occlusion.raytrace", 100);
   return res;
+}
+
+void update_fractions(SurfaceLabels& s) {
+  std::size_t cnt[5] = {};
+  for (auto l : s.labels.data) ++cnt[std::min<std::size_t>(l, 4)];
+  const double tot = static_cast<double>(cnt[1] + cnt[2] + cnt[3] + cnt[4]);
+  if (tot > 0) s.occupied = cnt[1] / tot, s.occluded = cnt[2] / tot, s.empty = cnt[3] / tot, s.opening = cnt[4] / tot;
 }
 
 void write_surface_images(const SurfaceLabels& s, const std::string& dir) {

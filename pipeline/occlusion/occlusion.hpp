@@ -75,6 +75,10 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
 // from its edges, origin_height above the floor (below the ceiling).
 Vec3d estimate_origin(const RoomModel& room, double height);
 
+// Recomputes occupied/occluded/empty/opening from the label image (fractions of the
+// surface's cells; cells outside the surface do not count).
+void update_fractions(SurfaceLabels& s);
+
 // Writes <dir>/<id>_labels.png (palette of labels.hpp) and <dir>/<id>_depth.png
 // (16 bit: 0 = no point, else depth_m = (value - 32768) / 10000).
 void write_surface_images(const SurfaceLabels& s, const std::string& dir);

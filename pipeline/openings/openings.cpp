@@ -473,10 +473,10 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
       // pipe in front): one window. The other half may have lost its cluster to this one, so
       // every accepted candidate can complete a final.
       const int join = static_cast<int>(std::ceil(0.12 / w.cell)), same = static_cast<int>(std::ceil(0.06 / w.cell));
+      std::vector<Candidate> refined = acc;
+      for (auto& b : refined) refine(w, b);
       for (auto& A : kept)
-        for (const auto& B : acc) {
-          Candidate b = B;
-          refine(w, b);
+        for (const auto& b : refined) {
           const bool right = b.x0 >= A.x1 && b.x0 - A.x1 <= join, left = b.x1 <= A.x0 && A.x0 - b.x1 <= join;
           if ((right || left) && std::abs(A.y0 - b.y0) <= same && std::abs(A.y1 - b.y1) <= same) {
             bool clash = false;
@@ -553,12 +553,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
   }
   res.summary.openings = no;
   // Fractions after relabeling.
-  for (auto& s : occ.surfaces) {
-    std::size_t cnt[5] = {};
-    for (auto l : s.labels.data) ++cnt[l];
-    const double tot = static_cast<double>(cnt[1] + cnt[2] + cnt[3] + cnt[4]);
-    if (tot > 0) s.occupied = cnt[1] / tot, s.occluded = cnt[2] / tot, s.empty = cnt[3] / tot, s.opening = cnt[4] / tot;
-  }
+  for (auto& s : occ.surfaces) update_fractions(s);
   res.summary.seconds = now_seconds() - t0;
   return res;
 }

@@ -275,7 +275,9 @@ TEST(Server, UploadJobPollResultsAndEveryArtifact) {
     EXPECT_EQ(sha256(r.body), a["sha256"]);
     EXPECT_EQ(r.headers["Content-Type"], a["content_type"]);
     EXPECT_EQ(r.headers["ETag"], "\"" + a["sha256"].get<std::string>() + "\"");
-    if (a["name"].get<std::string>().find(".png") != std::string::npos) EXPECT_EQ(r.body.substr(1, 3), "PNG");
+    if (a["name"].get<std::string>().find(".png") != std::string::npos) {
+      EXPECT_EQ(r.body.substr(1, 3), "PNG");
+    }
   }
   // Range and ETag.
   const std::string href = j["links"]["artifacts"][0]["href"];

@@ -169,7 +169,9 @@ TEST(OpeningScenes, PrecisionRecallKindAndSizeOnUnseenSeeds) {
       ew += m["width_error_m"].get<double>(), eh += m["height_error_m"].get<double>();
     }
     // Each office has a window with a mullion: found as one window, so nothing spurious.
-    if (std::string(preset) == "office") EXPECT_EQ(o["model"], o["matched"]) << preset << seed << "\n" << o.dump(1);
+    if (std::string(preset) == "office") {
+      EXPECT_EQ(o["model"], o["matched"]) << preset << seed << "\n" << o.dump(1);
+    }
   }
   ASSERT_GT(matched, 0);
   EXPECT_GE(double(matched) / model, 0.9) << matched << "/" << model;
