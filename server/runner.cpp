@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <openssl/evp.h>
 #include <poll.h>
+#include <pthread.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -132,11 +133,26 @@ void Runner::run(const Job& j) {
   const int logfd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   const double t0 = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
   const pid_t parent = ::getpid();
+  // A SIGTERM (cancel) reaching the child between fork and exec would run the daemon's
+  // inherited asio handler, which writes to the daemon's own signal pipe and shuts the
+  // daemon down. So TERM/INT stay blocked across fork; the child restores the default
+  // action before unblocking them.
+  sigset_t block, old;
+  sigemptyset(&block);
+  sigaddset(&block, SIGTERM);
+  sigaddset(&block, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &block, &old);
   pid_t pid = ::fork();
+  if (pid != 0) pthread_sigmask(SIG_SETMASK, &old, nullptr);
   if (pid < 0) throw std::runtime_error("fork: " + std::string(std::strerror(errno)));
   if (pid == 0) {
     // Child: only async-signal-safe calls until exec. Dies with the daemon (no orphan
     // writing into a job that the restarted daemon runs again).
+    struct sigaction dfl {};
+    dfl.sa_handler = SIG_DFL;
+    ::sigaction(SIGTERM, &dfl, nullptr);
+    ::sigaction(SIGINT, &dfl, nullptr);
+    ::sigprocmask(SIG_SETMASK, &old, nullptr);  // the child has one thread
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (::getppid() != parent) ::_exit(127);
     ::dup2(pipefd[1], 1);
