@@ -59,57 +59,92 @@ std::string PlanesSummary::brief() const {
 
 namespace planes {
 
-Pool::Pool(const PointCloud& c) {
+Pool::Pool(const PointCloud& c, double cell) {
   const std::size_t n = c.size();
-  p.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     const float* q = c.local(i);
     centre += Eigen::Vector3d(q[0], q[1], q[2]);
   }
   if (n) centre /= static_cast<double>(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const float* q = c.local(i);
-    p[i] = (Eigen::Vector3d(q[0], q[1], q[2]) - centre).cast<float>();
-  }
-  alive.resize(n);
-  pos.resize(n);
-  spent.assign(n, 0);
-  for (std::size_t i = 0; i < n; ++i) alive[i] = static_cast<std::uint32_t>(i), pos[i] = static_cast<std::int32_t>(i);
-}
-
-void Pool::remove(std::uint32_t i) {
-  const std::int32_t k = pos[i];
-  if (k < 0) return;
-  const std::uint32_t last = alive.back();
-  alive[k] = last;
-  pos[last] = k;
-  alive.pop_back();
-  pos[i] = -1;
-}
-
-NeighbourGrid::NeighbourGrid(const Pool& pool, double cell) : cell_(cell) {
+  // Cells in first-seen order (scan order keeps some locality), then a counting sort by cell.
   const double inv = 1.0 / cell;
-  auto coord = [&](double v) { return static_cast<std::int64_t>(std::floor(v * inv)); };
   auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
     return (static_cast<std::uint64_t>(x + (1 << 20)) << 42) | (static_cast<std::uint64_t>(y + (1 << 20)) << 21) |
            static_cast<std::uint64_t>(z + (1 << 20));
   };
   std::unordered_map<std::uint64_t, std::uint32_t> id;
-  std::vector<std::array<std::int64_t, 3>> coords;
-  point_cell_.resize(pool.p.size());
-  for (std::uint32_t i = 0; i < pool.p.size(); ++i) {
-    const Eigen::Vector3d p = pool.at(i);
-    std::array<std::int64_t, 3> c{coord(p.x()), coord(p.y()), coord(p.z())};
-    auto [it, fresh] = id.emplace(key(c[0], c[1], c[2]), static_cast<std::uint32_t>(coords.size()));
-    if (fresh) coords.push_back(c);
-    point_cell_[i] = it->second;
+  std::vector<std::uint32_t> cloud_cell(n);
+  std::vector<Eigen::Vector3f> local(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const float* q = c.local(i);
+    local[i] = (Eigen::Vector3d(q[0], q[1], q[2]) - centre).cast<float>();
+    const std::array<std::int64_t, 3> g{static_cast<std::int64_t>(std::floor(local[i].x() * inv)),
+                                        static_cast<std::int64_t>(std::floor(local[i].y() * inv)),
+                                        static_cast<std::int64_t>(std::floor(local[i].z() * inv))};
+    auto [it, fresh] = id.emplace(key(g[0], g[1], g[2]), static_cast<std::uint32_t>(cell_coord.size()));
+    if (fresh) cell_coord.push_back(g);
+    cloud_cell[i] = it->second;
   }
+  cell_start.assign(cell_coord.size() + 1, 0);
+  for (auto k : cloud_cell) ++cell_start[k + 1];
+  for (std::size_t k = 1; k < cell_start.size(); ++k) cell_start[k] += cell_start[k - 1];
+  std::vector<std::uint32_t> fill(cell_start.begin(), cell_start.end() - 1);
+  p.resize(n);
+  cloud_index.resize(n);
+  cell_of.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint32_t j = fill[cloud_cell[i]]++;
+    p[j] = local[i];
+    cloud_index[j] = static_cast<std::uint32_t>(i);
+    cell_of[j] = cloud_cell[i];
+  }
+  alive.resize(n);
+  pos.resize(n);
+  mute.assign(n, 0);
+  for (std::size_t i = 0; i < n; ++i) alive[i] = static_cast<std::uint32_t>(i), pos[i] = static_cast<std::int32_t>(i);
+  voters = alive;
+  vpos = pos;
+}
+
+namespace {
+void unlist(std::vector<std::uint32_t>& list, std::vector<std::int32_t>& at, std::uint32_t i) {
+  const std::int32_t k = at[i];
+  if (k < 0) return;
+  const std::uint32_t last = list.back();
+  list[k] = last;
+  at[last] = k;
+  list.pop_back();
+  at[i] = -1;
+}
+}  // namespace
+
+void Pool::remove(std::uint32_t i) {
+  unlist(alive, pos, i);
+  unlist(voters, vpos, i);
+  mute[i] = 1;
+}
+
+void Pool::spend(std::uint32_t i) {
+  unlist(voters, vpos, i);
+  mute[i] = 1;
+}
+
+NeighbourGrid::NeighbourGrid(const Pool& pool, double cell) : cell_(cell) {
+  auto key = [](const std::array<std::int64_t, 3>& c) {
+    return (static_cast<std::uint64_t>(c[0] + (1 << 20)) << 42) | (static_cast<std::uint64_t>(c[1] + (1 << 20)) << 21) |
+           static_cast<std::uint64_t>(c[2] + (1 << 20));
+  };
+  const auto& coords = pool.cell_coord;
+  std::unordered_map<std::uint64_t, std::uint32_t> id;
+  id.reserve(coords.size());
+  for (std::uint32_t k = 0; k < coords.size(); ++k) id.emplace(key(coords[k]), k);
+  point_cell_ = pool.cell_of;
   neigh_start_.assign(1, 0);
   for (const auto& c : coords) {
     for (int dx = -1; dx <= 1; ++dx)
       for (int dy = -1; dy <= 1; ++dy)
         for (int dz = -1; dz <= 1; ++dz) {
-          auto it = id.find(key(c[0] + dx, c[1] + dy, c[2] + dz));
+          auto it = id.find(key({c[0] + dx, c[1] + dy, c[2] + dz}));
           if (it != id.end()) neigh_.push_back(it->second);
         }
     neigh_start_.push_back(static_cast<std::uint32_t>(neigh_.size()));
@@ -167,7 +202,7 @@ std::int64_t NeighbourGrid::sample_near(std::uint32_t i, std::mt19937_64& rng, c
     const std::uint32_t a = cell_start_[cell], count = cell_start_[cell + 1] - a;
     if (count == 0) continue;
     const std::uint32_t j = cell_pts_[a + (r >> 32) % count];
-    if (pool.pos[j] >= 0 && !pool.spent[j] && j != i) return j;
+    if (!pool.mute[j] && j != i) return j;
   }
   return -1;
 }
@@ -189,27 +224,128 @@ struct Fit {
   double rho = 0, planarity = 0;
 };
 
+// One pass over the points (moments about the pool origin, in double: the points are
+// centred on the cloud, so the cancellation costs nothing at centimetre thickness).
 template <class Idx>
 Fit pca(const Pool& pool, const Idx& idx) {
-  Fit f;
-  f.c = Eigen::Vector3d::Zero();
-  for (auto i : idx) f.c += pool.at(i);
-  f.c /= static_cast<double>(idx.size());
-  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  double sx = 0, sy = 0, sz = 0, xx = 0, xy = 0, xz = 0, yy = 0, yz = 0, zz = 0;
   for (auto i : idx) {
-    Eigen::Vector3d d = pool.at(i) - f.c;
-    C += d * d.transpose();
+    const Eigen::Vector3f& q = pool.p[i];
+    const double x = q.x(), y = q.y(), z = q.z();
+    sx += x, sy += y, sz += z;
+    xx += x * x, xy += x * y, xz += x * z, yy += y * y, yz += y * z, zz += z * z;
   }
+  Fit f;
+  const double n = static_cast<double>(idx.size());
+  f.c = Eigen::Vector3d(sx, sy, sz) / n;
+  Eigen::Matrix3d C;
+  C << xx / n, xy / n, xz / n, xy / n, yy / n, yz / n, xz / n, yz / n, zz / n;
+  C -= f.c * f.c.transpose();
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
   f.n = es.eigenvectors().col(0);
   f.v = es.eigenvectors().col(1);
   f.u = es.eigenvectors().col(2);
   const double tot = es.eigenvalues().sum();
-  f.planarity = tot > 0 ? es.eigenvalues()(0) / tot : 0;
+  f.planarity = tot > 0 ? std::max(0.0, es.eigenvalues()(0)) / tot : 0;
   f.rho = f.n.dot(f.c);
   return f;
 }
 
+// Occupied cells of a grid in the plane: a dense id array when the extent allows (the common
+// case, no hashing per point), a hash map for huge sparse extents.
+class CellIndex {
+ public:
+  CellIndex(std::int64_t a0, std::int64_t b0, std::int64_t a1, std::int64_t b1, std::size_t points)
+      : a0_(a0), b0_(b0), w_(a1 - a0 + 1), h_(b1 - b0 + 1) {
+    const double cells = static_cast<double>(w_) * static_cast<double>(h_);
+    dense_ = cells <= std::max(4.0e6, 8.0 * static_cast<double>(points));
+    if (dense_) id_.assign(static_cast<std::size_t>(w_ * h_), -1);
+  }
+  // The id of cell (a, b), or -1.
+  std::int32_t find(std::int64_t a, std::int64_t b) const {
+    if (a < a0_ || b < b0_ || a - a0_ >= w_ || b - b0_ >= h_) return -1;
+    if (dense_) return id_[static_cast<std::size_t>((b - b0_) * w_ + (a - a0_))];
+    auto it = map_.find(key(a, b));
+    return it == map_.end() ? -1 : it->second;
+  }
+  std::int32_t insert(std::int64_t a, std::int64_t b) {
+    std::int32_t fresh = static_cast<std::int32_t>(coords.size());
+    if (dense_) {
+      std::int32_t& slot = id_[static_cast<std::size_t>((b - b0_) * w_ + (a - a0_))];
+      if (slot >= 0) return slot;
+      slot = fresh;
+    } else {
+      auto [it, ok] = map_.emplace(key(a, b), fresh);
+      if (!ok) return it->second;
+    }
+    coords.push_back({a, b});
+    return fresh;
+  }
+  std::vector<std::array<std::int64_t, 2>> coords;
+
+ private:
+  static std::uint64_t key(std::int64_t a, std::int64_t b) {
+    return (static_cast<std::uint64_t>(a + (1ll << 31)) << 32) ^ static_cast<std::uint64_t>(b + (1ll << 31));
+  }
+  std::int64_t a0_, b0_, w_, h_;
+  bool dense_ = false;
+  std::vector<std::int32_t> id_;
+  std::unordered_map<std::uint64_t, std::int32_t> map_;
+};
+
+// Robust tightening around the densest layer: clutter a centimetre or two off a wall (a
+// whiteboard) makes the residuals bimodal and would pull the wall towards it. Take the
+// mode of the residual histogram, a band of 3 sigma (MAD near the mode), refit. `pts` keeps
+// its order (a subsequence of what it was).
+void tighten(const Pool& pool, const PlaneFitOptions& opt, std::vector<std::uint32_t>& pts, Fit& f, int rounds, int min_keep) {
+  // One fine histogram (20 bins per coarse bin of tol/20) gives both the mode and the MAD
+  // around it to 0.05 mm, without sorting residuals.
+  std::vector<float> res;
+  for (int round = 0; round < rounds; ++round) {
+    const double tol = opt.distance_tolerance, bin = tol / 20;
+    const Eigen::Vector3f nf = f.n.cast<float>();
+    const float rf = static_cast<float>(f.rho), scale = static_cast<float>(20 / bin);
+    res.resize(pts.size());
+    std::array<int, 41 * 20> fine{};
+    for (std::size_t k = 0; k < pts.size(); ++k) {
+      res[k] = nf.dot(pool.p[pts[k]]) - rf;
+      const float x = res[k] * scale + 20.5f * 20;  // fine index; coarse bin b = x / 20 is round(r / bin) + 20
+      if (x >= 0 && x < 41 * 20) ++fine[static_cast<int>(x)];
+    }
+    std::array<int, 41> hist{};
+    for (int q = 0; q < 41 * 20; ++q) hist[q / 20] += fine[q];
+    int peak = 20, best_sum = -1;
+    for (int b = 2; b <= 38; ++b) {
+      int sum = 0;
+      for (int q = b - 2; q <= b + 2; ++q) sum += hist[q];
+      if (sum > best_sum) best_sum = sum, peak = b;
+    }
+    const float mode = static_cast<float>((peak - 20) * bin);
+    // Fine bins 20·peak + 9 − j and 20·peak + 10 + j hold |r − mode| in [j, j + 1) fine widths.
+    std::array<int, 200> folded{};
+    int total = 0;
+    for (int j = 0; j < 200; ++j) {
+      const int lo = 20 * peak + 9 - j, hi = 20 * peak + 10 + j;
+      folded[j] = (lo >= 0 ? fine[lo] : 0) + (hi < 41 * 20 ? fine[hi] : 0);
+      total += folded[j];
+    }
+    if (total == 0) break;
+    int j = 0;
+    for (int acc = 0; j < 200; ++j)
+      if ((acc += folded[j]) * 2 >= total) break;
+    const double mad = (j + 0.5) * bin / 20;
+    const double band = std::clamp(3 * 1.4826 * mad, 0.25 * tol, tol);
+    std::vector<std::uint32_t> kept;
+    kept.reserve(pts.size());
+    for (std::size_t k = 0; k < pts.size(); ++k)
+      if (std::fabs(res[k] - mode) <= band) kept.push_back(pts[k]);
+    if (static_cast<int>(kept.size()) < min_keep) break;
+    const bool same = kept.size() == pts.size();
+    pts.swap(kept);
+    f = pca(pool, pts);
+    if (same) break;
+  }
+}
 
 }  // namespace
 
@@ -222,100 +358,79 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t se
   std::vector<std::uint32_t> in = grid.gather_near(pool, n, rho, opt.distance_tolerance, pool.at(seed), 1.0);
   if (static_cast<int>(in.size()) < 3) return reject(Verdict::tiny, in);
   Fit f = pca(pool, in);
+  // The seed may sit on a whiteboard or a door leaf just off a wall: fit the dominant layer
+  // of the neighbourhood, or the global gather inherits a tilt from the mixture.
+  tighten(pool, opt, in, f, 1, 3);
   in = grid.gather(pool, f.n, f.rho, opt.distance_tolerance);
   if (static_cast<int>(in.size()) < opt.min_inliers) return reject(Verdict::tiny, in);
   f = pca(pool, in);
   in = grid.gather(pool, f.n, f.rho, opt.distance_tolerance);
   if (static_cast<int>(in.size()) < opt.min_inliers) return reject(Verdict::tiny, in);
   f = pca(pool, in);
-  // Largest 8-connected patch on a grid in the plane; the rest stay in the pool.
-  const double cell = opt.patch_cell;
-  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> cells;
-  auto ckey = [](std::int64_t a, std::int64_t b) { return (static_cast<std::uint64_t>(a + (1 << 30)) << 32) | static_cast<std::uint64_t>(b + (1 << 30)); };
-  for (std::uint32_t i : in) {
-    Eigen::Vector3d d = pool.at(i) - f.c;
-    cells[ckey(static_cast<std::int64_t>(std::floor(d.dot(f.u) / cell)), static_cast<std::int64_t>(std::floor(d.dot(f.v) / cell)))].push_back(i);
+  // Largest connected patch on a grid in the plane; the rest stay in the pool. Two 8-adjacent
+  // cells connect only if their mean residuals differ by at most half the tolerance: a plane
+  // tilted just enough to graze both a wall and a door leaf 4 cm behind it is one layer in
+  // the gather but a step of centimetres between neighbouring cells.
+  const double cell = opt.patch_cell, step = opt.distance_tolerance / 2;
+  std::vector<std::array<std::int64_t, 2>> ab(in.size());
+  std::vector<float> h(in.size());
+  std::int64_t a0 = INT64_MAX, b0 = INT64_MAX, a1 = INT64_MIN, b1 = INT64_MIN;
+  for (std::size_t k = 0; k < in.size(); ++k) {
+    const Eigen::Vector3d d = pool.at(in[k]) - f.c;
+    ab[k] = {static_cast<std::int64_t>(std::floor(d.dot(f.u) / cell)), static_cast<std::int64_t>(std::floor(d.dot(f.v) / cell))};
+    h[k] = static_cast<float>(d.dot(f.n));
+    a0 = std::min(a0, ab[k][0]), a1 = std::max(a1, ab[k][0]), b0 = std::min(b0, ab[k][1]), b1 = std::max(b1, ab[k][1]);
   }
-  std::unordered_map<std::uint64_t, int> comp;
-  int best = -1;
+  CellIndex cells(a0, b0, a1, b1, in.size());
+  std::vector<std::int32_t> cell_of(in.size());
+  for (std::size_t k = 0; k < in.size(); ++k) cell_of[k] = cells.insert(ab[k][0], ab[k][1]);
+  const std::size_t ncells = cells.coords.size();
+  std::vector<std::uint32_t> cell_count(ncells, 0);
+  std::vector<float> cell_h(ncells, 0);
+  for (std::size_t k = 0; k < in.size(); ++k) ++cell_count[cell_of[k]], cell_h[cell_of[k]] += h[k];
+  for (std::size_t c = 0; c < ncells; ++c) cell_h[c] /= static_cast<float>(cell_count[c]);
+  std::vector<std::int32_t> comp(ncells, -1);
+  std::int32_t best = -1;
   std::size_t best_n = 0, best_cells = 0;
-  int ncomp = 0;
-  std::vector<std::pair<std::int64_t, std::int64_t>> stack;
-  for (auto& [k, pts] : cells) {
-    if (comp.count(k)) continue;
-    const int id = ncomp++;
+  std::vector<std::int32_t> stack;
+  for (std::size_t c0 = 0; c0 < ncells; ++c0) {
+    if (comp[c0] >= 0) continue;
+    const std::int32_t id = static_cast<std::int32_t>(c0);
     std::size_t np = 0, nc = 0;
-    stack.push_back({static_cast<std::int64_t>(k >> 32) - (1 << 30), static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30)});
-    comp[k] = id;
+    comp[c0] = id;
+    stack.push_back(id);
     while (!stack.empty()) {
-      auto [a, b] = stack.back();
+      const std::int32_t c = stack.back();
       stack.pop_back();
-      np += cells[ckey(a, b)].size();
+      np += cell_count[c];
       ++nc;
+      const auto [a, b] = cells.coords[c];
       for (int da = -1; da <= 1; ++da)
         for (int db = -1; db <= 1; ++db) {
-          std::uint64_t q = ckey(a + da, b + db);
-          if ((da || db) && cells.count(q) && !comp.count(q)) comp[q] = id, stack.push_back({a + da, b + db});
+          const std::int32_t q = (da || db) ? cells.find(a + da, b + db) : -1;
+          if (q >= 0 && comp[q] < 0 && std::fabs(cell_h[q] - cell_h[c]) <= step) comp[q] = id, stack.push_back(q);
         }
     }
     if (np > best_n) best_n = np, best = id, best_cells = nc;
   }
   std::vector<std::uint32_t> patch;
   patch.reserve(best_n);
-  for (auto& [k, pts] : cells)
-    if (comp[k] == best) patch.insert(patch.end(), pts.begin(), pts.end());
-  std::sort(patch.begin(), patch.end());  // deterministic order whatever the hash map did
-  const std::vector<std::uint32_t> region = patch;  // the patch before the robust band: its tails are spent on success
+  for (std::size_t k = 0; k < in.size(); ++k)
+    if (comp[cell_of[k]] == best) patch.push_back(in[k]);
   // No sizable connected support: the whole gathered layer is scattered leftovers.
   if (static_cast<int>(patch.size()) < opt.min_inliers) return reject(Verdict::tiny, in);
   const double area = static_cast<double>(best_cells) * cell * cell;
   if (area < opt.min_area) return reject(Verdict::small_patch, in);
+  std::vector<std::uint32_t> region = patch;  // before the robust band: its tails are spent on success
   f = pca(pool, patch);
-  // Robust tightening around the densest layer: clutter a centimetre or two off a wall (a
-  // whiteboard) makes the residuals bimodal and would pull the wall towards it. Take the
-  // mode of the residual histogram, a band of 3 sigma (MAD near the mode), refit; twice.
-  for (int round = 0; round < 2; ++round) {
-    const double tol = opt.distance_tolerance, bin = tol / 20;
-    std::vector<double> res(patch.size());
-    std::vector<int> hist(41, 0);
-    for (std::size_t k = 0; k < patch.size(); ++k) {
-      res[k] = f.n.dot(pool.at(patch[k])) - f.rho;
-      const int b = static_cast<int>(std::lround(res[k] / bin)) + 20;
-      if (b >= 0 && b <= 40) ++hist[b];
-    }
-    int peak = 20, best_sum = -1;
-    for (int b = 2; b <= 38; ++b) {
-      int sum = 0;
-      for (int q = b - 2; q <= b + 2; ++q) sum += hist[q];
-      if (sum > best_sum) best_sum = sum, peak = b;
-    }
-    const double mode = (peak - 20) * bin;
-    std::vector<double> near;
-    for (double r : res)
-      if (std::fabs(r - mode) <= tol / 2) near.push_back(std::fabs(r - mode));
-    if (near.empty()) break;
-    std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
-    const double band = std::clamp(3 * 1.4826 * near[near.size() / 2], 0.25 * tol, tol);
-    std::vector<std::uint32_t> kept;
-    kept.reserve(patch.size());
-    for (std::size_t k = 0; k < patch.size(); ++k)
-      if (std::fabs(res[k] - mode) <= band) kept.push_back(patch[k]);
-    if (static_cast<int>(kept.size()) < opt.min_inliers) break;
-    const bool same = kept.size() == patch.size();
-    patch.swap(kept);
-    f = pca(pool, patch);
-    if (same) break;
-  }
+  tighten(pool, opt, patch, f, 2, opt.min_inliers);
   double sq = 0;
   double u0 = 1e300, u1 = -1e300, v0 = 1e300, v1 = -1e300;
-  std::vector<P2> proj;
-  proj.reserve(patch.size());
   for (auto i : patch) {
     Eigen::Vector3d d = pool.at(i) - f.c;
     const double h = d.dot(f.n), u = d.dot(f.u), v = d.dot(f.v);
     sq += h * h;
     u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
-    proj.push_back({u, v});
   }
   const double rms = std::sqrt(sq / patch.size());
   if (rms > opt.max_rms) return reject(Verdict::non_planar, patch);
@@ -335,35 +450,72 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t se
   out.extent = {u1 - u0, v1 - v0};
   out.area = area;
   // Noise tails of an accepted plane (outside the robust band, inside the tolerance) would
-  // keep voting for the same plane: they are spent. `rejected` carries them out.
+  // keep voting for the same plane: they are spent. `rejected` carries them out. Both lists
+  // are in gather order, `patch` a subsequence of `region`.
   rejected.clear();
-  std::set_difference(region.begin(), region.end(), patch.begin(), patch.end(), std::back_inserter(rejected));
-  out.inliers = std::move(patch);
+  for (std::size_t k = 0, j = 0; k < region.size(); ++k) {
+    if (j < patch.size() && patch[j] == region[k]) ++j;
+    else rejected.push_back(region[k]);
+  }
+  // Hulls from the patch's cells. A cell whose 8 neighbours are all in the patch cannot hold a
+  // convex hull vertex (a corner neighbour lies beyond it in every direction), and the alpha
+  // shape's outer boundary depends only on cells near the patch's edge (checked against the
+  // full cell set on the generated scenes); a big floor is mostly interior cells, so both
+  // hulls work on the rim only.
+  auto in_patch = [&](std::int64_t a, std::int64_t b) {
+    const std::int32_t q = cells.find(a, b);
+    return q >= 0 && comp[q] == best;
+  };
+  auto near_edge = [&](std::size_t c, int r) {  // a cell outside the patch within Chebyshev distance r
+    const auto [a, b] = cells.coords[c];
+    for (int da = -r; da <= r; ++da)
+      for (int db = -r; db <= r; ++db)
+        if (!in_patch(a + da, b + db)) return true;
+    return false;
+  };
+  constexpr int kOutlineRim = 3;  // 2 gave the full set's outline on every scene tried
+  std::vector<std::uint8_t> rim(ncells, 0);  // 1: hull and outline rim, 2: outline rim only
+  for (std::size_t c = 0; c < ncells; ++c)
+    if (comp[c] == best) rim[c] = near_edge(c, 1) ? 1 : near_edge(c, kOutlineRim) ? 2 : 0;
+  std::vector<P2> proj;                               // final inliers in hull-rim cells
+  std::vector<double> cu(ncells, 0), cv(ncells, 0);  // sums over the region's points per cell
+  for (std::size_t k = 0, j = 0; k < in.size(); ++k) {
+    const bool final_inlier = j < patch.size() && patch[j] == in[k];  // patch is a subsequence of in
+    j += final_inlier;
+    const std::int32_t c = cell_of[k];
+    if (!rim[c]) continue;
+    const Eigen::Vector3d d = pool.at(in[k]) - f.c;
+    const double u = d.dot(f.u), v = d.dot(f.v);
+    cu[c] += u, cv[c] += v;
+    if (final_inlier && rim[c] == 1) proj.push_back({u, v});
+  }
   auto to3 = [&](const P2& q) {
     Eigen::Vector3d w = cw + q[0] * f.u + q[1] * f.v;
     return std::array<double, 3>{w.x(), w.y(), w.z()};
   };
   for (auto& q : convex_hull_2d(proj)) out.convex_hull.push_back(to3(q));
-  // Concave outline from the occupied patch cells (cheap: one point per cell).
+  // Concave outline from the occupied patch cells (one point per cell: its mean).
   std::vector<P2> cc;
-  for (auto& [k, pts] : cells) {
-    if (comp[k] != best) continue;
-    P2 m{0, 0};
-    for (auto i : pts) {
-      Eigen::Vector3d d = pool.at(i) - f.c;
-      m[0] += d.dot(f.u), m[1] += d.dot(f.v);
-    }
-    cc.push_back({m[0] / pts.size(), m[1] / pts.size()});
-  }
+  for (std::size_t c = 0; c < ncells; ++c)
+    if (rim[c]) cc.push_back({cu[c] / cell_count[c], cv[c] / cell_count[c]});
   std::sort(cc.begin(), cc.end());
   const double alpha = opt.outline_alpha > 0 ? opt.outline_alpha : 2 * cell;
   auto loops = alpha_shape_loops(cc, alpha * alpha);
   if (!loops.empty())
     for (auto& q : loops[0]) out.outline.push_back(to3(q));
+  out.inliers = std::move(patch);
   return Verdict::accepted;
 }
 
 PlanesResult finish(std::vector<Plane> planes, PlanesSummary s, const Pool& pool) {
+  // Inliers as cloud indices in ascending order, in one pass over the cloud (a sort per plane costs more
+  // than the detection of a small plane).
+  std::vector<std::int32_t> owner(pool.p.size(), -1);
+  for (std::size_t k = 0; k < planes.size(); ++k)
+    for (auto i : planes[k].inliers) owner[pool.cloud_index[i]] = static_cast<std::int32_t>(k);
+  for (auto& p : planes) p.inliers.clear();
+  for (std::uint32_t i = 0; i < owner.size(); ++i)
+    if (owner[i] >= 0) planes[owner[i]].inliers.push_back(i);
   std::stable_sort(planes.begin(), planes.end(), [](const Plane& a, const Plane& b) { return a.inliers.size() > b.inliers.size(); });
   s.points_unassigned = pool.alive.size();
   if (planes.empty()) s.warnings.push_back(s.method + ": no plane found in " + std::to_string(s.points) + " points (" + s.stop_reason + ")");

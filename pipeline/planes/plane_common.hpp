@@ -10,16 +10,26 @@
 
 namespace roomtrace::planes {
 
-// Points as doubles centred on their centroid (accumulator ρ stays small), with the pool
-// of points not yet assigned to a plane.
+// The points as floats centred on their centroid (accumulator ρ stays small), ordered by
+// the sampling grid's cells so that a neighbourhood is contiguous in memory (the sampling
+// loop is bound by cache misses), with the pool of points not yet assigned to a plane. Pool
+// indices are not cloud indices: `cloud_index` maps back (finish() does).
 struct Pool {
-  std::vector<Eigen::Vector3f> p;  // float: half the memory traffic of the sampling loop
+  std::vector<Eigen::Vector3f> p;
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // local frame origin (world = offset + centre + p)
+  std::vector<std::uint32_t> cloud_index;            // pool index → cloud index
   std::vector<std::uint32_t> alive;                  // indices of unassigned points
   std::vector<std::int32_t> pos;                     // position of each point in `alive`, -1 when assigned
-  std::vector<std::uint8_t> spent;                   // part of a rejected candidate: no longer sampled
-  explicit Pool(const PointCloud& c);
-  void remove(std::uint32_t i);
+  std::vector<std::uint32_t> voters;                 // alive and not spent: the points sampled
+  std::vector<std::int32_t> vpos;                    // position in `voters`, -1 when not there
+  std::vector<std::uint8_t> mute;                    // 1: assigned or spent (never sampled again)
+  // The sampling grid (cell size given): cell of each point, integer coordinates of each cell;
+  // the points of cell c are the contiguous range [cell_start[c], cell_start[c + 1]).
+  std::vector<std::uint32_t> cell_of, cell_start;
+  std::vector<std::array<std::int64_t, 3>> cell_coord;
+  Pool(const PointCloud& c, double cell);
+  void remove(std::uint32_t i);  // assigned to a plane
+  void spend(std::uint32_t i);   // part of a rejected candidate or a plane's noise tail: stays gatherable, stops voting
   Eigen::Vector3d at(std::size_t i) const { return p[i].cast<double>(); }
 };
 
@@ -27,7 +37,7 @@ struct Pool {
 // hash lookups: each point knows its cell, each cell its occupied neighbours.
 class NeighbourGrid {
  public:
-  NeighbourGrid(const Pool& pool, double cell);
+  NeighbourGrid(const Pool& pool, double cell);  // cell: the one the pool was built with
   // A random alive point from the cells around point i (3x3x3 of size `cell`), or -1.
   std::int64_t sample_near(std::uint32_t i, std::mt19937_64& rng, const Pool& pool) const;
   void compact(const Pool& pool);  // drop assigned points from the cell lists

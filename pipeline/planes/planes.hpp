@@ -31,7 +31,7 @@ struct RhtOptions {
   double angle_step_deg = 2.0;       // deg, latitude step of the ball; longitude bins shrink with cos(latitude)
   int accumulator_threshold = 40;    // votes in one cell that trigger a candidate
   std::int64_t max_iterations = 3000000;   // triples sampled at most (guarantees termination)
-  std::int64_t stall_iterations = 60000;   // stop after this many triples without a new plane
+  std::int64_t stall_iterations = 30000;   // stop after this many triples without a new plane
   int max_rejections = 400;          // stop after this many rejected candidates in a row
   std::uint64_t random_seed = 1;
   void check() const;                // throws OptionError naming the field, value and rule

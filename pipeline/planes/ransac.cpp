@@ -12,7 +12,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
   PlanesSummary sum;
   sum.method = "planes.ransac";
   sum.points = cloud.size();
-  planes::Pool pool(cloud);
+  planes::Pool pool(cloud, opt.max_point_distance / 2);
   std::vector<Plane> out;
   if (static_cast<int>(cloud.size()) < std::max(3, opt.fit.min_inliers)) {
     sum.stop_reason = "too few points";
@@ -26,7 +26,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
   for (;;) {
     if (static_cast<int>(out.size()) >= opt.fit.max_planes) { sum.stop_reason = "max_planes"; break; }
     if (failures >= opt.max_failures) { sum.stop_reason = "max_failures"; break; }
-    if (static_cast<int>(pool.alive.size()) < opt.fit.min_inliers) { sum.stop_reason = "few points left"; break; }
+    if (static_cast<int>(pool.alive.size()) < opt.fit.min_inliers || pool.voters.size() < 3) { sum.stop_reason = "few points left"; break; }
     const std::size_t na = pool.alive.size();
     sample.clear();
     for (int k = 0; k < opt.score_samples; ++k) sample.push_back(pool.alive[rng() % na]);
@@ -36,7 +36,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     double brho = 0;
     for (int it = 0; it < opt.iterations; ++it) {
       ++sum.iterations;
-      const std::uint32_t i1 = pool.alive[rng() % na];
+      const std::uint32_t i1 = pool.voters[rng() % pool.voters.size()];
       const std::int64_t i2 = grid.sample_near(i1, rng, pool), i3 = grid.sample_near(i1, rng, pool);
       if (i2 < 0 || i3 < 0 || i2 == i3) continue;
       Eigen::Vector3d n = (pool.at(i3) - pool.at(i2)).cross(pool.at(i1) - pool.at(i2));
@@ -58,13 +58,13 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     planes::Verdict v = planes::grow_plane(pool, grid, bseed, bn, brho, opt.fit, cloud, pl, rejected);
     if (v != planes::Verdict::accepted) {
       ++sum.rejected[planes::verdict_name(v)];
-      for (auto i : rejected) pool.spent[i] = 1;  // they keep their place in the pool, but stop voting
+      for (auto i : rejected) pool.spend(i);  // they keep their place in the pool, but stop voting
       ++failures;
       continue;
     }
     pl.votes = best;
     for (auto i : pl.inliers) pool.remove(i);
-    for (auto i : rejected) pool.spent[i] = 1;
+    for (auto i : rejected) pool.spend(i);
     grid.maybe_compact(pool);
     out.push_back(std::move(pl));
     failures = 0;

@@ -60,7 +60,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
   PlanesSummary sum;
   sum.method = "planes.rht";
   sum.points = cloud.size();
-  planes::Pool pool(cloud);
+  planes::Pool pool(cloud, opt.max_point_distance / 2);
   std::vector<Plane> out;
   if (cloud.size() < 3 || static_cast<int>(cloud.size()) < opt.fit.min_inliers) {
     sum.stop_reason = "too few points";
@@ -80,10 +80,9 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     if (since_plane >= opt.stall_iterations) { sum.stop_reason = "stalled (no plane in stall_iterations triples)"; break; }
     if (rejections >= opt.max_rejections) { sum.stop_reason = "max_rejections"; break; }
     if (static_cast<int>(out.size()) >= opt.fit.max_planes) { sum.stop_reason = "max_planes"; break; }
-    if (static_cast<int>(pool.alive.size()) < opt.fit.min_inliers) { sum.stop_reason = "few points left"; break; }
+    if (static_cast<int>(pool.alive.size()) < opt.fit.min_inliers || pool.voters.size() < 3) { sum.stop_reason = "few points left"; break; }
     ++sum.iterations, ++since_plane;
-    const std::uint32_t i1 = pool.alive[rng() % pool.alive.size()];
-    if (pool.spent[i1]) continue;
+    const std::uint32_t i1 = pool.voters[rng() % pool.voters.size()];
     const std::int64_t i2 = grid.sample_near(i1, rng, pool), i3 = grid.sample_near(i1, rng, pool);
     if (i2 < 0 || i3 < 0 || i2 == i3) continue;
     const Eigen::Vector3d p1 = pool.at(i1), p2 = pool.at(i2), p3 = pool.at(i3);
@@ -104,14 +103,14 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     planes::Verdict v = planes::grow_plane(pool, grid, i1, n, rho, opt.fit, cloud, pl, rejected);
     if (v != planes::Verdict::accepted) {
       ++sum.rejected[planes::verdict_name(v)];
-      for (auto i : rejected) pool.spent[i] = 1;  // they keep their place in the pool, but stop voting
+      for (auto i : rejected) pool.spend(i);  // they keep their place in the pool, but stop voting
       ++rejections;
       acc.clear_cell(cell);
       continue;
     }
     pl.votes = opt.accumulator_threshold;
     for (auto i : pl.inliers) pool.remove(i);
-    for (auto i : rejected) pool.spent[i] = 1;
+    for (auto i : rejected) pool.spend(i);
     grid.maybe_compact(pool);
     out.push_back(std::move(pl));
     acc.clear();

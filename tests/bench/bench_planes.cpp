@@ -1,5 +1,5 @@
 // Plane detection: RHT vs our RANSAC vs CGAL's Efficient RANSAC (normal estimation counted).
-//   build/bin/bench_planes [sizes=1000000,5000000]
+//   build/bin/bench_planes [sizes=1000000,5000000] [methods=rht,ransac,cgal]
 // Generates office and basement at a fine angular step, draws random subsets of each size,
 // and prints time, planes and the recall of the structural surfaces (walls, floor, ceiling
 // matched within 1 deg and 2 cm). Medians of 3 runs for ours, 1 run for CGAL.
@@ -101,6 +101,8 @@ int main(int argc, char** argv) {
     std::stringstream ss(argv[1]);
     for (std::string s; std::getline(ss, s, ',');) sizes.push_back(std::stoull(s));
   }
+  const std::string methods = argc > 2 ? argv[2] : "rht,ransac,cgal";
+  auto want = [&](const char* m) { return ("," + methods + ",").find("," + std::string(m) + ",") != std::string::npos; };
   std::printf("%-9s %9s  %-14s %8s %7s %7s\n", "scene", "points", "method", "time_s", "planes", "recall");
   for (const char* preset : {"office", "basement"}) {
     const std::string dir = (std::filesystem::temp_directory_path() / ("roomtrace_bench_" + std::string(preset))).string();
@@ -124,10 +126,18 @@ int main(int argc, char** argv) {
       std::sort(idx.begin(), idx.end());
       PointCloud c = all.subset(idx);
       PlanesResult r;
-      double t = median3([&] { r = detect_planes_rht(c, RhtOptions{}); });
-      std::printf("%-9s %9zu  %-14s %8.3f %7zu %7.2f\n", preset, n, "rht", t, r.planes.size(), recall(ours(r), truth));
-      t = median3([&] { r = detect_planes_ransac(c, RansacOptions{}); });
-      std::printf("%-9s %9zu  %-14s %8.3f %7zu %7.2f\n", preset, n, "ransac", t, r.planes.size(), recall(ours(r), truth));
+      if (want("rht")) {
+        const double t = median3([&] { r = detect_planes_rht(c, RhtOptions{}); });
+        std::string rej;
+        for (auto& [why, k] : r.summary.rejected) rej += " " + why + " " + std::to_string(k);
+        std::printf("%-9s %9zu  %-14s %8.3f %7zu %7.2f   (%lld triples, %d candidates, rejected:%s)\n", preset, n, "rht", t, r.planes.size(),
+                    recall(ours(r), truth), static_cast<long long>(r.summary.iterations), r.summary.candidates, rej.empty() ? " none" : rej.c_str());
+      }
+      if (want("ransac")) {
+        const double t = median3([&] { r = detect_planes_ransac(c, RansacOptions{}); });
+        std::printf("%-9s %9zu  %-14s %8.3f %7zu %7.2f\n", preset, n, "ransac", t, r.planes.size(), recall(ours(r), truth));
+      }
+      if (!want("cgal")) continue;
       // CGAL Efficient RANSAC, with the normal estimation it needs.
       double t0 = now_seconds();
       PwnVec pts;
