@@ -71,6 +71,7 @@ struct WallImages {
   std::vector<std::uint8_t> lab;  // bottom-up
   std::vector<float> depth;       // bottom-up, NaN where no point
   cv::Mat edges;                  // top-down (image convention), 0/255
+  cv::Mat edges_v, edges_h;       // the edge pixels whose gradient is mostly along x (vertical lines) / y
   // occupied, occluded, empty, "opening-like" (empty or recessed), depth moments, edges
   Integral occ, occl, emp, open_like, wall, n, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz, ecol, erow;
 };
@@ -89,14 +90,28 @@ WallImages prepare(const SurfaceLabels& s) {
       w.depth[static_cast<std::size_t>(y) * w.W + x] = s.depth.at(x, w.H - 1 - y);
     }
   // The edge image: Canny plus Sobel x/y magnitude of an 8-bit image of the depth, where cells
-  // without points sit far below the surface (empty) or halfway (occluded).
+  // without points sit far below the surface (empty) or halfway (occluded). Occupied cells
+  // without a point (sampling gaps between scan lines at grazing angles, filled by the
+  // labelling) take their neighbours' depth: left at "no depth" they drew stripes of edges.
+  auto gap_depth = [&](int x, int y) {
+    double sum = 0;
+    int n = 0;
+    for (int dy = -2; dy <= 2; ++dy)
+      for (int dx = -2; dx <= 2; ++dx) {
+        const int xx = x + dx, yy = y + dy;
+        if (xx < 0 || yy < 0 || xx >= w.W || yy >= w.H || lab_at(w, xx, yy) != kOcc) continue;
+        const float d = depth_at(w, xx, yy);
+        if (!std::isnan(d)) sum += d, ++n;
+      }
+    return n ? sum / n : 0.0;
+  };
   cv::Mat img(w.H, w.W, CV_8U);
   for (int y = 0; y < w.H; ++y)
     for (int x = 0; x < w.W; ++x) {
       const std::uint8_t l = lab_at(w, x, y);
       const float d = depth_at(w, x, y);
       std::uint8_t v = 0;
-      if (l == kOcc && !std::isnan(d)) v = static_cast<std::uint8_t>(std::clamp(160.0 + d * 1200.0, 40.0, 255.0));
+      if (l == kOcc) v = static_cast<std::uint8_t>(std::clamp(160.0 + (std::isnan(d) ? gap_depth(x, y) : d) * 1200.0, 40.0, 255.0));
       else if (l == kOccl) v = 100;
       img.at<std::uint8_t>(w.H - 1 - y, x) = v;
     }
@@ -107,6 +122,13 @@ WallImages prepare(const SurfaceLabels& s) {
   cv::magnitude(gx, gy, mag);
   cv::Mat sob = mag > 200;  // a step of about 50 grey levels (4 cm of depth, or a hole)
   cv::bitwise_or(canny, sob, w.edges);
+  // Lines are searched per orientation: in one edge image the probabilistic Hough transform
+  // spends the pixels of a window's top edge on a slanted line we then discard (seen on a
+  // window with a pipe: its top line came and went with a 0.1 mm change of the wall plane).
+  // Diagonal gradients (the jags of a one-pixel Canny line) count for both.
+  cv::Mat ax = cv::abs(gx), ay = cv::abs(gy);
+  cv::bitwise_and(w.edges, 2 * ax >= ay, w.edges_v);
+  cv::bitwise_and(w.edges, 2 * ay >= ax, w.edges_h);
 
   auto E = [&](int x, int y) { return x >= 0 && y >= 0 && x < w.W && y < w.H && w.edges.at<std::uint8_t>(w.H - 1 - y, x) > 0; };
   w.occ.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc ? 1.0 : 0.0; });
@@ -307,19 +329,21 @@ void debug_images(const std::string& dir, const std::string& id, const WallImage
 }
 
 std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& opt, WallOpenings* st, std::vector<cv::Vec4i>* keep_lines) {
-  std::vector<cv::Vec4i> lines;
+  std::vector<cv::Vec4i> vert, horiz;
   const double c = w.cell;
-  cv::HoughLinesP(w.edges, lines, 1, CV_PI / 180, std::max(8, static_cast<int>(opt.min_line / c / 2)), opt.min_line / c, opt.line_gap / c);
+  const int votes = std::max(8, static_cast<int>(opt.min_line / c / 2));
+  cv::HoughLinesP(w.edges_v, vert, 1, CV_PI / 180, votes, opt.min_line / c, opt.line_gap / c);
+  cv::HoughLinesP(w.edges_h, horiz, 1, CV_PI / 180, votes, opt.min_line / c, opt.line_gap / c);
   std::vector<Position> pu, pv;
   const double tol = std::tan(opt.line_angle_deg * M_PI / 180);
   std::vector<cv::Vec4i> kept;
-  for (auto& l : lines) {
+  for (auto& l : vert) {
     const double dx = l[2] - l[0], dy = l[3] - l[1];
-    if (std::fabs(dx) <= tol * std::fabs(dy)) {
-      pu.push_back({(l[0] + l[2]) / 2.0, std::fabs(dy)}), kept.push_back(l);
-    } else if (std::fabs(dy) <= tol * std::fabs(dx)) {
-      pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
-    }
+    if (std::fabs(dx) <= tol * std::fabs(dy)) pu.push_back({(l[0] + l[2]) / 2.0, std::fabs(dy)}), kept.push_back(l);
+  }
+  for (auto& l : horiz) {
+    const double dx = l[2] - l[0], dy = l[3] - l[1];
+    if (std::fabs(dy) <= tol * std::fabs(dx)) pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
   }
   const std::vector<int> xs = positions(pu, opt.max_positions, w.W), ys = positions(pv, opt.max_positions, w.H);
   if (st) st->lines = static_cast<int>(kept.size()), st->positions_u = static_cast<int>(xs.size()), st->positions_v = static_cast<int>(ys.size());
