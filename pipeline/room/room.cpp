@@ -438,79 +438,119 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
         walls.pop_back();
       }
     }
-
+    // Clutter that survives into the outline (a shelf reaching the ceiling band hides the wall
+    // behind it): (1) a wall between two pieces of one wall is in front of it (a column, a
+    // shelf's side) and goes, the pieces join; (2) two consecutive walls that are parallel
+    // but apart, with nothing between to join them, cannot meet in a corner: the one nearer
+    // the room's centre is the clutter face, the wall behind it is kept.
+    const double par = std::cos(10 * M_PI / 180);
+    const Vector2d ctr(floor_centre[0], floor_centre[1]);
+    auto inner_dist = [&](int k) {
+      const Vector3d n = nrm(planes[k]);
+      return std::fabs(n.x() * ctr.x() + n.y() * ctr.y() + n.z() * floor_z + planes[k].d);
+    };
+    for (bool changed = true; changed && walls.size() > 3;) {
+      changed = false;
+      const std::size_t nw = walls.size();
+      for (std::size_t i = 0; i < nw && !changed; ++i) {
+        const std::size_t a = (i + nw - 1) % nw, b = (i + 1) % nw;
+        if (same_wall(walls[a].front(), walls[b].front()) && !same_wall(walls[a].front(), walls[i].front())) {
+          band_discarded["vertical, in front of a wall (column, shelf side)"] += static_cast<int>(walls[i].size());
+          walls[a].insert(walls[a].end(), walls[b].begin(), walls[b].end());
+          const std::size_t lo = std::min(i, b), hi = std::max(i, b);
+          walls.erase(walls.begin() + static_cast<std::ptrdiff_t>(hi));
+          walls.erase(walls.begin() + static_cast<std::ptrdiff_t>(lo));
+          changed = true;
+        }
+      }
+      for (std::size_t i = 0; i < nw && !changed; ++i) {
+        const std::size_t b = (i + 1) % nw;
+        if (std::fabs(nrm(planes[walls[i].front()]).dot(nrm(planes[walls[b].front()]))) < par) continue;
+        const std::size_t drop = inner_dist(walls[i].front()) < inner_dist(walls[b].front()) ? i : b;
+        band_discarded["vertical, parallel face in front of a wall (shelf, cabinet)"] += static_cast<int>(walls[drop].size());
+        walls.erase(walls.begin() + static_cast<std::ptrdiff_t>(drop));
+        changed = true;
+      }
+    }
     return walls;
   };
-  std::vector<std::vector<int>> walls;
-  const double bands[][2] = {{std::max(floor_z + 0.5 * H, top - 0.4), top - 0.05},
-                             {floor_z + 0.3 * H, top - 0.05},
-                             {floor_z + 0.05, top - 0.05}};
-  for (const auto& band : bands) {
-    walls = walls_in_band(band[0], band[1]);
-    sum.band = {band[0], band[1]};
-    if (walls.size() >= 3) break;
-  }
-  for (auto& [why, n] : band_discarded) discarded[why] += n;
-  sum.wall_pieces = band_pieces;
-  if (walls.size() < 3)
-    fail("only " + std::to_string(walls.size()) + " wall(s) found on the outline, at least 3 needed");
-
-  // Refit each wall: on the union when its pieces agree within 1 cm, else keep the largest
-  // piece (a closed door leaf 4 cm behind the wall must not pull it).
-  std::vector<RoomSurface> wall_s;
-  for (auto& g : walls) {
-    RoomSurface s;
-    s.kind = "wall";
-    s.planes = g;
-    int biggest = g[0];
-    for (int k : g)
-      if (planes[k].inliers.size() > planes[biggest].inliers.size()) biggest = k;
-    std::vector<std::uint32_t> idx;
-    bool agree = true;
-    for (int k : g) {
-      const Plane& b = planes[k];
-      if (std::fabs(nrm(planes[biggest]).dot(Vector3d(b.centroid[0], b.centroid[1], b.centroid[2])) + planes[biggest].d) > 0.01) agree = false;
-    }
-    for (int k : g)
-      if (agree || k == biggest) idx.insert(idx.end(), planes[k].inliers.begin(), planes[k].inliers.end());
-    std::sort(idx.begin(), idx.end());
-    Fit f = fit_points(cloud, idx);
-    s.normal = {f.n.x(), f.n.y(), f.n.z()};
-    s.d = f.d;
-    s.rms = f.rms;
-    s.inliers = idx.size();
-    s.inlier_indices = std::move(idx);
-    wall_s.push_back(std::move(s));
-  }
-  sum.walls = static_cast<int>(wall_s.size());
-  // Corners: each wall with the next along the outline, and with floor and ceiling.
+  // Walls and corners from the outline of a band; an outline that makes no valid room (too few
+  // walls, a corner far outside the walls) sends the search to the next, taller band.
   const Vector3d fn(floor_s.normal[0], floor_s.normal[1], floor_s.normal[2]);
   Vector3d cn(0, 0, -1);
   double cd = top;
   if (ceil_s) cn = Vector3d(ceil_s->normal[0], ceil_s->normal[1], ceil_s->normal[2]), cd = ceil_s->d;
-  const std::size_t nw = wall_s.size();
-  std::vector<Vector3d> cf(nw), cc(nw);  // corner k: between wall k-1 and wall k
-  for (std::size_t k = 0; k < nw; ++k) {
-    const RoomSurface &a = wall_s[(k + nw - 1) % nw], &b = wall_s[k];
-    Vector3d na(a.normal[0], a.normal[1], a.normal[2]), nb(b.normal[0], b.normal[1], b.normal[2]);
-    if (!intersect3(na, a.d, nb, b.d, fn, floor_s.d, cf[k]) || !intersect3(na, a.d, nb, b.d, cn, cd, cc[k]))
-      fail("walls " + std::to_string((k + nw - 1) % nw + 1) + " and " + std::to_string(k + 1) + " are parallel: no corner between them");
-  }
-  // Corners must lie near the walls' points: two consecutive walls nearly parallel meet far away.
-  {
-    const auto& o = cloud.offset();
-    double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
-    for (const auto& w : wall_s)
-      for (auto i : w.inlier_indices) {
-        const float* p = cloud.local(i);
-        x0 = std::min(x0, o[0] + p[0]), x1 = std::max(x1, o[0] + p[0]), y0 = std::min(y0, o[1] + p[1]), y1 = std::max(y1, o[1] + p[1]);
+  std::vector<RoomSurface> wall_s;
+  std::vector<Vector3d> cf, cc;
+  auto assemble = [&](const std::vector<std::vector<int>>& walls) -> std::string {
+    wall_s.clear();
+    // Refit each wall: on the union when its pieces agree within 1 cm, else keep the largest
+    // piece (a closed door leaf 4 cm behind the wall must not pull it).
+    for (auto& g : walls) {
+      RoomSurface s;
+      s.kind = "wall";
+      s.planes = g;
+      int biggest = g[0];
+      for (int k : g)
+        if (planes[k].inliers.size() > planes[biggest].inliers.size()) biggest = k;
+      std::vector<std::uint32_t> idx;
+      bool agree = true;
+      for (int k : g) {
+        const Plane& b = planes[k];
+        if (std::fabs(nrm(planes[biggest]).dot(Vector3d(b.centroid[0], b.centroid[1], b.centroid[2])) + planes[biggest].d) > 0.01) agree = false;
       }
-    const double margin = 1.0;
-    for (std::size_t k = 0; k < nw; ++k)
-      if (cf[k].x() < x0 - margin || cf[k].x() > x1 + margin || cf[k].y() < y0 - margin || cf[k].y() > y1 + margin)
-        fail("the corner of walls " + std::to_string((k + nw - 1) % nw + 1) + " and " + std::to_string(k + 1) +
-             " lies outside the walls' extent (a wall is missing between them)");
+      for (int k : g)
+        if (agree || k == biggest) idx.insert(idx.end(), planes[k].inliers.begin(), planes[k].inliers.end());
+      std::sort(idx.begin(), idx.end());
+      Fit f = fit_points(cloud, idx);
+      s.normal = {f.n.x(), f.n.y(), f.n.z()};
+      s.d = f.d;
+      s.rms = f.rms;
+      s.inliers = idx.size();
+      s.inlier_indices = std::move(idx);
+      wall_s.push_back(std::move(s));
+    }
+    // Corners: each wall with the next along the outline, and with floor and ceiling.
+    const std::size_t nw = wall_s.size();
+    cf.assign(nw, Vector3d::Zero()), cc.assign(nw, Vector3d::Zero());  // corner k: between wall k-1 and wall k
+    for (std::size_t k = 0; k < nw; ++k) {
+      const RoomSurface &a = wall_s[(k + nw - 1) % nw], &b = wall_s[k];
+      Vector3d na(a.normal[0], a.normal[1], a.normal[2]), nb(b.normal[0], b.normal[1], b.normal[2]);
+      if (!intersect3(na, a.d, nb, b.d, fn, floor_s.d, cf[k]) || !intersect3(na, a.d, nb, b.d, cn, cd, cc[k]))
+        return "walls " + std::to_string((k + nw - 1) % nw + 1) + " and " + std::to_string(k + 1) + " are parallel: no corner between them";
+    }
+    // Corners must lie near the walls' points: two consecutive walls nearly parallel meet far away.
+    {
+      const auto& o = cloud.offset();
+      double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+      for (const auto& w : wall_s)
+        for (auto i : w.inlier_indices) {
+          const float* p = cloud.local(i);
+          x0 = std::min(x0, o[0] + p[0]), x1 = std::max(x1, o[0] + p[0]), y0 = std::min(y0, o[1] + p[1]), y1 = std::max(y1, o[1] + p[1]);
+        }
+      const double margin = 1.0;
+      for (std::size_t k = 0; k < nw; ++k)
+        if (cf[k].x() < x0 - margin || cf[k].x() > x1 + margin || cf[k].y() < y0 - margin || cf[k].y() > y1 + margin)
+          return "the corner of walls " + std::to_string((k + nw - 1) % nw + 1) + " and " + std::to_string(k + 1) +
+                 " lies outside the walls' extent (a wall is missing between them)";
+    }
+    return {};
+  };
+  std::string why;
+  const double bands[][2] = {{std::max(floor_z + 0.5 * H, top - 0.4), top - 0.05},
+                             {floor_z + 0.3 * H, top - 0.05},
+                             {floor_z + 0.05, top - 0.05}};
+  for (const auto& band : bands) {
+    const std::vector<std::vector<int>> walls = walls_in_band(band[0], band[1]);
+    sum.band = {band[0], band[1]};
+    sum.wall_pieces = band_pieces;
+    why = walls.size() < 3 ? "only " + std::to_string(walls.size()) + " wall(s) found on the outline, at least 3 needed" : assemble(walls);
+    if (why.empty()) break;
   }
+  for (auto& [w, n] : band_discarded) discarded[w] += n;
+  if (!why.empty()) fail(why);
+  sum.walls = static_cast<int>(wall_s.size());
+  const std::size_t nw = wall_s.size();
   std::vector<P2> poly;
   for (auto& c : cf) poly.push_back({c.x(), c.y()});
   double area2 = 0;

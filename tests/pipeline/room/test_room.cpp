@@ -90,11 +90,11 @@ INSTANTIATE_TEST_SUITE_P(Occluded, RoomQuality,
                                            std::tuple<std::string, int>{"basement", 4}, std::tuple<std::string, int>{"multiscan", 4},
                                            std::tuple<std::string, int>{"basement", 101}),
                          [](const auto& i) { return std::get<0>(i.param) + "_seed" + std::to_string(std::get<1>(i.param)); });
-// Known failures (issue 5 stays open): in basement seed 201 a shelf reaching the ceiling
-// hides the east wall in every band and its front becomes the wall; in multiscan seed 201
-// shelf side panels join the outline as short walls.
-INSTANTIATE_TEST_SUITE_P(DISABLED_KnownFailures, RoomQuality,
-                         ::testing::Values(std::tuple<std::string, int>{"basement", 1}, std::tuple<std::string, int>{"multiscan", 1}),
+// Shelves reaching the ceiling band: in basement 203 and multiscan 201/203 a shelf front
+// parallel to the back wall (and in 203 a side panel) joined the outline as walls.
+INSTANTIATE_TEST_SUITE_P(ShelvesInTheBand, RoomQuality,
+                         ::testing::Values(std::tuple<std::string, int>{"basement", 1}, std::tuple<std::string, int>{"multiscan", 1},
+                                           std::tuple<std::string, int>{"basement", 3}, std::tuple<std::string, int>{"multiscan", 3}),
                          [](const auto& i) { return std::get<0>(i.param) + "_seed" + std::to_string(std::get<1>(i.param)); });
 
 TEST(Room, MissingSurfacesFailWithWhatIsMissingAndWhatWasSeen) {
@@ -150,8 +150,9 @@ RhtOptions rgbd_rht() {  // RGB-D: sparser and noisier than a laser scan
 }
 }  // namespace
 
-// Known failure (issue 5 open): the south wall (instance 40) barely reaches the band under the
-// ceiling, the ring is open there, and the outline found is a sliver along the north wall.
+// Known failure (issue 5 open): the RGB-D walls are not planar enough for the outline. The west
+// wall comes out as five planes spread over 0.4 m in x, the south wall (instance 40, 0.8-2.2 m
+// high) as two planes tilted 8°, and in no band does the ring of wall points close.
 TEST(RealData, DISABLED_ScanNetRoomFloorAndWallsFound) {
   RT_REQUIRE_SHARED_DATA();
   io::Scan s = io::read_scan(rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt");
