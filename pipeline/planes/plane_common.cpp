@@ -59,7 +59,14 @@ std::string PlanesSummary::brief() const {
 
 namespace planes {
 
-Pool::Pool(const PointCloud& c, double cell) {
+namespace {
+std::uint64_t cell_key(const std::array<std::int64_t, 3>& c) {
+  return (static_cast<std::uint64_t>(c[0] + (1 << 20)) << 42) | (static_cast<std::uint64_t>(c[1] + (1 << 20)) << 21) |
+         static_cast<std::uint64_t>(c[2] + (1 << 20));
+}
+}  // namespace
+
+Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
   const std::size_t n = c.size();
   for (std::size_t i = 0; i < n; ++i) {
     const float* q = c.local(i);
@@ -68,10 +75,6 @@ Pool::Pool(const PointCloud& c, double cell) {
   if (n) centre /= static_cast<double>(n);
   // Cells in first-seen order (scan order keeps some locality), then a counting sort by cell.
   const double inv = 1.0 / cell;
-  auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
-    return (static_cast<std::uint64_t>(x + (1 << 20)) << 42) | (static_cast<std::uint64_t>(y + (1 << 20)) << 21) |
-           static_cast<std::uint64_t>(z + (1 << 20));
-  };
   std::unordered_map<std::uint64_t, std::uint32_t> id;
   std::vector<std::uint32_t> cloud_cell(n);
   std::vector<Eigen::Vector3f> local(n);
@@ -81,7 +84,7 @@ Pool::Pool(const PointCloud& c, double cell) {
     const std::array<std::int64_t, 3> g{static_cast<std::int64_t>(std::floor(local[i].x() * inv)),
                                         static_cast<std::int64_t>(std::floor(local[i].y() * inv)),
                                         static_cast<std::int64_t>(std::floor(local[i].z() * inv))};
-    auto [it, fresh] = id.emplace(key(g[0], g[1], g[2]), static_cast<std::uint32_t>(cell_coord.size()));
+    auto [it, fresh] = id.emplace(cell_key(g), static_cast<std::uint32_t>(cell_coord.size()));
     if (fresh) cell_coord.push_back(g);
     cloud_cell[i] = it->second;
   }
@@ -129,27 +132,22 @@ void Pool::spend(std::uint32_t i) {
   mute[i] = 1;
 }
 
-NeighbourGrid::NeighbourGrid(const Pool& pool, double cell) : cell_(cell) {
-  auto key = [](const std::array<std::int64_t, 3>& c) {
-    return (static_cast<std::uint64_t>(c[0] + (1 << 20)) << 42) | (static_cast<std::uint64_t>(c[1] + (1 << 20)) << 21) |
-           static_cast<std::uint64_t>(c[2] + (1 << 20));
-  };
+NeighbourGrid::NeighbourGrid(const Pool& pool) : cell_(pool.cell) {
   const auto& coords = pool.cell_coord;
   std::unordered_map<std::uint64_t, std::uint32_t> id;
   id.reserve(coords.size());
-  for (std::uint32_t k = 0; k < coords.size(); ++k) id.emplace(key(coords[k]), k);
-  point_cell_ = pool.cell_of;
+  for (std::uint32_t k = 0; k < coords.size(); ++k) id.emplace(cell_key(coords[k]), k);
   neigh_start_.assign(1, 0);
   for (const auto& c : coords) {
     for (int dx = -1; dx <= 1; ++dx)
       for (int dy = -1; dy <= 1; ++dy)
         for (int dz = -1; dz <= 1; ++dz) {
-          auto it = id.find(key({c[0] + dx, c[1] + dy, c[2] + dz}));
+          auto it = id.find(cell_key({c[0] + dx, c[1] + dy, c[2] + dz}));
           if (it != id.end()) neigh_.push_back(it->second);
         }
     neigh_start_.push_back(static_cast<std::uint32_t>(neigh_.size()));
   }
-  for (const auto& c : coords) centre_.emplace_back((c[0] + 0.5) * cell, (c[1] + 0.5) * cell, (c[2] + 0.5) * cell);
+  for (const auto& c : coords) centre_.emplace_back((c[0] + 0.5) * cell_, (c[1] + 0.5) * cell_, (c[2] + 0.5) * cell_);
   cell_start_.assign(coords.size() + 1, 0);
   compact(pool);
 }
@@ -184,17 +182,17 @@ std::vector<std::uint32_t> NeighbourGrid::gather_near(const Pool& pool, const Ei
 
 void NeighbourGrid::compact(const Pool& pool) {
   std::fill(cell_start_.begin(), cell_start_.end(), 0);
-  for (std::uint32_t i : pool.alive) ++cell_start_[point_cell_[i] + 1];
+  for (std::uint32_t i : pool.alive) ++cell_start_[pool.cell_of[i] + 1];
   for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
   std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
   cell_pts_.resize(pool.alive.size());
   // Ascending point order inside each cell keeps the result independent of pool order.
   for (std::uint32_t i = 0; i < pool.pos.size(); ++i)
-    if (pool.pos[i] >= 0) cell_pts_[fill[point_cell_[i]]++] = i;
+    if (pool.pos[i] >= 0) cell_pts_[fill[pool.cell_of[i]]++] = i;
 }
 
 std::int64_t NeighbourGrid::sample_near(std::uint32_t i, std::mt19937_64& rng, const Pool& pool) const {
-  const std::uint32_t c = point_cell_[i];
+  const std::uint32_t c = pool.cell_of[i];
   const std::uint32_t n0 = neigh_start_[c], nn = neigh_start_[c + 1] - n0;
   for (int tries = 0; tries < 4; ++tries) {
     const std::uint64_t r = rng();

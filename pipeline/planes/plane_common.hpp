@@ -25,6 +25,7 @@ struct Pool {
   std::vector<std::uint8_t> mute;                    // 1: assigned or spent (never sampled again)
   // The sampling grid (cell size given): cell of each point, integer coordinates of each cell;
   // the points of cell c are the contiguous range [cell_start[c], cell_start[c + 1]).
+  double cell;                                       // m, the sampling grid's cell
   std::vector<std::uint32_t> cell_of, cell_start;
   std::vector<std::array<std::int64_t, 3>> cell_coord;
   Pool(const PointCloud& c, double cell);
@@ -37,7 +38,7 @@ struct Pool {
 // hash lookups: each point knows its cell, each cell its occupied neighbours.
 class NeighbourGrid {
  public:
-  NeighbourGrid(const Pool& pool, double cell);  // cell: the one the pool was built with
+  explicit NeighbourGrid(const Pool& pool);  // on the pool's cells
   // A random alive point from the cells around point i (3x3x3 of size `cell`), or -1.
   std::int64_t sample_near(std::uint32_t i, std::mt19937_64& rng, const Pool& pool) const;
   void compact(const Pool& pool);  // drop assigned points from the cell lists
@@ -54,7 +55,7 @@ class NeighbourGrid {
  private:
   double cell_;
   std::vector<Eigen::Vector3d> centre_;
-  std::vector<std::uint32_t> point_cell_, cell_start_, cell_pts_, neigh_start_, neigh_;
+  std::vector<std::uint32_t> cell_start_, cell_pts_, neigh_start_, neigh_;
 };
 
 enum class Verdict { accepted, tiny, non_planar, small_patch };

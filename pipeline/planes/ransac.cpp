@@ -19,7 +19,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     sum.seconds = now_seconds() - t0;
     return planes::finish(std::move(out), std::move(sum), pool);
   }
-  planes::NeighbourGrid grid(pool, opt.max_point_distance / 2);
+  planes::NeighbourGrid grid(pool);
   std::mt19937_64 rng(opt.random_seed);
   int failures = 0;
   std::vector<std::uint32_t> sample;

@@ -70,7 +70,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
   double rho_max = 0;
   for (const auto& p : pool.p) rho_max = std::max(rho_max, static_cast<double>(p.norm()));
   BallAccumulator acc(opt.angle_step_deg * M_PI / 180, opt.rho_step, rho_max);
-  planes::NeighbourGrid grid(pool, opt.max_point_distance / 2);
+  planes::NeighbourGrid grid(pool);
   std::mt19937_64 rng(opt.random_seed);
   const double dmin2 = opt.min_point_distance * opt.min_point_distance, dmax2 = opt.max_point_distance * opt.max_point_distance;
   std::int64_t since_plane = 0;

@@ -415,25 +415,17 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
       if (!support.count(k) || support[k] < min_support) ++band_discarded["vertical, not on the room outline (clutter or outside)"];
     std::sort(pieces.begin(), pieces.end(), [](auto& a, auto& b) { return a.pos < b.pos; });
     band_pieces = static_cast<int>(pieces.size());
-    const double ma = std::cos(opt.merge_angle_deg * M_PI / 180);
     std::vector<std::vector<int>> walls;  // groups of plane indices
     for (auto& pc : pieces) {
-      if (!walls.empty()) {
-        const Plane& a = planes[walls.back().front()];
-        const Plane& b = planes[pc.plane];
-        const double dot = nrm(a).dot(nrm(b));
-        if (std::fabs(dot) >= ma && std::fabs(nrm(a).dot(Vector3d(b.centroid[0], b.centroid[1], b.centroid[2])) + a.d) <= opt.merge_offset) {
-          walls.back().push_back(pc.plane);
-          continue;
-        }
+      if (!walls.empty() && same_wall(walls.back().front(), pc.plane)) {
+        walls.back().push_back(pc.plane);
+        continue;
       }
       walls.push_back({pc.plane});
     }
     // The outline is a loop: the last group may continue the first.
     if (walls.size() > 1) {
-      const Plane& a = planes[walls.back().front()];
-      const Plane& b = planes[walls.front().front()];
-      if (std::fabs(nrm(a).dot(nrm(b))) >= ma && std::fabs(nrm(a).dot(Vector3d(b.centroid[0], b.centroid[1], b.centroid[2])) + a.d) <= opt.merge_offset) {
+      if (same_wall(walls.back().front(), walls.front().front())) {
         walls.front().insert(walls.front().end(), walls.back().begin(), walls.back().end());
         walls.pop_back();
       }
