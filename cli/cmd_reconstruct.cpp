@@ -12,7 +12,7 @@ namespace roomtrace::cli {
 Run add_reconstruct(CLI::App& app) {
   struct Args {
     InputArgs in;
-    std::string out, config, method;
+    std::string out, config, method, profile;
     std::uint64_t seed = 0;
     bool debug = false;
   };
@@ -21,12 +21,15 @@ Run add_reconstruct(CLI::App& app) {
   add_input_options(sub, a->in);
   sub->add_option("-o,--out", a->out, "output folder")->required();
   sub->add_option("--config", a->config,
-                  "JSON options: {\"method\", \"seed\", \"voxel\": {...}, \"rht\": {...}, \"ransac\": {...}, \"room\": {...}, \"occlusion\": {...}}");
+                  "JSON options: {\"profile\", \"method\", \"seed\", \"voxel\": {...}, \"rht\": {...}, \"ransac\": {...}, \"room\": {...}, \"occlusion\": {...}}");
+  sub->add_option("--profile", a->profile, "sensor profile: laser (default) or rgbd (RGB-D reconstructions such as ScanNet)")
+      ->check(CLI::IsMember({"laser", "rgbd"}));
   sub->add_option("--method", a->method, "plane detection: rht or ransac (default rht)")->check(CLI::IsMember({"rht", "ransac"}));
   sub->add_option("--seed", a->seed, "random seed of every randomized stage (default 1)");
   sub->add_flag("--debug-images", a->debug, "write edge, line and candidate images per wall into OUT/debug/");
   return [a, sub]() {
     JobOptions o;
+    if (!a->profile.empty()) apply_profile(a->profile, o);  // the config file's own keys override it
     if (!a->config.empty()) read_job_options(load_json_file(a->config), a->config, o);
     if (!a->method.empty()) o.method = a->method;
     o.debug_images = a->debug;

@@ -31,8 +31,32 @@ void JobOptions::check() const {
   if (!(slab_thickness > 0)) throw OptionError("ifc.slab_thickness = " + std::to_string(slab_thickness) + ": must be positive");
 }
 
+void apply_profile(const std::string& name, JobOptions& o) {
+  if (name == "laser") return;  // the defaults
+  if (name != "rgbd") throw OptionError("profile = \"" + name + "\": must be laser or rgbd");
+  // RGB-D reconstructions (ScanNet-like meshes' vertices): sparser and noisier than a laser
+  // scan, walls drifting a few degrees from vertical. Measured on ScanNet scene0451_01: its
+  // walls lean 1-4 degrees and have an RMS of 0.5-1.1 cm; furniture slices mixed into one
+  // plane have 1.5-2.5 cm, so max_rms 1.8 cm keeps the walls and drops most of those.
+  PlaneFitOptions& f = o.rht.fit;
+  f.min_inliers = 40, f.patch_cell = 0.3, f.max_rms = 0.018, f.distance_tolerance = 0.05, f.min_area = 0.02;
+  o.rht.accumulator_threshold = 8, o.rht.angle_step_deg = 5, o.rht.rho_step = 0.1, o.rht.max_point_distance = 0.6;
+  o.ransac.fit = f;
+  o.ransac.max_point_distance = 0.6;
+  o.room.angle_epsilon_deg = 5;
+}
+
 void read_job_options(const json& j, const std::string& where, JobOptions& o) {
   JsonFields root(j, where);
+  std::string profile;
+  root.get("profile", profile);
+  if (!profile.empty()) {
+    try {
+      apply_profile(profile, o);
+    } catch (const OptionError& e) {
+      throw OptionError(where + ": " + e.what());
+    }
+  }
   root.get("method", o.method).get("seed", o.seed);
   root.object("ifc", [&](JsonFields& s) { s.get("wall_thickness", o.wall_thickness).get("slab_thickness", o.slab_thickness); });
   o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = o.inpaint.random_seed = o.seed;

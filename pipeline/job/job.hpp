@@ -40,7 +40,11 @@ struct JobOptions {
   void check() const;
 };
 
-// Reads {"method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
+// Sensor profiles: "laser" (the defaults) or "rgbd" (RGB-D reconstructions: plane and room
+// tolerances for sparse, noisy, slightly leaning walls). OptionError for another name.
+void apply_profile(const std::string& name, JobOptions& o);
+
+// Reads {"profile" (applied first), "method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
 // "occlusion": {...}, "openings": {...}, "inpaint": {...}} over the defaults; OptionError naming `where` and the field.
 void read_job_options(const nlohmann::json& j, const std::string& where, JobOptions& o);
 

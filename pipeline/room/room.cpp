@@ -27,6 +27,7 @@ void RoomOptions::check() const {
   if (!(alpha >= 0)) bad("alpha", alpha, "must be >= 0 (0 = automatic)");
   if (!(hull_cell > 0.005 && hull_cell < 1)) bad("hull_cell", hull_cell, "must be within (0.005, 1) m");
   if (!(max_gap >= 0)) bad("max_gap", max_gap, "must be >= 0 m");
+  if (!(corner_gap >= 0)) bad("corner_gap", corner_gap, "must be >= 0 m (0 = never extend walls to a corner)");
   if (!(min_support > 0)) bad("min_support", min_support, "must be positive");
   if (!(merge_angle_deg > 0 && merge_angle_deg < 30)) bad("merge_angle_deg", merge_angle_deg, "must be within (0, 30) degrees");
   if (!(merge_offset > 0)) bad("merge_offset", merge_offset, "must be positive");
@@ -145,8 +146,11 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
   int fl = -1, ce_i = -1;
   for (int i = 0; i < static_cast<int>(layers.size()); ++i)
     if (layers[i].area >= opt.min_floor_area && covers_scanner(layers[i], true)) { fl = i; break; }
+  // A ceiling seen at all is seen over a good part of the room: cabinet and door tops at 2 m
+  // in a scan without its ceiling are a few m², not a quarter of the floor.
   for (int i = static_cast<int>(layers.size()) - 1; i >= 0; --i)
-    if (layers[i].area >= opt.min_floor_area && covers_scanner(layers[i], false) && (fl < 0 || layers[i].z > layers[fl].z + 1.5)) { ce_i = i; break; }
+    if (layers[i].area >= opt.min_floor_area && (fl < 0 || layers[i].area >= 0.25 * layers[fl].area) && covers_scanner(layers[i], false) &&
+        (fl < 0 || layers[i].z > layers[fl].z + 1.5)) { ce_i = i; break; }
   std::vector<std::string> missing;
   if (fl < 0) missing.push_back("floor");
   if (ce_i < 0 && !opt.allow_missing_ceiling) missing.push_back("ceiling");
@@ -239,14 +243,14 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
     }
     // A wall interrupted in the band (a column's shadow over a door, a pipe) would open the
     // ring: coplanar pieces are bridged along their common line across gaps up to max_gap.
+    struct Line {
+      Vector2d n;     // unit horizontal normal
+      double d;       // n·p + d = 0
+      double s0, s1;  // extent along the line (1st-99th percentile of the band points)
+      int plane;
+    };
+    std::vector<Line> lines;
     {
-      struct Line {
-        Vector2d n;     // unit horizontal normal
-        double d;       // n·p + d = 0
-        double s0, s1;  // extent along the line (1st-99th percentile of the band points)
-        int plane;
-      };
-      std::vector<Line> lines;
       for (int k : vert) {
         const Vector3d n3 = nrm(planes[k]);
         Vector2d nh(n3.x(), n3.y());
@@ -273,7 +277,9 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
           const Vector2d t(-la.n.y(), la.n.x());
           const double b0 = dot > 0 ? lb.s0 : -lb.s1, b1 = dot > 0 ? lb.s1 : -lb.s0;  // b's direction may run the other way
           const double g0 = std::min(la.s1, b1), g1 = std::max(la.s0, b0);            // the gap between them
-          if (g1 <= g0 || g1 - g0 > opt.max_gap) continue;
+          // A wall is mostly wall: a gap longer than both pieces together is no door or column
+          // shadow but open room (two cabinet fronts that happen to be coplanar).
+          if (g1 <= g0 || g1 - g0 > opt.max_gap || g1 - g0 > (la.s1 - la.s0) + (lb.s1 - lb.s0)) continue;
           const int owner_k = planes[la.plane].inliers.size() >= planes[lb.plane].inliers.size() ? la.plane : lb.plane;
           for (double sg = g0; sg <= g1; sg += opt.hull_cell * 0.5) {
             const Vector2d q = -la.d * la.n + sg * t;
@@ -285,24 +291,9 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
     // occupied cells by one (closing small gaps at corners too), each new cell owned by its
     // strongest neighbour. The room outline is then the inner boundary of a ring.
     std::map<std::uint64_t, std::pair<int, int>> cells;  // key → (owner plane, owner votes)
-    for (auto& [k, votes] : grid) {
-      auto best = std::max_element(votes.begin(), votes.end(), [](auto& x, auto& y) { return x.second < y.second; });
-      const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
-      for (int dx = -1; dx <= 1; ++dx)
-        for (int dy = -1; dy <= 1; ++dy) {
-          auto& slot = cells[key(cx + dx, cy + dy)];
-          const int v = (dx || dy) ? best->second : best->second + 1000000;  // a cell's own points win over neighbours
-          if (v > slot.second) slot = {best->first, v};
-        }
-    }
     std::vector<P2> pts;
     std::vector<int> owner;
-    for (auto& [k, o] : cells) {
-      const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
-      pts.push_back({(cx + 0.5) * opt.hull_cell, (cy + 0.5) * opt.hull_cell});
-      owner.push_back(o.first);
-    }
-    auto loops = alpha_shape_index_loops(pts, alpha * alpha);
+    std::vector<std::vector<int>> loops;
     auto loop_area = [&](const std::vector<int>& l) {
       double a2 = 0;
       for (std::size_t i = 0, j = l.size() - 1; i < l.size(); j = i++) a2 += pts[l[j]][0] * pts[l[i]][1] - pts[l[i]][0] * pts[l[j]][1];
@@ -314,12 +305,71 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
     for (auto& o : origins) refs.push_back({o[0], o[1]});
     if (refs.empty()) refs.push_back(floor_centre);
     const std::vector<int>* outline = nullptr;
+    auto find_outline = [&] {
+    cells.clear();
+    for (auto& [k, votes] : grid) {
+      auto best = std::max_element(votes.begin(), votes.end(), [](auto& x, auto& y) { return x.second < y.second; });
+      const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy) {
+          auto& slot = cells[key(cx + dx, cy + dy)];
+          const int v = (dx || dy) ? best->second : best->second + 1000000;  // a cell's own points win over neighbours
+          if (v > slot.second) slot = {best->first, v};
+        }
+    }
+    pts.clear(), owner.clear();
+    for (auto& [k, o] : cells) {
+      const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
+      pts.push_back({(cx + 0.5) * opt.hull_cell, (cy + 0.5) * opt.hull_cell});
+      owner.push_back(o.first);
+    }
+    loops = alpha_shape_index_loops(pts, alpha * alpha);
+    outline = nullptr;
     for (auto& l : loops) {
       std::vector<P2> poly;
       for (int i : l) poly.push_back(pts[i]);
       bool has = false;
       for (auto& o : refs) has = has || inside(poly, o[0], o[1]);
       if (has && loop_area(l) >= 0.3 * floor_area && (!outline || loop_area(l) < loop_area(*outline))) outline = &l;
+    }
+    };
+    find_outline();
+    // A corner nobody saw (RGB-D sweeps miss corners; a cabinet hides one) leaves the ring open:
+    // two long, clearly non-parallel walls that both end short of their meeting point are
+    // extended to it, when each extension is at most corner_gap long.
+    if (!outline && opt.corner_gap > 0) {
+      const double cos_min = std::cos(45 * M_PI / 180);
+      int added = 0;
+      for (std::size_t a = 0; a < lines.size(); ++a)
+        for (std::size_t b = a + 1; b < lines.size(); ++b) {
+          const Line &la = lines[a], &lb = lines[b];
+          if (la.s1 - la.s0 < 1.0 || lb.s1 - lb.s0 < 1.0 || std::fabs(la.n.dot(lb.n)) > cos_min) continue;
+          Eigen::Matrix2d A;
+          A << la.n.x(), la.n.y(), lb.n.x(), lb.n.y();
+          const Vector2d X = A.inverse() * Vector2d(-la.d, -lb.d);
+          // Along each line: from its nearer end to X, which must lie beyond that end.
+          auto reach = [&](const Line& l, double& from, double& to) {
+            const Vector2d t(-l.n.y(), l.n.x());
+            const double sx = t.dot(X);
+            if (sx > l.s1) from = l.s1, to = sx;
+            else if (sx < l.s0) from = sx, to = l.s0;
+            else from = to = sx;  // X within the wall's extent: nothing to add on this one
+            return to - from <= opt.corner_gap && (sx > l.s1 - 0.1 || sx < l.s0 + 0.1);
+          };
+          double fa, ta, fb, tb;
+          if (!reach(la, fa, ta) || !reach(lb, fb, tb)) continue;
+          if (ta - fa < opt.hull_cell && tb - fb < opt.hull_cell) continue;  // they meet already
+          for (const Line* l : {&la, &lb}) {
+            const Vector2d t(-l->n.y(), l->n.x());
+            const double f = l == &la ? fa : fb, e = l == &la ? ta : tb;
+            for (double sg = f; sg <= e; sg += opt.hull_cell * 0.5) {
+              const Vector2d q = -l->d * l->n + sg * t;
+              vote(q.x(), q.y(), l->plane);
+            }
+          }
+          ++added;
+        }
+      if (added) find_outline();
     }
     std::map<int, double> support;  // plane → outline length it carries
     struct Step {

@@ -20,6 +20,7 @@ struct RoomOptions {
   double hull_cell = 0.04;          // m, grid of the projected points fed to the alpha shape
   double min_support = 0.25;        // m, hull boundary length a plane must carry to be a wall candidate
   double max_gap = 3.0;             // m, coplanar wall pieces are bridged across gaps up to this
+  double corner_gap = 1.5;          // m, an open ring's walls are extended to an unseen corner by up to this
   double merge_angle_deg = 2.0;     // deg, wall pieces within this angle...
   double merge_offset = 0.05;       // m, ...and this offset are one wall
   bool allow_missing_ceiling = false;  // build the room without a ceiling (a warning) instead of failing

@@ -24,7 +24,7 @@ json to_json(const RoomSummary& s) {
 
 void read_options(JsonFields& f, RoomOptions& o) {
   f.get("angle_epsilon_deg", o.angle_epsilon_deg).get("min_floor_area", o.min_floor_area).get("layer_merge", o.layer_merge)
-      .get("alpha", o.alpha).get("hull_cell", o.hull_cell).get("min_support", o.min_support).get("max_gap", o.max_gap).get("merge_angle_deg", o.merge_angle_deg)
+      .get("alpha", o.alpha).get("hull_cell", o.hull_cell).get("min_support", o.min_support).get("max_gap", o.max_gap).get("corner_gap", o.corner_gap).get("merge_angle_deg", o.merge_angle_deg)
       .get("merge_offset", o.merge_offset).get("allow_missing_ceiling", o.allow_missing_ceiling);
 }
 
