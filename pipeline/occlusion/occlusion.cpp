@@ -30,6 +30,7 @@ void OcclusionOptions::check() const {
   if (!(max_range > 0)) bad("max_range", max_range, "must be positive");
   if (!(origin_height > 0)) bad("origin_height", origin_height, "must be positive");
   if (!(gap_fill >= 0)) bad("gap_fill", gap_fill, "must be >= 0");
+  if (!(see_through >= 0)) bad("see_through", see_through, "must be >= 0 (0 = off)");
   if (max_cells < 1) bad("max_cells", static_cast<double>(max_cells), "must be at least 1");
   if (max_grid_mb < 1) bad("max_grid_mb", static_cast<double>(max_grid_mb), "must be at least 1");
   if (threads < 0) bad("threads", threads, "must be >= 0 (0 = all cores)");
@@ -215,7 +216,8 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     for (auto& c : s.corners) lo = lo.cwiseMin(v3(c)), hi = hi.cwiseMax(v3(c));
   }
   for (auto& o : origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
-  const Vector3d pad = Vector3d::Constant(opt.distance + opt.voxel);
+  const bool need_behind = sum.origin_estimated && opt.see_through > 0;
+  const Vector3d pad = Vector3d::Constant(opt.distance + opt.voxel + (need_behind ? opt.see_through : 0.0));
   lo = lo - pad - offv, hi = hi + pad - offv;
   ctx.check_cancel();
   const OccupancyGrid grid = OccupancyGrid::build(full, opt.voxel, a3(lo), a3(hi), opt.max_grid_mb << 20);
@@ -277,6 +279,9 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   std::vector<Vector3d> org;  // grid-relative
   for (auto& o : origins) org.push_back(v3(o) - offv - v3(grid.min_local()));
   const double fov0 = std::sin(opt.fov_min_deg * M_PI / 180), fov1 = std::sin(opt.fov_max_deg * M_PI / 180);
+  std::vector<Image<std::uint8_t>> behind;  // need_behind: 1 where a ray through the cell met a point behind it
+  if (need_behind)
+    for (auto& f : frames) behind.emplace_back(f.grid.width, f.grid.height, 0);
   const double t_ray = now_seconds();
   parallel_for(rows.size(), nt, [&](std::size_t job) {
     if ((job & 63) == 0) {
@@ -311,6 +316,8 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
             seen_surface = true;
             break;
           }
+          if (need_behind && blocked(grid, s.data(), dir.data(), T + opt.distance / cosi, T + opt.see_through / cosi, steps))
+            behind[k].at(i, r) = 1;
           seen_empty = true;
         }
       }
@@ -350,6 +357,22 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
         scan_line(s.labels.height, [&](int y) { return s.labels.at(c, y); }, [&](int y) { fill.at(c, y) = 1; });
       for (std::size_t i = 0; i < fill.data.size(); ++i)
         if (fill.data[i]) s.labels.data[i] = O;
+    }
+    // No origin known: an empty cell needs a ray that met something behind the surface
+    // within 10 cm of it (RGB-D door leaves are sampled every 3 cm or so: single rays slip
+    // between their voxels); otherwise nobody is known to have looked there.
+    if (need_behind) {
+      const int R = std::max(1, static_cast<int>(std::lround(0.10 / opt.cell)));
+      const int W = s.labels.width, H = s.labels.height;
+      Image<int> sat(W + 1, H + 1, 0);  // summed-area table of the behind flags
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) sat.at(x + 1, y + 1) = behind[k].at(x, y) + sat.at(x, y + 1) + sat.at(x + 1, y) - sat.at(x, y);
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+          if (s.labels.at(x, y) != E) continue;
+          const int x0 = std::max(0, x - R), y0 = std::max(0, y - R), x1 = std::min(W, x + R + 1), y1 = std::min(H, y + R + 1);
+          if (sat.at(x1, y1) - sat.at(x0, y1) - sat.at(x1, y0) + sat.at(x0, y0) == 0) s.labels.at(x, y) = static_cast<std::uint8_t>(CellLabel::occluded);
+        }
     }
     update_fractions(s);
   });

@@ -26,6 +26,8 @@ struct OcclusionOptions {
   double origin_height = 1.5;    // m above the floor, for an estimated scanner origin
   double gap_fill = 0.08;        // m, runs of point-less but visible cells up to this long between
                                  // occupied cells are sampling gaps, labelled occupied
+  double see_through = 1.0;      // m, with no scanner origin known: an arriving ray makes a cell empty only if it
+                                 // meets a point this far behind the surface (0 = off), see label_occlusion
   std::uint64_t max_cells = 20'000'000;  // cells per surface, a memory guard
   std::uint64_t max_grid_mb = 2048;      // MiB of the voxel occupancy grid
   bool surface_hit = false;      // also occupied: a ray that arrives meets voxels within `distance`
@@ -66,7 +68,10 @@ struct OcclusionResult {
 
 // full: the full-resolution points (not the reduced set), attribute scan_id naming each
 // point's scan; scan_origins: each scan's scanner position (world), when known. With no
-// origin at all, one is estimated (warning). Throws OptionError when a surface or the
+// origin at all, one is estimated (warning), and since nobody knows where the sensor
+// looked, a cell is empty only where the ray through it shows what is behind (a door
+// leaf, a window pane, the next room within see_through); a stretch nobody scanned shows
+// nothing and is occluded. Throws OptionError when a surface or the
 // voxel grid would exceed its memory guard, naming the size and the option.
 OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
                                 const OcclusionOptions& opt, const Context& ctx = {});

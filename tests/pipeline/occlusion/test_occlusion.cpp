@@ -152,7 +152,21 @@ TEST(Occlusion, MissingOrBadOriginsStillLabelWithAWarning) {
   EXPECT_NEAR(est[1], 1.5, 0.05);
   EXPECT_NEAR(est[2], 1.5, 1e-9);
   EXPECT_TRUE(r.summary.origin_estimated);
+  // Nobody knows where the sensor looked: the hole with nothing behind it is not known to be
+  // empty (it could be a stretch nobody scanned)...
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {0.5, 0, 1.5}), CellLabel::occupied);
+  // ...a door leaf 30 cm behind the hole, sampled every 3 cm as RGB-D is, shows it open.
+  for (double x = 1.0; x <= 2.0; x += 0.03)
+    for (double z = 1.0; z <= 2.0; z += 0.03) pts.add_world(x, -0.3, z);
+  r = label_occlusion(pts, room, {std::nullopt}, {});
   EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::empty);
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.3, 0, 1.3}), CellLabel::empty);
+  // Behind the hole but beyond see_through: not seen through.
+  OcclusionOptions near;
+  near.see_through = 0.2;
+  r = label_occlusion(pts, room, {std::nullopt}, near);
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);
 
   r = label_occlusion(pts, room, {Vec3d{6, 1.5, 1.5}}, {});
   ASSERT_EQ(r.summary.warnings.size(), 1u);
