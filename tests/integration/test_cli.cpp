@@ -147,5 +147,13 @@ TEST(Cli, ReconstructWritesAModelThatEvalScores) {
   // A scan of a bare floor: the job fails with one line naming what is missing.
   r = run("reconstruct " + std::string(ROOMTRACE_TEST_DATA) + "/invalid/xyz_too_few_columns.xyz -o " + dir + "/bad", true);
   EXPECT_EQ(r.code, 1);
+  // An unknown sensor profile is refused, in a config and on the command line.
+  std::ofstream(dir + "/sonar.json") << R"({"profile": "sonar"})";
+  r = run("reconstruct --manifest " + dir + "/scans.json --config " + dir + "/sonar.json -o " + dir + "/bad", true);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("profile = \"sonar\": must be laser or rgbd"), std::string::npos) << r.out;
+  r = run("reconstruct --manifest " + dir + "/scans.json --profile sonar -o " + dir + "/bad", true);
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("--profile"), std::string::npos) << r.out;
   std::filesystem::remove_all(dir);
 }
