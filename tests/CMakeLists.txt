@@ -1,3 +1,4 @@
+find_package(OpenCV REQUIRED COMPONENTS core photo)  # the depth-fill test compares with plain cv::inpaint
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
@@ -29,7 +30,7 @@ add_executable(roomtrace_unit_tests
 target_compile_definitions(roomtrace_unit_tests PRIVATE ${RT_TEST_DEFS})
 target_include_directories(roomtrace_unit_tests PRIVATE ${LZF_INCLUDE_DIR})
 target_link_libraries(roomtrace_unit_tests PRIVATE roomtrace_io roomtrace_preprocess roomtrace_synth roomtrace_eval roomtrace_planes roomtrace_room roomtrace_occlusion roomtrace_openings roomtrace_reconstruct roomtrace_job Eigen3::Eigen
-  roomtrace_imageio GTest::gtest_main ${LZF_LIBRARY})
+  roomtrace_imageio GTest::gtest_main ${LZF_LIBRARY} opencv_core opencv_photo)
 gtest_discover_tests(roomtrace_unit_tests DISCOVERY_TIMEOUT 60)
 
 add_executable(roomtrace_cli_tests integration/test_cli.cpp)

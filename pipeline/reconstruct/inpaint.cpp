@@ -1,4 +1,5 @@
 #include "pipeline/reconstruct/inpaint.hpp"
+#include "pipeline/reconstruct/fill_depth.hpp"
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -23,6 +24,44 @@ void InpaintOptions::check() const {
 namespace {
 float kind_label(const std::string& k) { return k == "floor" ? 0.f : k == "ceiling" ? 1.f : 2.f; }
 }  // namespace
+
+cv::Mat fill_depth(const cv::Mat& depth, const cv::Mat& mask, double radius_px, const std::string& method) {
+  // OpenCV's inpaint keeps its narrow band in a sorted list: thousands of scattered small
+  // holes (sampling gaps far from the scanner) make it quadratic — 3 s for a 600 x 350 image
+  // 30 % speckled, minutes for a floor of a large hall. Cells within the radius of a
+  // measured one take the mean of the measured cells in that window (what Telea weighs
+  // too, for a plane's depth); only the cells deeper inside a hole, a few large blobs, go
+  // to cv::inpaint, which is fast on those.
+  const int r = std::max(1, static_cast<int>(std::lround(radius_px)));
+  cv::Mat known, dist;
+  cv::bitwise_not(mask, known);
+  cv::distanceTransform(mask, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  cv::Mat d32, k32, sum, cnt;
+  depth.convertTo(d32, CV_32F);
+  known.convertTo(k32, CV_32F, 1.0 / 255);
+  cv::Mat dk = d32.mul(k32);
+  const cv::Size win(2 * r + 1, 2 * r + 1);
+  cv::boxFilter(dk, sum, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+  cv::boxFilter(k32, cnt, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+  cv::Mat out = depth.clone(), deep(mask.size(), CV_8U, cv::Scalar(0));
+  bool any_deep = false;
+  for (int y = 0; y < mask.rows; ++y)
+    for (int x = 0; x < mask.cols; ++x) {
+      if (!mask.at<std::uint8_t>(y, x)) continue;
+      const float n = cnt.at<float>(y, x);
+      if (dist.at<float>(y, x) <= r && n > 0.5f) {
+        out.at<std::uint16_t>(y, x) = static_cast<std::uint16_t>(std::lround(sum.at<float>(y, x) / n));
+      } else {
+        deep.at<std::uint8_t>(y, x) = 255, any_deep = true;
+      }
+    }
+  if (any_deep) {
+    cv::Mat res;
+    cv::inpaint(out, deep, res, radius_px, method == "ns" ? cv::INPAINT_NS : cv::INPAINT_TELEA);
+    out = res;
+  }
+  return out;
+}
 
 PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                                 const Context& ctx) {
@@ -106,8 +145,7 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
       cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * margin + 1, 2 * margin + 1)));
       mask.setTo(0, open);
     }
-    cv::Mat filled;
-    cv::inpaint(depth, mask, filled, std::max(1.0, opt.radius / g.cell), opt.method == "ns" ? cv::INPAINT_NS : cv::INPAINT_TELEA);
+    cv::Mat filled = fill_depth(depth, mask, std::max(1.0, opt.radius / g.cell), opt.method);
     std::normal_distribution<double> noise(0, sigma);
     for (int r = 0; r < H; ++r)
       for (int c = 0; c < W; ++c) {

@@ -9,3 +9,7 @@ target_link_libraries(bench_planes PRIVATE roomtrace_planes roomtrace_synth room
 
 add_executable(bench_occlusion bench_occlusion.cpp)
 target_link_libraries(bench_occlusion PRIVATE roomtrace_job roomtrace_synth)
+
+find_package(OpenCV REQUIRED COMPONENTS core photo)
+add_executable(bench_inpaint bench_inpaint.cpp)
+target_link_libraries(bench_inpaint PRIVATE roomtrace_reconstruct roomtrace_core opencv_core opencv_photo)

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <opencv2/core.hpp>
+#include <opencv2/photo.hpp>
 #include <random>
 
 #include "pipeline/core/error.hpp"
@@ -10,6 +12,7 @@
 #include "pipeline/io/readers.hpp"
 #include "pipeline/job/job.hpp"
 #include "pipeline/reconstruct/inpaint.hpp"
+#include "pipeline/reconstruct/fill_depth.hpp"
 #include "pipeline/synth/synth.hpp"
 #include "tests/test_util.hpp"
 
@@ -82,5 +85,39 @@ TEST(InpaintScenes, ReconstructedCloudIsOnTheTrueSurfaces) {
     EXPECT_EQ(r["in_openings"].get<int>(), 0) << preset << " " << r.dump();
     io::Scan back = io::read_scan(out + "/reconstructed.ply");
     for (const char* a : {"label", "surface", "source"}) EXPECT_NE(back.cloud.find(a), nullptr) << a;
+  }
+}
+
+// The depth fill on a tilted plane (depth = 0.1 mm per cell along x): scattered sampling
+// gaps come back on the plane, and a large hole no worse than plain cv::inpaint puts it.
+TEST(Inpaint, FillDepthPutsGapsAndHolesBackOnThePlane) {
+  const int W = 300, H = 200;
+  cv::Mat truth(H, W, CV_16U), mask(H, W, CV_8U, cv::Scalar(0));
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) truth.at<std::uint16_t>(y, x) = static_cast<std::uint16_t>(32768 - 150 + x);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  auto in_hole = [](int x, int y) { return x >= 100 && x < 180 && y >= 60 && y < 140; };
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      if (u(rng) < 0.3 || in_hole(x, y)) mask.at<std::uint8_t>(y, x) = 255;
+  cv::Mat depth = truth.clone();
+  depth.setTo(32768, mask);  // unknown cells hold the plane's reference, not the truth
+  auto worst = [&](const cv::Mat& out, bool hole) {
+    double w = 0;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x)
+        if (mask.at<std::uint8_t>(y, x) && in_hole(x, y) == hole)
+          w = std::max(w, std::abs(out.at<std::uint16_t>(y, x) - truth.at<std::uint16_t>(y, x)) / 10.0);  // mm
+    return w;
+  };
+  for (const char* method : {"telea", "ns"}) {
+    const cv::Mat out = fill_depth(depth, mask, 3, method);
+    cv::Mat plain;
+    cv::inpaint(depth, mask, plain, 3, method[0] == 'n' ? cv::INPAINT_NS : cv::INPAINT_TELEA);
+    cv::Mat changed = (out != truth) & ~mask;
+    EXPECT_EQ(cv::countNonZero(changed), 0) << method << ": a measured cell changed";
+    EXPECT_LT(worst(out, false), 0.5) << method << ": a sampling gap off the plane";
+    EXPECT_LE(worst(out, true), worst(plain, true) + 0.5) << method << ": the hole, plain inpaint " << worst(plain, true) << " mm";
   }
 }
