@@ -30,6 +30,7 @@ void OcclusionOptions::check() const {
   if (!(max_range > 0)) bad("max_range", max_range, "must be positive");
   if (!(origin_height > 0)) bad("origin_height", origin_height, "must be positive");
   if (!(gap_fill >= 0)) bad("gap_fill", gap_fill, "must be >= 0");
+  if (!(gap_fill_max >= 0)) bad("gap_fill_max", gap_fill_max, "must be >= 0");
   if (!(see_through >= 0)) bad("see_through", see_through, "must be >= 0 (0 = off)");
   if (max_cells < 1) bad("max_cells", static_cast<double>(max_cells), "must be at least 1");
   if (max_grid_mb < 1) bad("max_grid_mb", static_cast<double>(max_grid_mb), "must be at least 1");
@@ -329,25 +330,50 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   sum.rays = n_rays, sum.voxel_steps = n_steps;
 
   // Sampling gaps: a run of empty cells no longer than gap_fill with measured cells at both
-  // ends (along a row or a column) is surface the scan pattern skipped, not a hole.
+  // ends (along a row or a column) is surface the scan pattern skipped, not a hole. Far and
+  // grazing parts of a large room are sampled more coarsely than gap_fill: there a run up
+  // to gap_fill_max that is no longer than twice the median of the runs around it (within
+  // 1 m on its line; at least three of them: a regular pattern of scan lines) is a gap too;
+  // a window is one long run among short ones and stays.
   const int gap = static_cast<int>(std::floor(opt.gap_fill / opt.cell + 1e-9));
+  const int gap_max = std::max(gap, static_cast<int>(std::floor(opt.gap_fill_max / opt.cell + 1e-9)));
+  const int reach = std::max(1, static_cast<int>(std::lround(1.0 / opt.cell)));
   parallel_for(res.surfaces.size(), nt, [&](std::size_t k) {
     SurfaceLabels& s = res.surfaces[k];
     const auto E = static_cast<std::uint8_t>(CellLabel::empty), O = static_cast<std::uint8_t>(CellLabel::occupied);
     Image<std::uint8_t> fill(s.labels.width, s.labels.height, 0);
+    struct Run {
+      int start, len;
+    };
+    std::vector<Run> runs;
+    std::vector<int> near;
     auto scan_line = [&](int n, auto&& at, auto&& mark) {
+      runs.clear();
       int last_occ = -1;
       for (int x = 0; x < n; ++x) {
-        const std::uint8_t l = at(x);
-        if (l == O) {
-          if (last_occ >= 0 && x - last_occ - 1 <= gap && x - last_occ > 1) {
-            bool all_empty = true;
-            for (int y = last_occ + 1; y < x; ++y) all_empty &= at(y) == E;
-            if (all_empty)
-              for (int y = last_occ + 1; y < x; ++y) mark(y);
-          }
-          last_occ = x;
+        if (at(x) != O) continue;
+        if (last_occ >= 0 && x - last_occ > 1) {
+          bool all_empty = true;
+          for (int y = last_occ + 1; y < x && all_empty; ++y) all_empty = at(y) == E;
+          if (all_empty) runs.push_back({last_occ + 1, x - last_occ - 1});
         }
+        last_occ = x;
+      }
+      for (std::size_t a = 0, lo = 0, hi = 0; a < runs.size(); ++a) {
+        const Run& r = runs[a];
+        bool is_gap = r.len <= gap;
+        if (!is_gap && r.len <= gap_max) {
+          while (runs[lo].start + reach < r.start) ++lo;
+          while (hi < runs.size() && runs[hi].start <= r.start + reach) ++hi;
+          if (hi - lo >= 3) {
+            near.clear();
+            for (std::size_t b = lo; b < hi; ++b) near.push_back(runs[b].len);
+            std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
+            is_gap = r.len <= 2 * near[near.size() / 2];
+          }
+        }
+        if (is_gap)
+          for (int y = r.start; y < r.start + r.len; ++y) mark(y);
       }
     };
     if (gap > 0) {

@@ -26,6 +26,7 @@ struct OcclusionOptions {
   double origin_height = 1.5;    // m above the floor, for an estimated scanner origin
   double gap_fill = 0.08;        // m, runs of point-less but visible cells up to this long between
                                  // occupied cells are sampling gaps, labelled occupied
+  double gap_fill_max = 0.30;    // m, longer runs too when no longer than twice the runs around them (coarse far sampling)
   double see_through = 1.0;      // m, with no scanner origin known: an arriving ray makes a cell empty only if it
                                  // meets a point this far behind the surface (0 = off), see label_occlusion
   std::uint64_t max_cells = 20'000'000;  // cells per surface, a memory guard

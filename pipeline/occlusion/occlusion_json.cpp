@@ -16,7 +16,7 @@ json to_json(const OcclusionSummary& s) {
 void read_options(JsonFields& f, OcclusionOptions& o) {
   f.get("cell", o.cell).get("distance", o.distance).get("voxel", o.voxel).get("fov_min_deg", o.fov_min_deg)
       .get("fov_max_deg", o.fov_max_deg).get("max_range", o.max_range).get("origin_height", o.origin_height)
-      .get("gap_fill", o.gap_fill).get("see_through", o.see_through).get("max_cells", o.max_cells).get("max_grid_mb", o.max_grid_mb).get("surface_hit", o.surface_hit).get("threads", o.threads);
+      .get("gap_fill", o.gap_fill).get("gap_fill_max", o.gap_fill_max).get("see_through", o.see_through).get("max_cells", o.max_cells).get("max_grid_mb", o.max_grid_mb).get("surface_hit", o.surface_hit).get("threads", o.threads);
 }
 
 }  // namespace roomtrace

@@ -115,6 +115,29 @@ TEST(Occlusion, HoleIsEmptyBlockShadowIsOccludedRestOccupied) {
   EXPECT_TRUE(r.summary.warnings.empty());
 }
 
+// Coarse far sampling: wall 1 seen only in vertical scan lines 2 cm wide every 14 cm (gaps
+// of 12 cm, longer than gap_fill), with a 1 m hole. The regular gaps are surface, the hole
+// is not; with gap_fill_max 0 the gaps stay empty.
+TEST(Occlusion, RegularSamplingGapsLongerThanGapFillAreSurfaceButAHoleStays) {
+  PointCloud pts = box_points({-1, 5, -1, 5});  // wall 1 left out here, sampled below
+  for (double x = 0; x <= 4.0; x += 0.14)
+    for (double dx = 0; dx < 0.02; dx += 0.005)
+      for (double z = 0; z <= 2.5; z += 0.01)
+        if (!(x + dx >= 1.0 && x + dx <= 2.0 && z >= 1.0 && z <= 2.0)) pts.add_world(x + dx, 0, z);
+  OcclusionResult r = label_occlusion(pts, box_room(), {Vec3d{2, 1.5, 1.5}}, {});
+  const auto& w1 = surface(r, "R1.W1");
+  EXPECT_EQ(label_at(w1, {3.02, 0, 1.5}), CellLabel::occupied);  // between two scan lines
+  EXPECT_EQ(label_at(w1, {0.50, 0, 0.5}), CellLabel::occupied);
+  EXPECT_EQ(label_at(w1, {1.5, 0, 1.5}), CellLabel::empty);     // the hole
+  EXPECT_EQ(label_at(w1, {1.1, 0, 1.9}), CellLabel::empty);
+  EXPECT_GE(w1.empty, 0.1);   // the hole's edge is known to a gap: 1 m² of 10, widened by at most
+  EXPECT_LE(w1.empty, 0.125);  // one 12 cm gap on each side
+  OcclusionOptions off;
+  off.gap_fill_max = 0;
+  r = label_occlusion(pts, box_room(), {Vec3d{2, 1.5, 1.5}}, off);
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {3.02, 0, 1.5}), CellLabel::empty);
+}
+
 TEST(Occlusion, SecondScannerTurnsOccludedIntoOccupiedOrEmpty) {
   PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0}, {{1.0, 1.1, 0.0, 3.0, 1.3, 2.2}});  // a screen across the room
   const RoomModel room = box_room();
