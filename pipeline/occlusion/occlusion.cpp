@@ -376,13 +376,18 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
           for (int y = r.start; y < r.start + r.len; ++y) mark(y);
       }
     };
-    if (gap > 0) {
+    // Points on a lattice (every few rows and columns) leave cells that see no sample in
+    // their row nor their column: a second round, over the first round's result, closes them.
+    for (int round = 0; gap > 0 && round < 3; ++round) {
+      std::fill(fill.data.begin(), fill.data.end(), 0);
       for (int r = 0; r < s.labels.height; ++r)
         scan_line(s.labels.width, [&](int x) { return s.labels.at(x, r); }, [&](int x) { fill.at(x, r) = 1; });
       for (int c = 0; c < s.labels.width; ++c)
         scan_line(s.labels.height, [&](int y) { return s.labels.at(c, y); }, [&](int y) { fill.at(c, y) = 1; });
+      bool changed = false;
       for (std::size_t i = 0; i < fill.data.size(); ++i)
-        if (fill.data[i]) s.labels.data[i] = O;
+        if (fill.data[i]) s.labels.data[i] = O, changed = true;
+      if (!changed) break;
     }
     // No origin known: an empty cell needs a ray that met something behind the surface
     // within 10 cm of it (RGB-D door leaves are sampled every 3 cm or so: single rays slip

@@ -70,6 +70,7 @@ struct WallImages {
   double cell = 0.02;
   std::vector<std::uint8_t> lab;  // bottom-up
   std::vector<float> depth;       // bottom-up, NaN where no point
+  cv::Mat gray;                   // top-down: the 8-bit depth/label image the edges come from
   cv::Mat edges;                  // top-down (image convention), 0/255
   cv::Mat edges_v, edges_h;       // the edge pixels whose gradient is mostly along x (vertical lines) / y
   // occupied, occluded, empty, "opening-like" (empty or recessed), depth moments, edges
@@ -115,6 +116,7 @@ WallImages prepare(const SurfaceLabels& s) {
       else if (l == kOccl) v = 100;
       img.at<std::uint8_t>(w.H - 1 - y, x) = v;
     }
+  w.gray = img;
   cv::Mat canny, gx, gy, mag;
   cv::Canny(img, canny, 40, 120);
   cv::Sobel(img, gx, CV_32F, 1, 0, 3);
@@ -316,6 +318,8 @@ void debug_images(const std::string& dir, const std::string& id, const WallImage
   Image<std::uint8_t> e(w.W, w.H);
   std::copy(w.edges.datastart, w.edges.dataend, e.data.begin());
   write_png((fs::path(dir) / (id + "_edges.png")).string(), e);
+  std::copy(w.gray.datastart, w.gray.dataend, e.data.begin());
+  write_png((fs::path(dir) / (id + "_gray.png")).string(), e);
   cv::Mat rgb(w.H, w.W, CV_8UC3, cv::Scalar(0, 0, 0));
   for (auto& l : lines) cv::line(rgb, {l[0], l[1]}, {l[2], l[3]}, cv::Scalar(255, 255, 0), 1);
   std::vector<std::uint8_t> buf(rgb.datastart, rgb.dataend);

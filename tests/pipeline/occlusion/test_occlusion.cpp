@@ -136,6 +136,17 @@ TEST(Occlusion, RegularSamplingGapsLongerThanGapFillAreSurfaceButAHoleStays) {
   off.gap_fill_max = 0;
   r = label_occlusion(pts, box_room(), {Vec3d{2, 1.5, 1.5}}, off);
   EXPECT_EQ(label_at(surface(r, "R1.W1"), {3.02, 0, 1.5}), CellLabel::empty);
+  // Points on a lattice every 6 cm both ways: a cell off every sampled row and column is
+  // surface too (it took a second round of the fill).
+  PointCloud lat = box_points({-1, 5, -1, 5});
+  for (double x = 0.005; x <= 4.0; x += 0.06)
+    for (double z = 0.005; z <= 2.5; z += 0.06)
+      if (!(x >= 1.0 && x <= 2.0 && z >= 1.0 && z <= 2.0)) lat.add_world(x, 0, z);
+  r = label_occlusion(lat, box_room(), {Vec3d{2, 1.5, 1.5}}, {});
+  const auto& wl = surface(r, "R1.W1");
+  EXPECT_EQ(label_at(wl, {3.005 + 0.03, 0, 0.605 + 0.03}), CellLabel::occupied);
+  EXPECT_EQ(label_at(wl, {1.5, 0, 1.5}), CellLabel::empty);
+  EXPECT_GT(wl.occupied, 0.84) << "empty " << wl.empty;
 }
 
 TEST(Occlusion, SecondScannerTurnsOccludedIntoOccupiedOrEmpty) {
