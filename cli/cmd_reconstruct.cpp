@@ -26,7 +26,7 @@ Run add_reconstruct(CLI::App& app) {
       ->check(CLI::IsMember({"laser", "rgbd"}));
   sub->add_option("--method", a->method, "plane detection: rht or ransac (default rht)")->check(CLI::IsMember({"rht", "ransac"}));
   sub->add_option("--seed", a->seed, "random seed of every randomized stage (default 1)");
-  sub->add_flag("--debug-images", a->debug, "write edge, line and candidate images per wall into OUT/debug/");
+  sub->add_flag("--debug-images", a->debug, "write gray, edge, line and candidate images per wall into OUT/debug/");
   return [a, sub]() {
     JobOptions o;
     if (!a->profile.empty()) apply_profile(a->profile, o);  // the config file's own keys override it
