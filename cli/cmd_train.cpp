@@ -59,7 +59,8 @@ Run add_train(CLI::App& app) {
     std::string out;
     std::uint64_t seed = 1;
     int scenes = 5;
-    std::vector<std::string> presets = {"office", "seminar", "basement", "lshape", "skewed", "multiscan"};
+    double step = 0.2;  // the presets' default, and a large hall small enough to learn from
+    std::vector<std::string> presets = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large"};
   };
   auto a = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("train", "Retrain the opening SVM on generated scenes (reproducible)");
@@ -67,15 +68,19 @@ Run add_train(CLI::App& app) {
   sub->add_option("--seed", a->seed, "seed of the negative sampling and the cross-validation split")->capture_default_str();
   sub->add_option("--scenes", a->scenes, "scenes per preset (seeds 1001, 1002, ...)")->capture_default_str();
   sub->add_option("--presets", a->presets, "presets to learn from")->capture_default_str();
+  sub->add_option("--step", a->step, "scanner angular step (deg) of every generated scene; 0 = each preset's own (large: 0.05)")
+      ->check(CLI::Range(0.0, 5.0))
+      ->capture_default_str();
   return [a]() {
     const fs::path tmp = fs::temp_directory_path() / ("roomtrace-train-" + std::to_string(::getpid()));
     std::vector<std::array<float, kOpeningFeatures>> pos, neg;
     JobOptions jo;
     int used = 0;
+    std::mt19937_64 rng(a->seed);
     for (const auto& preset : a->presets)
       for (int k = 0; k < a->scenes; ++k) {
         SynthOptions so;
-        so.preset = preset, so.seed = 1001 + static_cast<std::uint64_t>(k);
+        so.preset = preset, so.seed = 1001 + static_cast<std::uint64_t>(k), so.step_deg = a->step;
         const fs::path dir = tmp / (preset + std::to_string(so.seed));
         run_synth(so, dir.string());
         JobInputs in;
@@ -99,6 +104,7 @@ Run add_train(CLI::App& app) {
         }
         OcclusionResult occ = label_occlusion(all, room, origins, jo.occlusion);
         int np = 0, nn = 0;
+        std::vector<std::array<float, kOpeningFeatures>> scene_neg;
         for (const auto& s : occ.surfaces) {
           if (s.kind != "wall") continue;
           const auto& g = s.grid;
@@ -132,16 +138,20 @@ Run add_train(CLI::App& app) {
             double best = 0;
             for (auto& r : rects) best = std::max(best, iou(r, cd));
             if (best >= 0.5) pos.push_back(cd.f), ++np;
-            else if (best < 0.3) neg.push_back(cd.f), ++nn;  // in between: ambiguous, left out
+            else if (best < 0.3) scene_neg.push_back(cd.f), ++nn;  // in between: ambiguous, left out
           }
         }
+        // Negatives are kept per scene (at most 4 per positive of that scene, at least 50):
+        // one large hall's 60,000 would otherwise crowd out every small room's clutter.
+        std::shuffle(scene_neg.begin(), scene_neg.end(), rng);
+        if (scene_neg.size() > std::max<std::size_t>(50, 4 * static_cast<std::size_t>(np))) scene_neg.resize(std::max<std::size_t>(50, 4 * static_cast<std::size_t>(np)));
+        neg.insert(neg.end(), scene_neg.begin(), scene_neg.end());
         ++used;
         std::cerr << "train: " << preset << " seed " << so.seed << ": " << np << " positive, " << nn << " negative candidates\n";
         fs::remove_all(dir);
       }
     fs::remove_all(tmp);
     // Negatives outnumber positives by far: keep at most 4 per positive, drawn with the seed.
-    std::mt19937_64 rng(a->seed);
     std::shuffle(neg.begin(), neg.end(), rng);
     if (neg.size() > 4 * pos.size()) neg.resize(4 * pos.size());
     std::vector<std::array<float, kOpeningFeatures>> x = pos;
