@@ -144,7 +144,7 @@ Run add_train(CLI::App& app) {
         // Negatives are kept per scene (at most 4 per positive of that scene, at least 50):
         // one large hall's 60,000 would otherwise crowd out every small room's clutter.
         std::shuffle(scene_neg.begin(), scene_neg.end(), rng);
-        if (scene_neg.size() > std::max<std::size_t>(50, 4 * static_cast<std::size_t>(np))) scene_neg.resize(std::max<std::size_t>(50, 4 * static_cast<std::size_t>(np)));
+        scene_neg.resize(std::min(scene_neg.size(), std::max<std::size_t>(50, 4 * static_cast<std::size_t>(np))));
         neg.insert(neg.end(), scene_neg.begin(), scene_neg.end());
         ++used;
         std::cerr << "train: " << preset << " seed " << so.seed << ": " << np << " positive, " << nn << " negative candidates\n";

@@ -9,6 +9,7 @@
 #include <optional>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/core/integral.hpp"
 #include "pipeline/core/parallel.hpp"
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/preprocess/voxel.hpp"
@@ -394,16 +395,12 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     // between their voxels); otherwise nobody is known to have looked there.
     if (need_behind) {
       const int R = std::max(1, static_cast<int>(std::lround(0.10 / opt.cell)));
-      const int W = s.labels.width, H = s.labels.height;
-      Image<int> sat(W + 1, H + 1, 0);  // summed-area table of the behind flags
-      for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) sat.at(x + 1, y + 1) = behind[k].at(x, y) + sat.at(x, y + 1) + sat.at(x + 1, y) - sat.at(x, y);
-      for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) {
-          if (s.labels.at(x, y) != E) continue;
-          const int x0 = std::max(0, x - R), y0 = std::max(0, y - R), x1 = std::min(W, x + R + 1), y1 = std::min(H, y + R + 1);
-          if (sat.at(x1, y1) - sat.at(x0, y1) - sat.at(x1, y0) + sat.at(x0, y0) == 0) s.labels.at(x, y) = static_cast<std::uint8_t>(CellLabel::occluded);
-        }
+      Integral seen;
+      seen.build(s.labels.width, s.labels.height, [&](int x, int y) { return behind[k].at(x, y); });
+      for (int y = 0; y < s.labels.height; ++y)
+        for (int x = 0; x < s.labels.width; ++x)
+          if (s.labels.at(x, y) == E && seen.sum(x - R, y - R, x + R + 1, y + R + 1) == 0)
+            s.labels.at(x, y) = static_cast<std::uint8_t>(CellLabel::occluded);
     }
     update_fractions(s);
   });

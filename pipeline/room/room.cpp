@@ -250,6 +250,13 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
       int plane;
     };
     std::vector<Line> lines;
+    auto vote_along = [&](const Line& l, double from, double to, int plane) {  // cells on l's line, from..to along it
+      const Vector2d t(-l.n.y(), l.n.x());
+      for (double sg = from; sg <= to; sg += opt.hull_cell * 0.5) {
+        const Vector2d q = -l.d * l.n + sg * t;
+        vote(q.x(), q.y(), plane);
+      }
+    };
     {
       for (int k : vert) {
         const Vector3d n3 = nrm(planes[k]);
@@ -274,23 +281,17 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
           const double dot = la.n.dot(lb.n);
           if (std::fabs(dot) < ma2) continue;
           if (std::fabs(la.d - (dot > 0 ? lb.d : -lb.d)) > opt.merge_offset) continue;
-          const Vector2d t(-la.n.y(), la.n.x());
           const double b0 = dot > 0 ? lb.s0 : -lb.s1, b1 = dot > 0 ? lb.s1 : -lb.s0;  // b's direction may run the other way
           const double g0 = std::min(la.s1, b1), g1 = std::max(la.s0, b0);            // the gap between them
           // A wall is mostly wall: a gap longer than both pieces together is no door or column
           // shadow but open room (two cabinet fronts that happen to be coplanar).
           if (g1 <= g0 || g1 - g0 > opt.max_gap || g1 - g0 > (la.s1 - la.s0) + (lb.s1 - lb.s0)) continue;
-          const int owner_k = planes[la.plane].inliers.size() >= planes[lb.plane].inliers.size() ? la.plane : lb.plane;
-          for (double sg = g0; sg <= g1; sg += opt.hull_cell * 0.5) {
-            const Vector2d q = -la.d * la.n + sg * t;
-            vote(q.x(), q.y(), owner_k);
-          }
+          vote_along(la, g0, g1, planes[la.plane].inliers.size() >= planes[lb.plane].inliers.size() ? la.plane : lb.plane);
         }
     }
     // Walls project to lines one cell wide, which have no area for an alpha shape: dilate the
     // occupied cells by one (closing small gaps at corners too), each new cell owned by its
     // strongest neighbour. The room outline is then the inner boundary of a ring.
-    std::map<std::uint64_t, std::pair<int, int>> cells;  // key → (owner plane, owner votes)
     std::vector<P2> pts;
     std::vector<int> owner;
     std::vector<std::vector<int>> loops;
@@ -306,32 +307,32 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
     if (refs.empty()) refs.push_back(floor_centre);
     const std::vector<int>* outline = nullptr;
     auto find_outline = [&] {
-    cells.clear();
-    for (auto& [k, votes] : grid) {
-      auto best = std::max_element(votes.begin(), votes.end(), [](auto& x, auto& y) { return x.second < y.second; });
-      const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
-      for (int dx = -1; dx <= 1; ++dx)
-        for (int dy = -1; dy <= 1; ++dy) {
-          auto& slot = cells[key(cx + dx, cy + dy)];
-          const int v = (dx || dy) ? best->second : best->second + 1000000;  // a cell's own points win over neighbours
-          if (v > slot.second) slot = {best->first, v};
-        }
-    }
-    pts.clear(), owner.clear();
-    for (auto& [k, o] : cells) {
-      const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
-      pts.push_back({(cx + 0.5) * opt.hull_cell, (cy + 0.5) * opt.hull_cell});
-      owner.push_back(o.first);
-    }
-    loops = alpha_shape_index_loops(pts, alpha * alpha);
-    outline = nullptr;
-    for (auto& l : loops) {
-      std::vector<P2> poly;
-      for (int i : l) poly.push_back(pts[i]);
-      bool has = false;
-      for (auto& o : refs) has = has || inside(poly, o[0], o[1]);
-      if (has && loop_area(l) >= 0.3 * floor_area && (!outline || loop_area(l) < loop_area(*outline))) outline = &l;
-    }
+      std::map<std::uint64_t, std::pair<int, int>> cells;  // key → (owner plane, owner votes)
+      for (auto& [k, votes] : grid) {
+        auto best = std::max_element(votes.begin(), votes.end(), [](auto& x, auto& y) { return x.second < y.second; });
+        const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
+        for (int dx = -1; dx <= 1; ++dx)
+          for (int dy = -1; dy <= 1; ++dy) {
+            auto& slot = cells[key(cx + dx, cy + dy)];
+            const int v = (dx || dy) ? best->second : best->second + 1000000;  // a cell's own points win over neighbours
+            if (v > slot.second) slot = {best->first, v};
+          }
+      }
+      pts.clear(), owner.clear();
+      for (auto& [k, o] : cells) {
+        const std::int64_t cx = static_cast<std::int64_t>(k >> 32) - (1 << 30), cy = static_cast<std::int64_t>(k & 0xffffffffu) - (1 << 30);
+        pts.push_back({(cx + 0.5) * opt.hull_cell, (cy + 0.5) * opt.hull_cell});
+        owner.push_back(o.first);
+      }
+      loops = alpha_shape_index_loops(pts, alpha * alpha);
+      outline = nullptr;
+      for (auto& l : loops) {
+        std::vector<P2> poly;
+        for (int i : l) poly.push_back(pts[i]);
+        bool has = false;
+        for (auto& o : refs) has = has || inside(poly, o[0], o[1]);
+        if (has && loop_area(l) >= 0.3 * floor_area && (!outline || loop_area(l) < loop_area(*outline))) outline = &l;
+      }
     };
     find_outline();
     // A corner nobody saw (RGB-D sweeps miss corners; a cabinet hides one) leaves the ring open:
@@ -359,14 +360,8 @@ RoomModel build_room(const PointCloud& cloud, const PlanesResult& pr, const std:
           double fa, ta, fb, tb;
           if (!reach(la, fa, ta) || !reach(lb, fb, tb)) continue;
           if (ta - fa < opt.hull_cell && tb - fb < opt.hull_cell) continue;  // they meet already
-          for (const Line* l : {&la, &lb}) {
-            const Vector2d t(-l->n.y(), l->n.x());
-            const double f = l == &la ? fa : fb, e = l == &la ? ta : tb;
-            for (double sg = f; sg <= e; sg += opt.hull_cell * 0.5) {
-              const Vector2d q = -l->d * l->n + sg * t;
-              vote(q.x(), q.y(), l->plane);
-            }
-          }
+          vote_along(la, fa, ta, la.plane);
+          vote_along(lb, fb, tb, lb.plane);
           ++added;
         }
       if (added) find_outline();
