@@ -5,6 +5,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <set>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -215,6 +216,114 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// Rooms: matched one-to-one by plan IoU (rasterized at 5 cm over the pair's common box),
+// best pairs first; the door graph of each side as room pairs (truth: a door on two rooms'
+// walls within 0.5 m of each other joins them, else it leads outside).
+using Poly2 = std::vector<std::array<double, 2>>;
+Poly2 poly2(const json& j) {
+  Poly2 p;
+  for (auto& q : j) p.push_back({q[0].get<double>(), q[1].get<double>()});
+  return p;
+}
+bool inside2(const Poly2& poly, double x, double y) {
+  bool in = false;
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++)
+    if ((poly[i][1] > y) != (poly[j][1] > y) && x < (poly[j][0] - poly[i][0]) * (y - poly[i][1]) / (poly[j][1] - poly[i][1]) + poly[i][0]) in = !in;
+  return in;
+}
+double plan_iou(const Poly2& a, const Poly2& b) {
+  double ax0 = 1e300, ay0 = 1e300, ax1 = -1e300, ay1 = -1e300, bx0 = 1e300, by0 = 1e300, bx1 = -1e300, by1 = -1e300;
+  for (auto& q : a) ax0 = std::min(ax0, q[0]), ay0 = std::min(ay0, q[1]), ax1 = std::max(ax1, q[0]), ay1 = std::max(ay1, q[1]);
+  for (auto& q : b) bx0 = std::min(bx0, q[0]), by0 = std::min(by0, q[1]), bx1 = std::max(bx1, q[0]), by1 = std::max(by1, q[1]);
+  if (std::min(ax1, bx1) <= std::max(ax0, bx0) || std::min(ay1, by1) <= std::max(ay0, by0)) return 0;
+  // Both areas and the intersection counted on one raster, so IoU is exactly 1 for equal polygons.
+  const double c = 0.05;
+  const double x0 = std::min(ax0, bx0), y0 = std::min(ay0, by0), x1 = std::max(ax1, bx1), y1 = std::max(ay1, by1);
+  double inter = 0, uni = 0;
+  for (double y = y0 + c / 2; y < y1; y += c)
+    for (double x = x0 + c / 2; x < x1; x += c) {
+      const bool ia = inside2(a, x, y), ib = inside2(b, x, y);
+      inter += ia && ib, uni += ia || ib;
+    }
+  return uni > 0 ? inter / uni : 0;
+}
+std::string room_of(const std::string& surface_id) { return surface_id.substr(0, surface_id.find('.')); }
+
+json eval_rooms(const json& truth, const json& model, const std::vector<Poly>& T, const std::vector<Poly>& M, const std::vector<Match>& matches) {
+  const json& tr = truth["rooms"];
+  const json& mr = model["rooms"];
+  struct P {
+    double iou;
+    std::size_t t, m;
+  };
+  std::vector<P> pairs;
+  for (std::size_t i = 0; i < tr.size(); ++i)
+    for (std::size_t k = 0; k < mr.size(); ++k) {
+      const double v = plan_iou(poly2(tr[i]["polygon"]), poly2(mr[k]["polygon"]));
+      if (v >= 0.5) pairs.push_back({v, i, k});
+    }
+  std::sort(pairs.begin(), pairs.end(), [](auto& a, auto& b) { return a.iou > b.iou; });
+  std::vector<int> t2m(tr.size(), -1), m2t(mr.size(), -1);
+  std::vector<double> tiou(tr.size(), 0);
+  for (auto& p : pairs)
+    if (t2m[p.t] < 0 && m2t[p.m] < 0) t2m[p.t] = static_cast<int>(p.m), m2t[p.m] = static_cast<int>(p.t), tiou[p.t] = p.iou;
+  json per = json::array();
+  int matched = 0, all_walls_right = 0;
+  double min_iou = tr.empty() ? 0.0 : 1.0;
+  for (std::size_t i = 0; i < tr.size(); ++i) {
+    const std::string tid = tr[i]["id"];
+    int tw = 0, ok = 0, mw = 0;
+    for (auto& p : T) tw += p.kind == "wall" && room_of(p.id) == tid;
+    std::string mid;
+    if (t2m[i] >= 0) {
+      ++matched;
+      mid = mr[t2m[i]]["id"];
+      for (auto& p : M) mw += p.kind == "wall" && room_of(p.id) == mid;
+      for (auto& m : matches)
+        if (T[m.t].kind == "wall" && room_of(T[m.t].id) == tid && room_of(M[m.m].id) == mid) ++ok;
+    }
+    min_iou = std::min(min_iou, tiou[i]);
+    all_walls_right += t2m[i] >= 0 && ok == tw && mw == tw;
+    per.push_back({{"truth", tid}, {"model", t2m[i] >= 0 ? json(mid) : json(nullptr)}, {"iou", tiou[i]}, {"walls_truth", tw},
+                   {"walls_model", mw}, {"walls_matched", ok}});
+  }
+  // Door graphs as sets of room pairs (truth ids; "outside" for an exterior door).
+  std::set<std::pair<std::string, std::string>> tg, mg;
+  std::vector<std::pair<std::string, Vector3d>> doors;
+  for (auto& r : tr)
+    for (auto& w : r["walls"])
+      for (auto& o : w["openings"])
+        if (o["kind"] == "door") {
+          Vector3d c = Vector3d::Zero();
+          for (auto& q : o["corners"]) c += v3(q);
+          doors.push_back({r["id"].get<std::string>(), c / 4});
+        }
+  for (std::size_t a = 0; a < doors.size(); ++a) {
+    std::string other = "outside";
+    for (std::size_t b = 0; b < doors.size(); ++b)
+      if (b != a && doors[b].first != doors[a].first && (doors[b].second - doors[a].second).norm() < 0.5) other = doors[b].first;
+    tg.insert(std::minmax(doors[a].first, other));
+  }
+  for (auto& c : model.value("connections", json::array())) {
+    auto map = [&](const std::string& id) -> std::string {
+      if (id == "outside") return id;
+      for (std::size_t k = 0; k < mr.size(); ++k)
+        if (mr[k]["id"] == id) return m2t[k] >= 0 ? tr[m2t[k]]["id"].get<std::string>() : "unmatched:" + id;
+      return "unknown:" + id;
+    };
+    mg.insert(std::minmax(map(c["rooms"][0]), map(c["rooms"][1])));
+  }
+  int door_ok = 0;
+  for (auto& e : mg) door_ok += tg.count(e);
+  json tge = json::array(), mge = json::array();
+  for (auto& e : tg) tge.push_back({e.first, e.second});
+  for (auto& e : mg) mge.push_back({e.first, e.second});
+  return {{"truth", tr.size()}, {"model", mr.size()}, {"matched", matched}, {"min_iou", min_iou}, {"all_walls_right", all_walls_right},
+          {"per_room", per},
+          {"doors", {{"truth", tge}, {"model", mge}, {"matched", door_ok}, {"precision", mg.empty() ? 1.0 : double(door_ok) / mg.size()},
+                     {"recall", tg.empty() ? 1.0 : double(door_ok) / tg.size()}}}};
+}
+
 }  // namespace
 
 json run_eval(const std::string& truth_path, const std::string& model_path, const std::string& reconstructed_ply, const EvalOptions& opt) {
@@ -397,13 +506,15 @@ json run_eval(const std::string& truth_path, const std::string& model_path, cons
     rep["reconstructed"] = {{"points", n}, {"rms_m", n ? std::sqrt(sq / n) : 0.0}, {"in_openings", in_openings}};
   }
 
+  rep["rooms"] = eval_rooms(truth, model, T, M, matches);
   const auto& w = rep["surfaces"]["wall"];
   const auto& o = rep["openings"];
   char line[400];
-  std::snprintf(line, sizeof line, "walls %d/%d matched (%d spurious), max offset %.1f cm, max angle %.2f deg; ISPRS completeness %.3f correctness %.3f; openings P %.2f R %.2f",
+  std::snprintf(line, sizeof line, "walls %d/%d matched (%d spurious), max offset %.1f cm, max angle %.2f deg; ISPRS completeness %.3f correctness %.3f; openings P %.2f R %.2f; rooms %d/%d (model %d), min IoU %.3f",
                 w["matched"].get<int>(), w["truth"].get<int>(), w["spurious"].get<int>(), rep["surfaces"]["max_offset_cm"].get<double>(),
                 rep["surfaces"]["max_angle_deg"].get<double>(), rep["walls_isprs"]["completeness"].get<double>(),
-                rep["walls_isprs"]["correctness"].get<double>(), o["precision"].get<double>(), o["recall"].get<double>());
+                rep["walls_isprs"]["correctness"].get<double>(), o["precision"].get<double>(), o["recall"].get<double>(), rep["rooms"]["matched"].get<int>(), rep["rooms"]["truth"].get<int>(),
+                rep["rooms"]["model"].get<int>(), rep["rooms"]["min_iou"].get<double>());
   rep["summary"] = line;
   return rep;
 }

@@ -1,10 +1,12 @@
 #include "pipeline/job/job.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <memory>
 
 #include "export/exporters.hpp"
+#include "export/plan.hpp"
 #include "pipeline/core/atomic_file.hpp"
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/json_fields.hpp"
@@ -137,22 +139,60 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
                           [&] { return rht ? detect_planes_rht(cloud, opt.rht) : detect_planes_ransac(cloud, opt.ransac); });
   for (auto& w : pr.summary.warnings) warnings.push_back(w);
-  RoomModel room = stage("room", [&] { return build_room(cloud, pr, origins, opt.room); });
-  for (auto& w : room.summary.warnings) warnings.push_back(w);
-  OcclusionResult occ = stage("occlusion.raytrace", [&] { return label_occlusion(all, room, scan_origins, opt.occlusion, ctx); });
+  Storey storey = stage("room", [&] { return build_storey(cloud, pr, scan_origins, opt.room); });
+  for (auto& w : storey.summary.warnings) warnings.push_back(w);
+  // Every room's surfaces, labelled with every scanner (rays pass through doors), then its openings.
+  OcclusionResult occ;
+  OpeningsResult ops;
+  std::vector<std::size_t> room_first;  // index of each room's first surface in occ.surfaces
+  stage("occlusion.raytrace", [&] {
+    for (const RoomModel& room : storey.rooms) {
+      ctx.check_cancel();
+      OcclusionResult r = label_occlusion(all, room, scan_origins, opt.occlusion, ctx);
+      room_first.push_back(occ.surfaces.size());
+      for (auto& s : r.surfaces) occ.surfaces.push_back(std::move(s));
+      OcclusionSummary& a = occ.summary;
+      a.cells += r.summary.cells, a.rays += r.summary.rays, a.voxel_steps += r.summary.voxel_steps;
+      a.scanners = r.summary.scanners, a.origin_estimated = a.origin_estimated || r.summary.origin_estimated;
+      a.seconds += r.summary.seconds, a.ray_seconds += r.summary.ray_seconds;
+      for (auto& w : r.summary.warnings)
+        // With several rooms a scanner in the next room is expected, not a mistake.
+        if (storey.rooms.size() == 1 || w.find("outside the room outline") == std::string::npos)
+          if (std::find(a.warnings.begin(), a.warnings.end(), w) == a.warnings.end()) a.warnings.push_back(w);
+    }
+    return 0;
+  });
   for (auto& w : occ.summary.warnings) warnings.push_back(w);
   OpeningOptions oo = opt.openings;
   if (opt.debug_images && oo.debug_dir.empty()) oo.debug_dir = (fs::path(out_dir) / "debug").string();
-  OpeningsResult ops = stage("openings.svm", [&] { return detect_openings(occ, room, oo, ctx); });
+  stage("openings.svm", [&] {
+    for (std::size_t r = 0; r < storey.rooms.size(); ++r) {
+      OcclusionResult part;
+      const std::size_t b = room_first[r], e = r + 1 < room_first.size() ? room_first[r + 1] : occ.surfaces.size();
+      part.surfaces.assign(std::make_move_iterator(occ.surfaces.begin() + b), std::make_move_iterator(occ.surfaces.begin() + e));
+      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx);
+      std::move(part.surfaces.begin(), part.surfaces.end(), occ.surfaces.begin() + b);
+      for (auto& w : o.walls) ops.walls.push_back(std::move(w));
+      ops.summary.candidates += o.summary.candidates, ops.summary.accepted += o.summary.accepted, ops.summary.openings += o.summary.openings;
+      ops.summary.model = o.summary.model, ops.summary.seconds += o.summary.seconds;
+    }
+    return 0;
+  });
 
   JobResult res;
-  json jroom = to_json(room);
+  json jrooms = json::array();
+  for (const RoomModel& room : storey.rooms) jrooms.push_back(to_json(room));
+  auto surface_json = [&](std::size_t k) -> json& {
+    for (std::size_t r = room_first.size(); r-- > 0;)
+      if (k >= room_first[r]) return jrooms[r]["surfaces"][k - room_first[r]];
+    return jrooms[0]["surfaces"][k];
+  };
   stage("export.images", [&] {
     for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
       ctx.check_cancel();
       const SurfaceLabels& s = occ.surfaces[k];
       write_surface_images(s, (fs::path(out_dir) / "surfaces").string());
-      json& js = jroom["surfaces"][k];
+      json& js = surface_json(k);
       js["grid"] = to_json(s.grid);
       js["labels_image"] = "surfaces/" + s.id + "_labels.png";
       js["depth_image"] = "surfaces/" + s.id + "_depth.png";
@@ -177,12 +217,16 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   for (auto& [id, v] : isum.sigma) sig[id] = v;
   const auto& off = all.offset();
   res.model = {{"schema", "roomtrace.model/1"}, {"units", "m"}, {"origin_offset", {off[0], off[1], off[2]}},
-               {"rooms", {jroom}}, {"warnings", warnings},
+               {"rooms", jrooms}, {"walls", walls_json(storey)}, {"connections", connections_json(storey)}, {"scanners", storey.scanners}, {"warnings", warnings},
                {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans},
                           {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()},
-                          {"planes", to_json(pr.summary)}, {"room", to_json(room.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)},
+                          {"planes", to_json(pr.summary)}, {"room", to_json(storey.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)},
                           {"inpaint", {{"measured_points", isum.measured}, {"filled_points", isum.filled}, {"surface_sigma_m", sig}, {"seconds", isum.seconds}}}}}};
   // The exports are made from model.json's content alone (the daemon can make them too).
+  stage("export.plan", [&] {
+    exporter::write_plan_png(res.model, (fs::path(out_dir) / "plan.png").string());
+    return 0;
+  });
   stage("export.glb", [&] {
     exporter::write_glb(res.model, (fs::path(out_dir) / "model.glb").string());
     return 0;
@@ -197,7 +241,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   });
   res.model["stats"]["timings_s"] = timings;
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
-  res.artifacts.insert(res.artifacts.begin(), {"model.json", "model.glb", "model.obj", "model.mtl", "model.ifc"});
+  res.artifacts.insert(res.artifacts.begin(), {"model.json", "plan.png", "model.glb", "model.obj", "model.mtl", "model.ifc"});
   return res;
 }
 

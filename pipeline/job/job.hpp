@@ -14,6 +14,7 @@
 #include "pipeline/planes/planes.hpp"
 #include "pipeline/preprocess/voxel.hpp"
 #include "pipeline/room/room.hpp"
+#include "pipeline/room/storey.hpp"
 
 namespace roomtrace {
 

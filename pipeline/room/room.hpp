@@ -1,6 +1,6 @@
 #pragma once
-// The room model (stage `room`): floor, ceiling and walls from the detected planes, walls
-// chosen on the concave hull (2D alpha shape) of the vertical planes, clutter discarded.
+// One room's model (floor, ceiling, walls) and the room stage's options; the stage itself
+// builds a whole storey (storey.hpp).
 #include <array>
 #include <optional>
 #include <stdexcept>
@@ -23,7 +23,18 @@ struct RoomOptions {
   double corner_gap = 1.5;          // m, an open ring's walls are extended to an unseen corner by up to this
   double merge_angle_deg = 2.0;     // deg, wall pieces within this angle...
   double merge_offset = 0.05;       // m, ...and this offset are one wall
-  bool allow_missing_ceiling = false;  // build the room without a ceiling (a warning) instead of failing
+  bool allow_missing_ceiling = true;   // build rooms without a ceiling (walls end at their points' top, a warning) instead of failing
+  // The storey's plan (storey.hpp):
+  double plan_cell = 0.10;          // m, grid of the floor/ceiling coverage and ray maps
+  double extend = 1.0;              // m, each wall candidate's line reaches this far past its wall in the cell complex
+  double wall_top_tolerance = 0.35; // m, a wall's points reach within this of the ceiling over it
+  double min_wall_span = 0.8;       // m, a wall seen only over clutter spans at least this (beams, ducts span less)
+  double door_min_width = 0.6;      // m, a gap under a lintel this wide...
+  double door_max_width = 1.6;      // m, ...up to this is a door between two rooms
+  double smoothness = 1.0;          // m, weight of cutting the plan where no wall stands, per m of cut
+  double min_room_area = 1.5;       // m², smaller inside regions are no room (door reveals, slivers)
+  double wall_margin = 0.06;        // m, floor/ceiling points this near a wall line are no evidence of floor space (wall feet)
+  double max_wall_thickness = 0.5;  // m, two facing walls of two rooms at most this apart are one wall
   void check() const;
 };
 
@@ -64,6 +75,7 @@ class RoomError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// The largest room of the storey (build_storey), named R1: for callers that want one room.
 RoomModel build_room(const PointCloud& cloud, const PlanesResult& planes, const std::vector<Vec3d>& scanner_origins,
                      const RoomOptions& opt);
 

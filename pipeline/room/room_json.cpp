@@ -22,10 +22,34 @@ json to_json(const RoomSummary& s) {
           {"wall_pieces", s.wall_pieces}, {"walls", s.walls}, {"discarded", d}, {"alpha", s.alpha}, {"band_z", s.band}, {"seconds", s.seconds}};
 }
 
+json to_json(const StoreySummary& s) {
+  json d = json::object();
+  for (auto& [why, n] : s.discarded) d[why] = n;
+  return {{"planes_in", s.planes_in}, {"horizontal", s.horizontal}, {"vertical", s.vertical}, {"other", s.other},
+          {"candidates", s.candidates}, {"faces", s.faces}, {"inside_faces", s.inside_faces}, {"rooms", s.rooms},
+          {"floor_z", s.floor_z}, {"discarded", d}, {"seconds", s.seconds}};
+}
+
+json walls_json(const Storey& s) {
+  json a = json::array();
+  for (auto& w : s.walls)
+    a.push_back({{"id", w.id}, {"faces", w.faces}, {"thickness", w.thickness > 0 ? json(w.thickness) : json(nullptr)}, {"axis", {w.a, w.b}}});
+  return a;
+}
+
+json connections_json(const Storey& s) {
+  json a = json::array();
+  for (auto& l : s.links) a.push_back({{"kind", l.kind}, {"rooms", {l.a, l.b}}, {"at", l.at}, {"width", l.width}});
+  return a;
+}
+
 void read_options(JsonFields& f, RoomOptions& o) {
   f.get("angle_epsilon_deg", o.angle_epsilon_deg).get("min_floor_area", o.min_floor_area).get("layer_merge", o.layer_merge)
       .get("alpha", o.alpha).get("hull_cell", o.hull_cell).get("min_support", o.min_support).get("max_gap", o.max_gap).get("corner_gap", o.corner_gap).get("merge_angle_deg", o.merge_angle_deg)
-      .get("merge_offset", o.merge_offset).get("allow_missing_ceiling", o.allow_missing_ceiling);
+      .get("merge_offset", o.merge_offset).get("allow_missing_ceiling", o.allow_missing_ceiling)
+      .get("plan_cell", o.plan_cell).get("extend", o.extend).get("wall_top_tolerance", o.wall_top_tolerance).get("min_wall_span", o.min_wall_span)
+      .get("door_min_width", o.door_min_width).get("door_max_width", o.door_max_width).get("smoothness", o.smoothness)
+      .get("min_room_area", o.min_room_area).get("max_wall_thickness", o.max_wall_thickness).get("wall_margin", o.wall_margin);
 }
 
 }  // namespace roomtrace

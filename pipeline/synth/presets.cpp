@@ -263,10 +263,96 @@ SceneSpec floor_plan(Jitter& j, int n) {
   return s;
 }
 
+// Offices on both sides of a corridor (n per side): outer walls 25 cm, inner 12 cm (6 cm
+// each side of a shared wall), one scan per office and two in the corridor, open doors with
+// their leaf in the office, a window per office, the corridor's far end a door to outside.
+SceneSpec corridor(Jitter& j, int n) {
+  SceneSpec s;
+  const double D = j(4.6, 0.3), C = j(2.0, 0.2), H = j(2.8, 0.05), to = 0.25, ti = 0.12, h = ti / 2;
+  std::vector<double> ws, wn;
+  double X = 0;
+  for (int i = 0; i < n; ++i) ws.push_back(j(4.0, 0.5)), X += ws.back();
+  X += (n - 1) * ti;
+  // North offices split the same length differently.
+  double rest = X - (n - 1) * ti;
+  for (int i = 0; i < n; ++i) wn.push_back(i + 1 < n ? j(rest / (n - i), 0.4) : rest), rest -= wn.back();
+  const double yc0 = D + ti, yc1 = yc0 + C, yn0 = yc1 + ti;
+  RoomSpec cor = box_room("R" + std::to_string(2 * n + 1), 0, yc0, X, C, H, h);
+  cor.thickness[1] = cor.thickness[3] = to;
+  cor.openings[1] = {door(j(C / 2 - 0.45, 0.2), 0.9, 2.05, true)};  // to outside (a corridor behind)
+  auto office = [&](const std::string& id, double x, double y, double W, bool south) {
+    RoomSpec r = box_room(id, x, y, W, D, H, h);
+    const int outer = south ? 0 : 2, inner = south ? 2 : 0;
+    r.thickness[outer] = to;
+    r.thickness[1] = x + W + 1e-6 >= X ? to : h;
+    r.thickness[3] = x <= 1e-6 ? to : h;
+    r.thickness[inner] = h;
+    r.openings[outer] = {window(j(W / 2 - 0.6, 0.3), 1.2, j(0.9, 0.05), 1.3)};
+    // The door: the same hole in the office's and the corridor's wall (u runs the other way).
+    const double u = j(0.5, 0.15), w = 0.9;
+    OpeningSpec a = door(u, w, 2.05, true), b = door(0, w, 2.05, true);
+    a.corridor = b.corridor = false;
+    a.leaf = false;  // the corridor side's leaf swings into the office
+    if (south) b.u0 = x + W - u - w, cor.openings[0].push_back(b);  // office edge 2 runs x+W → x; corridor edge 0 runs 0 → X
+    else b.u0 = X - (x + u + w), cor.openings[2].push_back(b);      // office edge 0 runs x → x+W; corridor edge 2 runs X → 0
+    r.openings[inner].push_back(a);
+    const double cyd = south ? y + D * 0.35 : y + D * 0.65;
+    table(s.extra, x + W * 0.55, cyd, 1.4, 0.7, 0.74, j(0, 0.1));
+    chair(s.extra, x + W * 0.55, cyd + (south ? -0.6 : 0.6), south ? M_PI / 2 : -M_PI / 2);
+    against_wall(s.extra, r.polygon[1], r.polygon[2], j(0.8, 0.2), 1.0, 0.45, 1.9, false);  // a cabinet on the east wall
+    s.scans.push_back(scanner(j, x + W * 0.4, y + D * (south ? 0.6 : 0.4)));
+    return r;
+  };
+  double x = 0;
+  for (int i = 0; i < n; ++i) s.rooms.push_back(office("R" + std::to_string(i + 1), x, 0, ws[i], true)), x += ws[i] + ti;
+  x = 0;
+  for (int i = 0; i < n; ++i) s.rooms.push_back(office("R" + std::to_string(n + i + 1), x, yn0, wn[i], false)), x += wn[i] + ti;
+  s.rooms.push_back(cor);
+  s.scans.push_back(scanner(j, X * 0.25, yc0 + C / 2));
+  s.scans.push_back(scanner(j, X * 0.75, yc0 + C / 2));
+  return s;
+}
+
+// Rooms in a row with different ceiling heights (a low room, a tall meeting room).
+SceneSpec heights(Jitter& j, int n) {
+  SceneSpec s = floor_plan(j, n);
+  const double hs[] = {2.6, 3.2, 2.8, 3.0, 2.5};
+  for (std::size_t i = 0; i < s.rooms.size(); ++i) s.rooms[i].ceiling_z = j(hs[i % 5], 0.05);
+  return s;
+}
+
+// Downstand beams and a duct under the ceiling, a tall shelf standing off a wall, a free
+// column, a cabinet row against a wall: none of them is a wall.
+SceneSpec beams(Jitter& j) {
+  SceneSpec s;
+  const double W = j(7.5, 0.4), D = j(5.5, 0.3), H = j(3.0, 0.05), t = 0.25;
+  RoomSpec r = box_room("R1", 0, 0, W, D, H, t);
+  r.openings[0] = {window(j(1.2, 0.2), 1.4, 0.9, 1.4), window(j(W - 2.8, 0.2), 1.4, 0.9, 1.4)};
+  r.openings[2] = {door(j(W - 1.8, 0.2), 0.9, 2.05, true)};
+  auto& p = r.polygon;
+  // Two beams across the room (y direction) and one along x, 35-50 cm deep.
+  for (double fx : {0.35, 0.68}) {
+    const double bx = W * fx + j(0, 0.2), depth = j(0.42, 0.07);
+    s.extra.push_back(box({bx - 0.15, 0, H - depth}, {bx + 0.15, D, H}, clutter, next_instance++));
+  }
+  // A duct along the south wall, 0.85 m in front of it, under the ceiling.
+  s.extra.push_back(box({0.3, 0.85, H - 0.45}, {W - 0.3, 1.25, H - 0.1}, clutter, next_instance++));
+  // A tall shelf standing 0.2 m off the north wall; a cabinet row against the east wall.
+  against_wall(s.extra, p[2], p[3], j(0.6, 0.2), W * 0.4, 0.4, j(2.3, 0.1), true, 0.2, 0.7);
+  against_wall(s.extra, p[1], p[2], j(0.5, 0.1), D - 1.2, 0.6, 0.9, false);
+  // A free-standing column, floor to ceiling.
+  const double cxp = W * 0.5 + j(0, 0.3), cyp = D * 0.55 + j(0, 0.2);
+  s.extra.push_back(box({cxp - 0.2, cyp - 0.2, 0}, {cxp + 0.2, cyp + 0.2, H}, clutter, next_instance++));
+  table(s.extra, W * 0.3, D * 0.5, 1.6, 0.8, 0.74);
+  s.rooms.push_back(r);
+  s.scans.push_back(scanner(j, W * 0.6, D * 0.35));
+  return s;
+}
+
 }  // namespace
 
 const std::vector<std::string>& preset_names() {
-  static const std::vector<std::string> n = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large", "floor"};
+  static const std::vector<std::string> n = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large", "floor", "corridor", "heights", "beams"};
   return n;
 }
 
@@ -282,6 +368,9 @@ SceneSpec make_preset(const std::string& name, std::mt19937_64& rng, int rooms) 
   else if (name == "skewed") s = skewed(j);
   else if (name == "large") s = large(j);
   else if (name == "floor") s = floor_plan(j, rooms > 0 ? rooms : 3);
+  else if (name == "corridor") s = corridor(j, rooms > 0 ? rooms : 3);
+  else if (name == "heights") s = heights(j, rooms > 0 ? rooms : 3);
+  else if (name == "beams") s = beams(j);
   else {
     std::string known;
     for (auto& k : preset_names()) known += (known.empty() ? "" : ", ") + k;

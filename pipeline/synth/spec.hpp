@@ -20,6 +20,7 @@ struct OpeningSpec {
   bool fan = false;      // a box mounted in the lower part of the window
   bool open = true;      // doors: open (see through) or closed (a leaf behind the wall plane)
   bool corridor = true;  // open doors: a corridor behind (false between two generated rooms)
+  bool leaf = true;      // open doors: a leaf swung outward (one of a shared door's two sides has none)
 };
 
 struct RoomSpec {

@@ -79,18 +79,19 @@ Solid wall_box(const WallFrame& f, double u0, double u1, double w0, double w1, d
 }  // namespace
 
 void build_solids(const SceneSpec& spec, Scene& scene) {
-  double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
-  for (const auto& r : spec.rooms)
-    for (const auto& p : r.polygon) x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
   const double slab = 0.25;
   int inst = 1;
+  // Slabs per room, over its bounding box and its walls (not beyond: no ceiling outside the
+  // building to be seen through a window); rooms may differ in ceiling height.
   for (const auto& r : spec.rooms) {
-    Solid f = box({x0 - 4, y0 - 4, r.floor_z - slab}, {x1 + 4, y1 + 4, r.floor_z}, floor_, inst++);
-    Solid c = box({x0 - 4, y0 - 4, r.ceiling_z}, {x1 + 4, y1 + 4, r.ceiling_z + slab}, ceiling, inst++);
+    double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9, t = 0;
+    for (const auto& p : r.polygon) x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
+    for (double w : r.thickness) t = std::max(t, w);
+    Solid f = box({x0 - t, y0 - t, r.floor_z - slab}, {x1 + t, y1 + t, r.floor_z}, floor_, inst++);
+    Solid c = box({x0 - t, y0 - t, r.ceiling_z}, {x1 + t, y1 + t, r.ceiling_z + slab}, ceiling, inst++);
     f.room = c.room = -2;  // relabeled outside where no room lies above/below
     scene.solids.push_back(f);
     scene.solids.push_back(c);
-    break;  // one storey: the first room's slabs serve all (same heights by construction)
   }
   for (const auto& r : spec.rooms) {
     const std::size_t n = r.polygon.size();
@@ -125,7 +126,7 @@ void build_solids(const SceneSpec& spec, Scene& scene) {
         } else if (!o.open) {
           scene.solids.push_back(wall_box(f, u0, u1, 0.04, 0.08, s0, s1, door, oi));  // leaf a few cm behind the plane
         } else {
-          scene.solids.push_back(wall_box(f, u1 - 0.04, u1, t, t + o.width, s0, s1, door, oi));  // leaf swung outward
+          if (o.leaf) scene.solids.push_back(wall_box(f, u1 - 0.04, u1, t, t + o.width, s0, s1, door, oi));  // leaf swung outward
           if (o.corridor) scene.solids.push_back(wall_box(f, u0 - 2.5, u1 + 2.5, t + 1.8, t + 2.0, z0, z1, outside, inst++));
         }
       }

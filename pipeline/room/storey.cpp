@@ -1,0 +1,845 @@
+#include "pipeline/room/storey.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <map>
+#include <optional>
+#include <numeric>
+#include <sstream>
+#include <unordered_set>
+
+#include "pipeline/core/sysinfo.hpp"
+#include "pipeline/room/plan_complex.hpp"
+
+namespace roomtrace {
+using Eigen::Vector2d;
+using Eigen::Vector3d;
+
+namespace {
+
+Vector3d pt(const PointCloud& c, std::uint32_t i) {
+  const float* p = c.local(i);
+  const auto& o = c.offset();
+  return {o[0] + p[0], o[1] + p[1], o[2] + p[2]};
+}
+
+bool in_poly(const std::vector<P2>& poly, double x, double y) {
+  bool in = false;
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++)
+    if ((poly[i][1] > y) != (poly[j][1] > y) && x < (poly[j][0] - poly[i][0]) * (y - poly[i][1]) / (poly[j][1] - poly[i][1]) + poly[i][0])
+      in = !in;
+  return in;
+}
+
+double poly_area(const std::vector<P2>& p) {
+  double a2 = 0;
+  for (std::size_t i = 0, j = p.size() - 1; i < p.size(); j = i++) a2 += p[j][0] * p[i][1] - p[i][0] * p[j][1];
+  return a2 / 2;
+}
+
+struct Fit {
+  Vector3d n, c;
+  double d = 0, rms = 0;
+};
+Fit fit_points(const PointCloud& cloud, const std::vector<std::uint32_t>& idx) {
+  Vector3d mean = Vector3d::Zero();
+  for (auto i : idx) mean += pt(cloud, i);
+  mean /= static_cast<double>(idx.size());
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  for (auto i : idx) {
+    const Vector3d d = pt(cloud, i) - mean;
+    C += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+  Fit f;
+  f.n = es.eigenvectors().col(0);
+  f.rms = std::sqrt(std::max(0.0, es.eigenvalues()(0)) / static_cast<double>(idx.size()));
+  f.c = mean;
+  f.d = -f.n.dot(f.c);
+  return f;
+}
+
+std::string plane_list(const PlanesResult& pr) {
+  std::ostringstream s;
+  s.precision(2);
+  s << std::fixed;
+  for (std::size_t k = 0; k < pr.planes.size() && k < 12; ++k) {
+    const auto& p = pr.planes[k];
+    s << (k ? "; " : "") << "P" << k + 1 << " n=(" << p.normal[0] << "," << p.normal[1] << "," << p.normal[2] << ") at (" << p.centroid[0] << ","
+      << p.centroid[1] << "," << p.centroid[2] << ") " << p.inliers.size() << " pts";
+  }
+  if (pr.planes.size() > 12) s << "; ... " << pr.planes.size() - 12 << " more";
+  if (pr.planes.empty()) s << "none";
+  return s.str();
+}
+
+// ---- levels: floor and ceiling layers -------------------------------------------------
+struct Layer {
+  double z = 0, area = 0;
+  std::vector<int> planes;
+  std::size_t points = 0;
+};
+
+struct Levels {
+  double floor_z = 0;
+  std::vector<int> floor_layers, ceiling_layers;  // into layers
+  std::vector<Layer> layers;
+};
+
+// Horizontal pieces within layer_merge in height are one layer. The floor is the large layer
+// with the most points under the layers 1.8-6 m above it (a ceiling covers the floor, not the
+// ground seen through a window); with scanners it lies under them.
+Levels find_levels(const PointCloud& cloud, const std::vector<Plane>& planes, const std::vector<int>& horiz, const std::vector<Vec3d>& origins,
+                   const RoomOptions& opt) {
+  Levels L;
+  std::vector<int> h = horiz;
+  std::sort(h.begin(), h.end(), [&](int a, int b) { return planes[a].centroid[2] < planes[b].centroid[2]; });
+  for (int k : h) {
+    const Plane& p = planes[k];
+    if (L.layers.empty() || p.centroid[2] - L.layers.back().z > opt.layer_merge) L.layers.push_back(Layer{p.centroid[2], 0, {}, 0});
+    Layer& y = L.layers.back();
+    y.z = (y.z * y.area + p.centroid[2] * p.area) / (y.area + p.area + 1e-12);
+    y.area += p.area;
+    y.planes.push_back(k);
+    y.points += p.inliers.size();
+  }
+  const double coarse = 0.25;
+  auto cell_key = [&](const Vector3d& q) {
+    return (static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(q.x() / coarse)) + (1 << 30)) << 32) |
+           static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(q.y() / coarse)) + (1 << 30));
+  };
+  std::vector<std::unordered_set<std::uint64_t>> cells(L.layers.size());
+  for (std::size_t i = 0; i < L.layers.size(); ++i)
+    for (int k : L.layers[i].planes)
+      for (auto idx : planes[k].inliers) cells[i].insert(cell_key(pt(cloud, idx)));
+  double lowest_origin = 1e300;
+  for (auto& o : origins) lowest_origin = std::min(lowest_origin, o[2]);
+  int best = -1;
+  double best_score = -1;
+  for (std::size_t i = 0; i < L.layers.size(); ++i) {
+    const Layer& f = L.layers[i];
+    if (f.area < opt.min_floor_area || f.z > lowest_origin - 0.2) continue;
+    std::unordered_set<std::uint64_t> above;
+    for (std::size_t j = 0; j < L.layers.size(); ++j)
+      if (L.layers[j].z > f.z + 1.8 && L.layers[j].z < f.z + 6) above.insert(cells[j].begin(), cells[j].end());
+    double score = 0;
+    for (auto c : cells[i]) score += above.count(c);
+    score = score * 1e6 + f.area;  // covered cells first, area breaks ties (no ceiling seen at all)
+    if (score > best_score) best_score = score, best = static_cast<int>(i);
+  }
+  if (best < 0) return L;
+  L.floor_z = L.layers[static_cast<std::size_t>(best)].z;
+  for (std::size_t i = 0; i < L.layers.size(); ++i) {
+    const double dz = L.layers[i].z - L.floor_z;
+    if (std::fabs(dz) <= 0.1) L.floor_layers.push_back(static_cast<int>(i));
+    else if (dz > 1.8 && dz < 6 && L.layers[i].area >= 0.3) L.ceiling_layers.push_back(static_cast<int>(i));
+  }
+  return L;
+}
+
+// ---- candidates: vertical planes with their coverage profile ----------------------------
+enum Bin : std::uint8_t { none = 0, partial = 1, wall = 2, lintel = 3 };
+struct Candidate {
+  Vector2d n, t;  // unit normal and direction in plan; n·p + d = 0
+  double d = 0;
+  Vector3d n3;    // the refit plane (3D unit normal, d3)
+  double d3 = 0, rms = 0;
+  std::vector<int> planes;
+  std::vector<std::uint32_t> inliers;
+  double s0 = 0;  // start of bin 0 along t
+  std::vector<std::uint8_t> bins;
+  std::vector<std::array<double, 2>> barrier, doors;  // along t: wall (seen or bridged) and door gaps
+  double wall_len = 0;
+  double lo = 0, hi = 0;  // extent of the barrier along t
+};
+
+constexpr double kBin = 0.1;
+
+struct PlanMaps {
+  plan::Grid grid;
+  std::vector<std::uint16_t> floor_hits, ceil_hits, free_hits;
+  std::vector<float> ceil_z;  // highest ceiling point per cell, NaN where none
+  double ceil_default = 0;    // median ceiling height (no local one known)
+};
+
+// The ceiling height on one side of a wall (side ±1 along n), 15-50 cm from it; the
+// storey's median ceiling where none was seen. Rooms on the two sides may differ.
+double local_ceiling(const PlanMaps& m, const Vector2d& q, const Vector2d& n, double side) {
+  double best = std::numeric_limits<double>::quiet_NaN();
+  for (double off : {0.15, 0.3, 0.5}) {
+    const Vector2d p = q + side * off * n;
+    const long k = m.grid.index(p.x(), p.y());
+    if (k >= 0 && !std::isnan(m.ceil_z[static_cast<std::size_t>(k)]) && !(m.ceil_z[static_cast<std::size_t>(k)] <= best))
+      best = m.ceil_z[static_cast<std::size_t>(k)];
+  }
+  return std::isnan(best) ? m.ceil_default : best;
+}
+
+std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vector<Plane>& planes, const std::vector<int>& vert, const PlanMaps& maps,
+                                       double floor_z, const RoomOptions& opt, std::map<std::string, int>& discarded) {
+  // Coplanar pieces (one wall seen on both sides of a door, or split by clutter) are one candidate.
+  std::vector<int> order = vert;
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return planes[a].inliers.size() > planes[b].inliers.size(); });
+  const double ma = std::cos(opt.merge_angle_deg * M_PI / 180);
+  std::vector<Candidate> cands;
+  for (int k : order) {
+    const Plane& p = planes[k];
+    Vector2d n(p.normal[0], p.normal[1]);
+    const double len = n.norm();
+    double d = p.d / len;
+    n /= len;
+    bool merged = false;
+    for (auto& c : cands) {
+      const double dot = c.n.dot(n);
+      if (std::fabs(dot) < ma) continue;
+      const Vector2d cen(p.centroid[0], p.centroid[1]);
+      if (std::fabs(c.n.dot(cen) + c.d) > opt.merge_offset) continue;
+      c.planes.push_back(k);
+      merged = true;
+      break;
+    }
+    if (!merged) {
+      Candidate c;
+      c.n = n, c.d = d, c.t = Vector2d(-n.y(), n.x());
+      c.planes.push_back(k);
+      cands.push_back(std::move(c));
+    }
+  }
+  std::vector<Candidate> out;
+  for (auto& c : cands) {
+    // Refit: on the union when the pieces agree within 1 cm, else the largest piece (a closed
+    // door leaf 4 cm behind the wall must not pull it).
+    const Plane& big = planes[c.planes[0]];
+    bool agree = true;
+    for (int k : c.planes) {
+      const Plane& b = planes[k];
+      const double e = big.normal[0] * b.centroid[0] + big.normal[1] * b.centroid[1] + big.normal[2] * b.centroid[2] + big.d;
+      if (std::fabs(e) > 0.01) agree = false;
+    }
+    for (int k : c.planes)
+      if (agree || k == c.planes[0]) c.inliers.insert(c.inliers.end(), planes[k].inliers.begin(), planes[k].inliers.end());
+    std::sort(c.inliers.begin(), c.inliers.end());
+    Fit f = fit_points(cloud, c.inliers);
+    f.n.z() = 0;  // walls are vertical in the plan
+    f.n.normalize();
+    f.d = -f.n.dot(f.c);
+    c.n3 = f.n, c.d3 = f.d, c.rms = f.rms;
+    c.n = Vector2d(f.n.x(), f.n.y()), c.d = f.d, c.t = Vector2d(-c.n.y(), c.n.x());
+    // Profile: per 10 cm of length, the lowest and highest point of all pieces (any piece
+    // counts for coverage, agreeing or not).
+    double s0 = 1e300, s1 = -1e300;
+    std::vector<std::pair<double, double>> sz;
+    for (int k : c.planes)
+      for (auto i : planes[k].inliers) {
+        const Vector3d q = pt(cloud, i);
+        const double s = c.t.dot(Vector2d(q.x(), q.y()));
+        sz.push_back({s, q.z()});
+        s0 = std::min(s0, s), s1 = std::max(s1, s);
+      }
+    const int nb = std::max(1, static_cast<int>(std::ceil((s1 - s0) / kBin)));
+    std::vector<float> zlo(nb, 1e30f), zhi(nb, -1e30f);
+    std::vector<int> cnt(nb, 0);
+    for (auto& [s, z] : sz) {
+      const int b = std::min(nb - 1, static_cast<int>((s - s0) / kBin));
+      zlo[b] = std::min(zlo[b], static_cast<float>(z)), zhi[b] = std::max(zhi[b], static_cast<float>(z)), ++cnt[b];
+    }
+    c.s0 = s0;
+    c.bins.assign(nb, none);
+    int wall_bins = 0;
+    for (int b = 0; b < nb; ++b) {
+      if (cnt[b] < 2) continue;
+      const Vector2d q = -c.d * c.n + (s0 + (b + 0.5) * kBin) * c.t;
+      // Against the ceiling of either side (a low room's wall next to a tall one reaches its own).
+      std::uint8_t state = partial;
+      for (double side : {1.0, -1.0}) {
+        const double top = local_ceiling(maps, q, c.n, side), H = top - floor_z;
+        if (zhi[b] < top - opt.wall_top_tolerance) continue;
+        // A wall is seen from near the floor to near the ceiling, or over clutter up to the
+        // ceiling over a good part of the height; a strip only under the ceiling is a beam,
+        // a duct or a door's lintel; a face that stops short of the ceiling is furniture.
+        if (zlo[b] <= floor_z + 0.5 || zhi[b] - zlo[b] >= std::max(opt.min_wall_span, 0.3 * H)) state = wall;
+        else if (zlo[b] >= floor_z + std::min(1.7, 0.6 * H) && state != wall) state = lintel;
+      }
+      c.bins[b] = state;
+      wall_bins += state == wall;
+    }
+    c.wall_len = wall_bins * kBin;
+    if (c.wall_len < opt.min_support) {
+      int lint = 0, part = 0;
+      for (auto b : c.bins) lint += b == lintel, part += b == partial;
+      ++discarded[lint > part ? "vertical, only under the ceiling (beam, duct, bulkhead)" : "vertical, not reaching the ceiling (furniture, shelf)"];
+      continue;
+    }
+    // Runs of wall bins (sampling holes of up to 2 bins closed), then the gaps between them.
+    std::vector<std::array<int, 2>> runs;
+    for (int b = 0; b < nb;) {
+      if (c.bins[b] != wall) { ++b; continue; }
+      int e = b;
+      while (e + 1 < nb) {
+        int g = e + 1;
+        while (g < nb && g <= e + 3 && c.bins[g] != wall) ++g;
+        if (g < nb && g <= e + 3 && c.bins[g] == wall) e = g;
+        else break;
+      }
+      runs.push_back({b, e + 1});
+      b = e + 1;
+    }
+    for (std::size_t r = 0; r < runs.size(); ++r) {
+      const double a = s0 + runs[r][0] * kBin, b = s0 + runs[r][1] * kBin;
+      c.barrier.push_back({a, b});
+      if (r + 1 == runs.size()) break;
+      const int g0 = runs[r][1], g1 = runs[r + 1][0];
+      const double gap = (g1 - g0) * kBin;
+      int lint = 0, pts = 0;
+      for (int q = g0; q < g1; ++q) lint += c.bins[q] == lintel, pts += c.bins[q] != none;
+      const double len_a = (runs[r][1] - runs[r][0]) * kBin, len_b = (runs[r + 1][1] - runs[r + 1][0]) * kBin;
+      if (gap >= opt.door_min_width && gap <= opt.door_max_width && lint * 3 >= 2 * (g1 - g0)) {
+        c.doors.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // a door gap: a lintel over a floor-reaching hole
+        c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});
+      } else if (lint * 3 < (g1 - g0) && gap <= opt.max_gap && gap <= len_a + len_b) {
+        c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // unseen wall (a shelf in front): bridged
+      }
+      (void)pts;
+    }
+    std::sort(c.barrier.begin(), c.barrier.end());
+    c.lo = c.barrier.front()[0], c.hi = c.barrier.back()[1];
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+// Length of [a, b] covered by the sorted (possibly overlapping) intervals.
+double covered(const std::vector<std::array<double, 2>>& iv, double a, double b) {
+  if (a > b) std::swap(a, b);
+  double sum = 0, reach = a;
+  for (auto& v : iv) {
+    const double lo = std::max(v[0], reach), hi = std::min(v[1], b);
+    if (hi > lo) sum += hi - lo, reach = hi;
+  }
+  return sum;
+}
+
+// Shortens segment a-b to the grid's box (Liang-Barsky); leaves it when it misses the box.
+void clip_to_box(Vector2d& a, Vector2d& b, const plan::Grid& g) {
+  const double x0 = g.x0, y0 = g.y0, x1 = g.x0 + g.nx * g.cell, y1 = g.y0 + g.ny * g.cell;
+  const Vector2d d = b - a;
+  double t0 = 0, t1 = 1;
+  const double p[4] = {-d.x(), d.x(), -d.y(), d.y()}, q[4] = {a.x() - x0, x1 - a.x(), a.y() - y0, y1 - a.y()};
+  for (int i = 0; i < 4; ++i) {
+    if (std::fabs(p[i]) < 1e-12) {
+      if (q[i] < 0) return;
+      continue;
+    }
+    const double r = q[i] / p[i];
+    if (p[i] < 0) t0 = std::max(t0, r);
+    else t1 = std::min(t1, r);
+  }
+  if (t0 >= t1) return;
+  const Vector2d a0 = a;
+  a = a0 + t0 * d, b = a0 + t1 * d;
+}
+
+// ---- free space: scanner rays in plan ------------------------------------------------
+// Each point's ray starts at its own scanner (attribute scan_id; a single known scanner when
+// the cloud has none); points of a scan without origin cast none.
+void trace_free_space(const PointCloud& cloud, const std::vector<std::optional<Vec3d>>& scan_origins, PlanMaps& m) {
+  const auto& g = m.grid;
+  // Only rays ending inside (over floor or under ceiling): a ray through a window to the
+  // facade across the street proves nothing about the plan.
+  std::vector<std::uint8_t> inside(g.size(), 0);
+  for (std::size_t k = 0; k < g.size(); ++k) inside[k] = m.floor_hits[k] || m.ceil_hits[k];
+  std::vector<std::uint8_t> near(g.size(), 0);
+  for (int j = 0; j < g.ny; ++j)
+    for (int i = 0; i < g.nx; ++i) {
+      if (!inside[static_cast<std::size_t>(j) * g.nx + i]) continue;
+      for (int dj = -2; dj <= 2; ++dj)
+        for (int di = -2; di <= 2; ++di) {
+          const int a = i + di, b = j + dj;
+          if (a >= 0 && b >= 0 && a < g.nx && b < g.ny) near[static_cast<std::size_t>(b) * g.nx + a] = 1;
+        }
+    }
+  const Attribute* sid = cloud.find("scan_id");
+  if (!sid && !(scan_origins.size() == 1 && scan_origins[0])) return;
+  const std::size_t stride = std::max<std::size_t>(1, cloud.size() / 400000);
+  {
+    for (std::size_t i = 0; i < cloud.size(); i += stride) {
+      const std::size_t sk = sid ? static_cast<std::size_t>(sid->data[i]) : 0;
+      if (sk >= scan_origins.size() || !scan_origins[sk]) continue;
+      const Vec3d& o = *scan_origins[sk];
+      const Vector3d q = pt(cloud, static_cast<std::uint32_t>(i));
+      const long end = g.index(q.x(), q.y());
+      if (end < 0 || !near[static_cast<std::size_t>(end)]) continue;
+      const double dx = q.x() - o[0], dy = q.y() - o[1], L = std::hypot(dx, dy);
+      const double stop = L - 2 * g.cell;
+      long last = -1;
+      for (double s = 0; s < stop; s += 0.5 * g.cell) {
+        const long k = g.index(o[0] + dx * s / L, o[1] + dy * s / L);
+        if (k < 0) break;
+        if (k != last && m.free_hits[static_cast<std::size_t>(k)] < 65535) ++m.free_hits[static_cast<std::size_t>(k)];
+        last = k;
+      }
+    }
+  }
+}
+
+}  // namespace
+
+Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::vector<std::optional<Vec3d>>& scan_origins, const RoomOptions& opt) {
+  opt.check();
+  std::vector<Vec3d> origins;
+  for (auto& o : scan_origins)
+    if (o) origins.push_back(*o);
+  const double t0 = now_seconds();
+  Storey st;
+  StoreySummary& sum = st.summary;
+  const auto& planes = pr.planes;
+  sum.planes_in = static_cast<int>(planes.size());
+  std::map<std::string, int> discarded;
+  const double ce = std::cos(opt.angle_epsilon_deg * M_PI / 180), se = std::sin(opt.angle_epsilon_deg * M_PI / 180);
+  std::vector<int> horiz, vert;
+  for (int k = 0; k < static_cast<int>(planes.size()); ++k) {
+    const double nz = std::fabs(planes[k].normal[2]);
+    if (nz >= ce) horiz.push_back(k);
+    else if (nz <= se) vert.push_back(k);
+    else ++discarded["tilted (neither horizontal nor vertical)"];
+  }
+  sum.horizontal = static_cast<int>(horiz.size()), sum.vertical = static_cast<int>(vert.size());
+  sum.other = sum.planes_in - sum.horizontal - sum.vertical;
+  auto fail = [&](const std::string& what) { throw RoomError("room: " + what + " (planes seen: " + plane_list(pr) + ")"); };
+
+  // Levels.
+  Levels lv = find_levels(cloud, planes, horiz, origins, opt);
+  if (lv.floor_layers.empty())
+    fail(std::string("no interior found: no floor (no horizontal plane of at least ") + std::to_string(opt.min_floor_area) + " m²" +
+         (origins.empty() ? "" : " under the scanners") + ")");
+  sum.floor_z = lv.floor_z;
+  if (vert.empty()) fail("no interior found: no vertical plane (wall) at all");
+
+  // Plan maps over the floor and ceiling points (outliers seen through windows stay out).
+  PlanMaps maps;
+  {
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    auto grow = [&](const Vector3d& q) { x0 = std::min(x0, q.x()), y0 = std::min(y0, q.y()), x1 = std::max(x1, q.x()), y1 = std::max(y1, q.y()); };
+    for (int li : lv.floor_layers)
+      for (int k : lv.layers[li].planes)
+        for (auto i : planes[k].inliers) grow(pt(cloud, i));
+    for (int li : lv.ceiling_layers)
+      for (int k : lv.layers[li].planes)
+        for (auto i : planes[k].inliers) grow(pt(cloud, i));
+    const double pad = opt.extend + 1.0;
+    double cell = opt.plan_cell;
+    while ((x1 - x0 + 2 * pad) * (y1 - y0 + 2 * pad) / (cell * cell) > 4e6) cell *= 1.5;  // a memory guard for huge extents
+    maps.grid = {x0 - pad, y0 - pad, cell, static_cast<int>(std::ceil((x1 - x0 + 2 * pad) / cell)), static_cast<int>(std::ceil((y1 - y0 + 2 * pad) / cell))};
+  }
+  const std::size_t ncell = maps.grid.size();
+  maps.floor_hits.assign(ncell, 0), maps.ceil_hits.assign(ncell, 0), maps.free_hits.assign(ncell, 0);
+  maps.ceil_z.assign(ncell, std::numeric_limits<float>::quiet_NaN());
+  std::vector<double> czs;
+  for (int li : lv.ceiling_layers)
+    for (int k : lv.layers[li].planes)
+      for (auto i : planes[k].inliers) {
+        const Vector3d q = pt(cloud, i);
+        const long c = maps.grid.index(q.x(), q.y());
+        if (c < 0) continue;
+        if (!(maps.ceil_z[c] >= q.z())) maps.ceil_z[c] = static_cast<float>(q.z());
+        czs.push_back(q.z());
+      }
+  if (!czs.empty()) {
+    std::nth_element(czs.begin(), czs.begin() + czs.size() / 2, czs.end());
+    maps.ceil_default = czs[czs.size() / 2];
+  } else {  // no ceiling: walls end where their points end
+    std::vector<double> zs;
+    for (int k : vert)
+      for (auto i : planes[k].inliers) zs.push_back(pt(cloud, i).z());
+    std::nth_element(zs.begin(), zs.begin() + zs.size() * 98 / 100, zs.end());
+    maps.ceil_default = zs[zs.size() * 98 / 100];
+    sum.warnings.push_back("no ceiling found (no large horizontal plane 1.8-6 m over the floor): walls end at z = " + std::to_string(maps.ceil_default));
+  }
+  if (maps.ceil_default - lv.floor_z < 1.0) fail("floor and ceiling only " + std::to_string(maps.ceil_default - lv.floor_z) + " m apart");
+
+  // Candidates.
+  std::vector<Candidate> cands = find_candidates(cloud, planes, vert, maps, lv.floor_z, opt, discarded);
+  sum.candidates = static_cast<int>(cands.size());
+  if (cands.size() < 3) fail("no interior found: only " + std::to_string(cands.size()) + " wall candidate(s) reach from floor to ceiling");
+
+  // Floor and ceiling coverage, without the strip along each wall: a floor plane's inliers
+  // include the foot of every wall (within its distance tolerance), which would cover the
+  // inside of a wall.
+  auto near_wall = [&](const Vector3d& q) {
+    for (const Candidate& c : cands)
+      if (std::fabs(c.n.x() * q.x() + c.n.y() * q.y() + c.d) < opt.wall_margin) {
+        const double s = c.t.dot(Vector2d(q.x(), q.y()));
+        if (s >= c.lo - opt.wall_margin && s <= c.hi + opt.wall_margin) return true;
+      }
+    return false;
+  };
+  auto add_hits = [&](const std::vector<int>& layer_ids, std::vector<std::uint16_t>& hits) {
+    for (int li : layer_ids)
+      for (int k : lv.layers[li].planes)
+        for (auto i : planes[k].inliers) {
+          const Vector3d q = pt(cloud, i);
+          const long c = maps.grid.index(q.x(), q.y());
+          if (c >= 0 && hits[c] < 65535 && !near_wall(q)) ++hits[c];
+        }
+  };
+  add_hits(lv.floor_layers, maps.floor_hits);
+  add_hits(lv.ceiling_layers, maps.ceil_hits);
+  trace_free_space(cloud, scan_origins, maps);
+
+  // Complex.
+  std::vector<plan::Segment> segs;
+  for (std::size_t k = 0; k < cands.size(); ++k) {
+    const Candidate& c = cands[k];
+    // A wall seen over a long stretch may continue unseen to a far corner (a door and a
+    // column's shadow at its end): the longer the wall, the farther its line reaches.
+    const double ext = opt.extend + c.wall_len;
+    Vector2d a = -c.d * c.n + (c.lo - ext) * c.t, b = -c.d * c.n + (c.hi + ext) * c.t;
+    clip_to_box(a, b, maps.grid);
+    segs.push_back({{a.x(), a.y()}, {b.x(), b.y()}, static_cast<int>(k)});
+  }
+  const plan::Complex cx = plan::build_complex(segs, maps.grid);
+  const int nf = static_cast<int>(cx.face_area.size());
+  sum.faces = nf;
+
+  // Evidence per face: the share of its cells over floor, under ceiling, or crossed by rays.
+  std::vector<double> cells(nf, 0), seen(nf, 0);
+  for (std::size_t k = 0; k < ncell; ++k) {
+    const int f = cx.cell_face[k];
+    if (f < 0) continue;
+    cells[f] += 1;
+    if (maps.floor_hits[k] || maps.ceil_hits[k] || maps.free_hits[k] >= 2) seen[f] += 1;
+  }
+  std::vector<double> cost_in(nf), cost_out(nf);
+  std::vector<bool> forced(nf, false);
+  std::vector<double> evidence(nf, 0);
+  for (int f = 0; f < nf; ++f) {
+    const double e = cells[f] > 0 ? seen[f] / cells[f] : 0.0;
+    evidence[f] = e;
+    const double A = cx.face_area[f];
+    cost_in[f] = A * (1 - e), cost_out[f] = A * e;
+  }
+  for (auto& o : origins) {
+    st.scanners.push_back({o[0], o[1]});
+    const long k = maps.grid.index(o[0], o[1]);
+    if (k >= 0 && cx.cell_face[k] >= 0 && evidence[cx.cell_face[k]] > 0.3) forced[cx.cell_face[k]] = true;
+  }
+  // Wall support per edge: the share of its length on a candidate's barrier (seen, bridged, door).
+  std::vector<double> support(cx.edges.size(), 0), door_share(cx.edges.size(), 0), elen(cx.edges.size(), 0);
+  std::vector<int> edge_cand(cx.edges.size(), -1);
+  for (std::size_t k = 0; k < cx.edges.size(); ++k) {
+    const plan::Edge& e = cx.edges[k];
+    const P2 &p = cx.vertices[e.v0], &q = cx.vertices[e.v1];
+    elen[k] = std::hypot(q[0] - p[0], q[1] - p[1]);
+    if (elen[k] < 1e-9) continue;
+    for (int ci : e.candidates) {
+      const Candidate& c = cands[ci];
+      const double sp = c.t.dot(Vector2d(p[0], p[1])), sq = c.t.dot(Vector2d(q[0], q[1]));
+      const double s = covered(c.barrier, sp, sq) / elen[k];
+      if (s > support[k]) support[k] = s, edge_cand[k] = ci, door_share[k] = covered(c.doors, sp, sq) / elen[k];
+      if (edge_cand[k] < 0) edge_cand[k] = ci;
+    }
+  }
+  std::vector<double> edge_cost(cx.edges.size());
+  for (std::size_t k = 0; k < cx.edges.size(); ++k) edge_cost[k] = opt.smoothness * elen[k] * std::max(0.0, 1 - support[k]);
+
+  if (std::getenv("ROOMTRACE_DEBUG_ROOM")) {
+    std::fprintf(stderr, "grid x0 %.2f y0 %.2f cell %.2f %dx%d\n", maps.grid.x0, maps.grid.y0, maps.grid.cell, maps.grid.nx, maps.grid.ny);
+    std::vector<double> fh(nf), chh(nf), frh(nf);
+    for (std::size_t k = 0; k < ncell; ++k) { const int f = cx.cell_face[k]; if (f < 0) continue; fh[f] += maps.floor_hits[k] > 0; chh[f] += maps.ceil_hits[k] > 0; frh[f] += maps.free_hits[k] >= 2; }
+    for (int f = 0; f < nf; ++f) std::fprintf(stderr, "face %d floor %.0f ceil %.0f free %.0f\n", f, fh[f], chh[f], frh[f]);
+    for (int f = 0; f < nf; ++f) std::fprintf(stderr, "face %d area %.2f cells %.0f evidence %.3f forced %d\n", f, cx.face_area[f], cells[f], evidence[f], int(forced[f]));
+    for (auto& c : cands) std::fprintf(stderr, "cand n (%.3f %.3f) d %.3f barrier %zu [%.2f..%.2f] doors %zu wall %.2f\n", c.n.x(), c.n.y(), c.d, c.barrier.size(), c.lo, c.hi, c.doors.size(), c.wall_len);
+  }
+  // Cut: inside or outside.
+  std::vector<bool> in = plan::cut_inside(cx, cost_in, cost_out, edge_cost, forced);
+  if (std::getenv("ROOMTRACE_DEBUG_ROOM"))
+    for (std::size_t k = 0; k < cx.edges.size(); ++k)
+      if (edge_cost[k] > 0.05 && cx.edges[k].left != cx.edges[k].right)
+        std::fprintf(stderr, "edge %zu faces %d|%d (%.2f,%.2f)-(%.2f,%.2f) support %.2f cost %.2f cand %d\n", k, cx.edges[k].left, cx.edges[k].right,
+                     cx.vertices[cx.edges[k].v0][0], cx.vertices[cx.edges[k].v0][1], cx.vertices[cx.edges[k].v1][0], cx.vertices[cx.edges[k].v1][1], support[k], edge_cost[k], edge_cand[k]);
+  if (std::getenv("ROOMTRACE_DEBUG_ROOM"))
+    for (int f = 0; f < nf; ++f) std::fprintf(stderr, "cut face %d in %d cost_in %.2f cost_out %.2f\n", f, int(in[f]), cost_in[f], cost_out[f]);
+
+  // Rooms: inside faces joined across edges that carry no wall (and no door).
+  std::vector<int> parent(nf);
+  std::iota(parent.begin(), parent.end(), 0);
+  std::function<int(int)> root = [&](int a) { return parent[a] == a ? a : parent[a] = root(parent[a]); };
+  for (std::size_t k = 0; k < cx.edges.size(); ++k) {
+    const plan::Edge& e = cx.edges[k];
+    if (e.left < 0 || e.right < 0 || !in[e.left] || !in[e.right]) continue;
+    if (support[k] >= 0.5) continue;
+    // A small face that is inside by its neighbours' pull, not by its own evidence (the
+    // inside of a wall by a door), joins no room.
+    auto weak = [&](int f) { return evidence[f] < 0.5 && cx.face_area[f] < opt.min_room_area; };
+    if (weak(e.left) || weak(e.right)) continue;
+    parent[root(e.left)] = root(e.right);
+  }
+  std::map<int, std::vector<int>> comps;
+  for (int f = 0; f < nf; ++f)
+    if (in[f]) comps[root(f)].push_back(f);
+  int inside_faces = 0;
+  for (int f = 0; f < nf; ++f) inside_faces += in[f];
+  sum.inside_faces = inside_faces;
+
+  struct Proto {
+    std::vector<int> faces;
+    double area = 0;
+    std::vector<P2> poly;
+    std::vector<int> edge_cands;  // candidate per polygon edge (polygon[k] → polygon[k+1])
+  };
+  std::vector<Proto> protos;
+  std::vector<int> face_room(nf, -1);
+  for (auto& [r, fs] : comps) {
+    Proto p;
+    p.faces = fs;
+    for (int f : fs) p.area += cx.face_area[f];
+    if (std::getenv("ROOMTRACE_DEBUG_ROOM")) { std::fprintf(stderr, "comp area %.2f faces", p.area); for (int f : fs) std::fprintf(stderr, " %d", f); std::fprintf(stderr, "\n"); }
+    if (p.area < opt.min_room_area) {
+      ++discarded["plan region smaller than min_room_area (a door reveal, a sliver)"];
+      continue;
+    }
+    for (int f : fs) face_room[f] = static_cast<int>(protos.size());
+    protos.push_back(std::move(p));
+  }
+  // Each room's outline: its boundary edges chained counter-clockwise (room on the left);
+  // the largest loop is the outline, smaller ones are holes (columns: clutter).
+  for (int ri = 0; ri < static_cast<int>(protos.size()); ++ri) {
+    Proto& p = protos[ri];
+    std::multimap<int, std::pair<int, int>> out;  // from vertex → (to vertex, edge)
+    for (std::size_t k = 0; k < cx.edges.size(); ++k) {
+      const plan::Edge& e = cx.edges[k];
+      const bool l = e.left >= 0 && face_room[e.left] == ri, r = e.right >= 0 && face_room[e.right] == ri;
+      if (l == r) continue;
+      if (l) out.insert({e.v0, {e.v1, static_cast<int>(k)}});
+      else out.insert({e.v1, {e.v0, static_cast<int>(k)}});
+    }
+    std::vector<std::vector<std::pair<int, int>>> loops;  // (vertex, edge leaving it)
+    while (!out.empty()) {
+      auto it = out.begin();
+      const int start = it->first;
+      std::vector<std::pair<int, int>> loop;
+      int v = start;
+      while (true) {
+        auto jt = out.find(v);
+        if (jt == out.end()) break;
+        loop.push_back({v, jt->second.second});
+        const int nv = jt->second.first;
+        out.erase(jt);
+        v = nv;
+        if (v == start) break;
+      }
+      if (loop.size() >= 3) loops.push_back(std::move(loop));
+    }
+    double best = 0;
+    std::vector<std::pair<int, int>>* outline = nullptr;
+    for (auto& l : loops) {
+      std::vector<P2> poly;
+      for (auto& [v, e] : l) poly.push_back(cx.vertices[v]);
+      const double a = poly_area(poly);
+      if (a > best) best = a, outline = &l;
+    }
+    if (!outline) continue;
+    // Consecutive edges on one candidate are one wall; the polygon keeps the corners only.
+    std::vector<int> ec;
+    for (auto& [v, e] : *outline) ec.push_back(edge_cand[e]);
+    const std::size_t m = outline->size();
+    std::size_t start = 0;
+    for (std::size_t i = 0; i < m; ++i)
+      if (ec[i] != ec[(i + m - 1) % m]) { start = i; break; }
+    for (std::size_t q = 0; q < m; ++q) {
+      const std::size_t i = (start + q) % m;
+      if (q == 0 || ec[i] != ec[(i + m - 1) % m]) {
+        p.poly.push_back(cx.vertices[(*outline)[i].first]);
+        p.edge_cands.push_back(ec[i]);
+      }
+    }
+  }
+
+  // Surfaces per room.
+  auto layer_fit = [&](const Layer& L, const std::vector<P2>& poly, std::vector<std::uint32_t>& idx) {
+    for (int k : L.planes)
+      for (auto i : planes[k].inliers) {
+        const Vector3d q = pt(cloud, i);
+        if (in_poly(poly, q.x(), q.y())) idx.push_back(i);
+      }
+  };
+  std::vector<int> order(protos.size());
+  std::iota(order.begin(), order.end(), 0);
+  auto centroid = [&](const Proto& p) {
+    double cxs = 0, cys = 0;
+    for (auto& v : p.poly) cxs += v[0], cys += v[1];
+    return P2{cxs / std::max<std::size_t>(1, p.poly.size()), cys / std::max<std::size_t>(1, p.poly.size())};
+  };
+  std::sort(order.begin(), order.end(), [&](int a, int b) {
+    const P2 ca = centroid(protos[a]), cb = centroid(protos[b]);
+    return std::make_pair(std::round(ca[1] / 2), ca[0]) < std::make_pair(std::round(cb[1] / 2), cb[0]);
+  });
+  for (int ri : order) {
+    Proto& p = protos[ri];
+    if (p.poly.size() < 3 || std::fabs(poly_area(p.poly)) < opt.min_room_area) continue;
+    RoomModel room;
+    room.id = "R" + std::to_string(st.rooms.size() + 1);
+    room.polygon = p.poly;
+    // Floor: the storey's floor layers under the polygon; ceiling: the layer with the most points over it.
+    std::vector<std::uint32_t> fidx;
+    for (int li : lv.floor_layers) layer_fit(lv.layers[li], p.poly, fidx);
+    if (fidx.size() < 10)
+      for (int li : lv.floor_layers)
+        for (int k : lv.layers[li].planes) fidx.insert(fidx.end(), planes[k].inliers.begin(), planes[k].inliers.end());
+    std::sort(fidx.begin(), fidx.end());
+    fidx.erase(std::unique(fidx.begin(), fidx.end()), fidx.end());
+    int best_c = -1;
+    std::size_t best_n = 0;
+    std::vector<std::uint32_t> cidx;
+    for (int li : lv.ceiling_layers) {
+      std::vector<std::uint32_t> tmp;
+      layer_fit(lv.layers[li], p.poly, tmp);
+      if (tmp.size() > best_n) best_n = tmp.size(), best_c = li, cidx = std::move(tmp);
+    }
+    Fit ff = fit_points(cloud, fidx);
+    if (ff.n.z() < 0) ff.n = -ff.n, ff.d = -ff.d;
+    room.floor_z = -ff.d / ff.n.z() - (ff.n.x() * ff.c.x() + ff.n.y() * ff.c.y()) / ff.n.z();
+    Vector3d cn(0, 0, -1);
+    double cd = maps.ceil_default;
+    std::optional<Fit> cf;
+    if (best_c >= 0 && cidx.size() >= 10) {
+      cf = fit_points(cloud, cidx);
+      if (cf->n.z() > 0) cf->n = -cf->n, cf->d = -cf->d;
+      cn = cf->n, cd = cf->d;
+      room.ceiling_z = lv.layers[best_c].z;
+    } else {
+      room.summary.warnings.push_back(room.id + ": no ceiling seen over the room: walls end at z = " + std::to_string(maps.ceil_default));
+    }
+    auto at_floor = [&](const P2& v) { return Vector3d(v[0], v[1], -(ff.n.x() * v[0] + ff.n.y() * v[1] + ff.d) / ff.n.z()); };
+    auto at_ceil = [&](const P2& v) {
+      return cf ? Vector3d(v[0], v[1], -(cn.x() * v[0] + cn.y() * v[1] + cd) / cn.z()) : Vector3d(v[0], v[1], maps.ceil_default);
+    };
+    const std::size_t nw = p.poly.size();
+    for (std::size_t k = 0; k < nw; ++k) {
+      const P2 &a = p.poly[k], &b = p.poly[(k + 1) % nw];
+      RoomSurface w;
+      w.kind = "wall";
+      w.id = room.id + ".W" + std::to_string(k + 1);
+      const int ci = p.edge_cands[k];
+      Vector3d n = ci >= 0 ? cands[ci].n3 : Vector3d(-(b[1] - a[1]), b[0] - a[0], 0).normalized();
+      double d = ci >= 0 ? cands[ci].d3 : -n.dot(Vector3d(a[0], a[1], 0));
+      const Vector3d left(-(b[1] - a[1]), b[0] - a[0], 0);
+      if (n.dot(left) < 0) n = -n, d = -d;
+      w.normal = {n.x(), n.y(), n.z()}, w.d = d;
+      if (ci >= 0) w.rms = cands[ci].rms, w.inliers = cands[ci].inliers.size(), w.inlier_indices = cands[ci].inliers, w.planes = cands[ci].planes;
+      const Vector3d af = at_floor(a), bf = at_floor(b), ac = at_ceil(a), bc = at_ceil(b);
+      w.corners = {{af.x(), af.y(), af.z()}, {ac.x(), ac.y(), ac.z()}, {bc.x(), bc.y(), bc.z()}, {bf.x(), bf.y(), bf.z()}};
+      room.surfaces.push_back(std::move(w));
+    }
+    RoomSurface fl;
+    fl.kind = "floor", fl.id = room.id + ".F";
+    fl.normal = {ff.n.x(), ff.n.y(), ff.n.z()}, fl.d = ff.d, fl.rms = ff.rms, fl.inliers = fidx.size(), fl.inlier_indices = fidx;
+    for (int li : lv.floor_layers) fl.planes.insert(fl.planes.end(), lv.layers[li].planes.begin(), lv.layers[li].planes.end());
+    for (auto& v : p.poly) {
+      const Vector3d q = at_floor(v);
+      fl.corners.push_back({q.x(), q.y(), q.z()});
+    }
+    room.surfaces.push_back(std::move(fl));
+    if (cf) {
+      RoomSurface c;
+      c.kind = "ceiling", c.id = room.id + ".C";
+      c.normal = {cn.x(), cn.y(), cn.z()}, c.d = cd, c.rms = cf->rms, c.inliers = cidx.size(), c.inlier_indices = cidx;
+      c.planes = lv.layers[best_c].planes;
+      for (auto it = p.poly.rbegin(); it != p.poly.rend(); ++it) {
+        const Vector3d q = at_ceil(*it);
+        c.corners.push_back({q.x(), q.y(), q.z()});
+      }
+      room.surfaces.push_back(std::move(c));
+    }
+    room.summary.walls = static_cast<int>(nw);
+    for (auto& w : room.summary.warnings) sum.warnings.push_back(w);
+    st.rooms.push_back(std::move(room));
+  }
+  if (st.rooms.empty())
+    fail("no interior found: " + std::to_string(cands.size()) + " wall candidates and a floor at z = " + std::to_string(lv.floor_z) +
+         " enclose no room (an open side, or no floor or ceiling between the walls)");
+
+  // Wall elements: two facing walls of two rooms, parallel and a wall's thickness apart, are one.
+  std::vector<bool> used;
+  struct WallRef {
+    int room, surf;
+  };
+  std::vector<WallRef> refs;
+  for (int r = 0; r < static_cast<int>(st.rooms.size()); ++r)
+    for (int s = 0; s < static_cast<int>(st.rooms[r].surfaces.size()); ++s)
+      if (st.rooms[r].surfaces[s].kind == "wall") refs.push_back({r, s});
+  used.assign(refs.size(), false);
+  auto seg_of = [&](const RoomSurface& s) { return std::array<Vector2d, 2>{Vector2d(s.corners[0][0], s.corners[0][1]), Vector2d(s.corners[3][0], s.corners[3][1])}; };
+  for (std::size_t i = 0; i < refs.size(); ++i) {
+    if (used[i]) continue;
+    const RoomSurface& a = st.rooms[refs[i].room].surfaces[refs[i].surf];
+    WallElement el;
+    el.id = "WE" + std::to_string(st.walls.size() + 1);
+    el.faces.push_back(a.id);
+    auto sa = seg_of(a);
+    el.a = {sa[0].x(), sa[0].y()}, el.b = {sa[1].x(), sa[1].y()};
+    used[i] = true;
+    const Vector2d na(a.normal[0], a.normal[1]);
+    const Vector2d ta = (sa[1] - sa[0]).normalized();
+    for (std::size_t j = i + 1; j < refs.size(); ++j) {
+      if (used[j] || refs[j].room == refs[i].room) continue;
+      const RoomSurface& b = st.rooms[refs[j].room].surfaces[refs[j].surf];
+      const Vector2d nb(b.normal[0], b.normal[1]);
+      if (na.dot(nb) > -std::cos(5 * M_PI / 180)) continue;
+      auto sb = seg_of(b);
+      // b's face lies behind a (against a's normal), a wall's thickness away.
+      const double gap = -(na.dot(0.5 * (sb[0] + sb[1])) + a.d);
+      if (gap < 0.03 || gap > opt.max_wall_thickness) continue;
+      const double a0 = 0, a1 = (sa[1] - sa[0]).norm();
+      double b0 = ta.dot(sb[0] - sa[0]), b1 = ta.dot(sb[1] - sa[0]);
+      if (b0 > b1) std::swap(b0, b1);
+      const double ov = std::min(a1, b1) - std::max(a0, b0);
+      if (ov < 0.5 * std::min(a1 - a0, b1 - b0)) continue;
+      el.faces.push_back(b.id);
+      el.thickness = gap;
+      used[j] = true;
+      break;
+    }
+    st.walls.push_back(std::move(el));
+  }
+  // Door gaps: the rooms on both sides of each candidate's door gap.
+  auto room_at = [&](const Vector2d& q) {
+    for (std::size_t r = 0; r < st.rooms.size(); ++r)
+      if (in_poly(st.rooms[r].polygon, q.x(), q.y())) return static_cast<int>(r);
+    return -1;
+  };
+  for (const Candidate& c : cands)
+    for (auto& g : c.doors) {
+      const Vector2d mid = -c.d * c.n + 0.5 * (g[0] + g[1]) * c.t;
+      int ra = -1, rb = -1;
+      for (double off = 0.15; off <= opt.max_wall_thickness + 0.4 && (ra < 0 || rb < 0); off += 0.1) {
+        if (ra < 0) ra = room_at(mid + off * c.n);
+        if (rb < 0) rb = room_at(mid - off * c.n);
+      }
+      if (ra < 0 && rb < 0) continue;
+      if (ra == rb) continue;
+      RoomLink l;
+      l.kind = "door";
+      l.a = ra >= 0 ? st.rooms[ra].id : st.rooms[rb].id;
+      l.b = (ra >= 0 && rb >= 0) ? st.rooms[rb].id : "outside";
+      l.at = {mid.x(), mid.y()};
+      l.width = g[1] - g[0];
+      bool dup = false;
+      for (auto& o : st.links)
+        if (std::hypot(o.at[0] - l.at[0], o.at[1] - l.at[1]) < opt.max_wall_thickness + 0.3 && ((o.a == l.a && o.b == l.b) || (o.a == l.b && o.b == l.a)))
+          dup = true;
+      if (!dup) st.links.push_back(l);
+    }
+  sum.rooms = static_cast<int>(st.rooms.size());
+  for (int k : vert) (void)k;
+  for (auto& [why, n] : discarded) sum.discarded.push_back({why, n});
+  sum.seconds = now_seconds() - t0;
+  return st;
+}
+
+}  // namespace roomtrace

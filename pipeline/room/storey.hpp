@@ -1,0 +1,54 @@
+#pragma once
+// The storey (stage `room`): every room of one storey as a labelled plan. Steps, each a
+// function in storey.cpp: levels (floor and ceiling layers), candidates (vertical planes
+// with their vertical coverage profile: beams, ducts, shelf fronts are no boundary),
+// complex (CGAL arrangement of the candidates), evidence (floor/ceiling coverage and free
+// space from scanner rays per face, wall support per edge), cut (inside/outside by
+// max-flow), rooms (faces split at walls and door gaps), surfaces (per room floor, ceiling,
+// walls), elements (walls shared by two rooms, doors joining rooms).
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/room/room.hpp"
+
+namespace roomtrace {
+
+struct WallElement {            // one wall of the building: a room face, or two facing faces of two rooms
+  std::string id;
+  std::vector<std::string> faces;  // surface ids (R1.W2, R2.W4)
+  double thickness = 0;            // m, between its two faces (0 when only one face is known)
+  std::array<double, 2> a{0, 0}, b{0, 0};  // axis in plan (world xy)
+};
+
+struct RoomLink {               // a passage in the plan: a door gap between two rooms, or a room to outside
+  std::string kind;             // door | open
+  std::string a, b;             // room ids; b = "outside" for an exterior door
+  std::array<double, 2> at{0, 0};  // its centre in plan
+  double width = 0;             // m
+};
+
+struct StoreySummary {
+  int planes_in = 0, horizontal = 0, vertical = 0, other = 0;
+  int candidates = 0, faces = 0, inside_faces = 0, rooms = 0;
+  std::vector<std::pair<std::string, int>> discarded;  // reason, count (planes)
+  double floor_z = 0;
+  double seconds = 0;
+  std::vector<std::string> warnings;
+};
+
+struct Storey {
+  std::vector<RoomModel> rooms;
+  std::vector<WallElement> walls;
+  std::vector<RoomLink> links;
+  std::vector<std::array<double, 2>> scanners;  // plan positions (for plan.png)
+  StoreySummary summary;
+};
+
+// scan_origins: each scan's scanner position when known (the cloud's attribute scan_id
+// names each point's scan). Throws RoomError when no interior is found (the message says
+// what was seen).
+Storey build_storey(const PointCloud& cloud, const PlanesResult& planes, const std::vector<std::optional<Vec3d>>& scan_origins,
+                    const RoomOptions& opt);
+
+}  // namespace roomtrace
