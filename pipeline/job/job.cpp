@@ -46,6 +46,9 @@ void apply_profile(const std::string& name, JobOptions& o) {
   o.ransac.fit = f;
   o.ransac.max_point_distance = 0.6;
   o.room.angle_epsilon_deg = 5;
+  // The sweep rarely reaches the top of a wall: on scene0451_01 the walls end 0.4-0.5 m under
+  // the ceiling seen beside them.
+  o.room.wall_top_tolerance = 0.6;
 }
 
 void read_job_options(const json& j, const std::string& where, JobOptions& o) {

@@ -26,7 +26,8 @@ struct RoomOptions {
   bool allow_missing_ceiling = true;   // build rooms without a ceiling (walls end at their points' top, a warning) instead of failing
   // The storey's plan (storey.hpp):
   double plan_cell = 0.10;          // m, grid of the floor/ceiling coverage and ray maps
-  double extend = 1.0;              // m, each wall candidate's line reaches this far past its wall in the cell complex
+  double extend = 0;                // m, a wall candidate's line reaches this plus its seen length past its ends in the
+                                    // cell complex; 0 = the whole line (an unscanned corner still closes)
   double wall_top_tolerance = 0.35; // m, a wall's points reach within this of the ceiling over it
   double min_wall_span = 0.8;       // m, a wall seen only over clutter spans at least this (beams, ducts span less)
   double door_min_width = 0.6;      // m, a gap under a lintel this wide...

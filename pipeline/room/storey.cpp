@@ -88,6 +88,7 @@ struct Layer {
 struct Levels {
   double floor_z = 0;
   std::vector<int> floor_layers, ceiling_layers;  // into layers
+  std::vector<int> mid_layers;                    // furniture tops between them (tables, cabinets, sills)
   std::vector<Layer> layers;
 };
 
@@ -138,6 +139,16 @@ Levels find_levels(const PointCloud& cloud, const std::vector<Plane>& planes, co
     const double dz = L.layers[i].z - L.floor_z;
     if (std::fabs(dz) <= 0.1) L.floor_layers.push_back(static_cast<int>(i));
     else if (dz > 1.8 && dz < 6 && L.layers[i].area >= 0.3) L.ceiling_layers.push_back(static_cast<int>(i));
+    else if (dz > 0.3 && dz <= 1.8) L.mid_layers.push_back(static_cast<int>(i));
+  }
+  // A ceiling seen at all is seen over a good part of the storey: cabinet and door tops at
+  // 2 m in a scan without its ceiling are a few m², not a quarter of the floor.
+  double fa = 0, ca = 0;
+  for (int i : L.floor_layers) fa += L.layers[i].area;
+  for (int i : L.ceiling_layers) ca += L.layers[i].area;
+  if (ca < 0.25 * fa) {
+    for (int i : L.ceiling_layers) L.mid_layers.push_back(i);
+    L.ceiling_layers.clear();
   }
   return L;
 }
@@ -147,7 +158,7 @@ enum Bin : std::uint8_t { none = 0, partial = 1, wall = 2, lintel = 3 };
 struct Candidate {
   Vector2d n, t;  // unit normal and direction in plan; n·p + d = 0
   double d = 0;
-  Vector3d n3;    // the refit plane (3D unit normal, d3)
+  Vector3d n3 = Vector3d::UnitX();  // the refit plane (3D unit normal, d3)
   double d3 = 0, rms = 0;
   std::vector<int> planes;
   std::vector<std::uint32_t> inliers;
@@ -158,17 +169,19 @@ struct Candidate {
   double lo = 0, hi = 0;  // extent of the barrier along t
 };
 
-constexpr double kBin = 0.1;
 
 struct PlanMaps {
   plan::Grid grid;
-  std::vector<std::uint16_t> floor_hits, ceil_hits, free_hits;
+  std::vector<std::uint16_t> floor_hits, ceil_hits, free_hits, top_hits;
   std::vector<float> ceil_z;  // highest ceiling point per cell, NaN where none
   double ceil_default = 0;    // median ceiling height (no local one known)
 };
 
-// The ceiling height on one side of a wall (side ±1 along n), 15-50 cm from it; the
-// storey's median ceiling where none was seen. Rooms on the two sides may differ.
+// The ceiling height on one side of a wall (side ±1 along n), 15-50 cm from it: the highest
+// ceiling point there (a shelf's top board is no ceiling); the storey's median ceiling
+// where none was seen. Rooms on the two sides may differ.
+// The ceiling height on one side of a wall (side ±1 along n), 15-50 cm from it: the highest
+// ceiling point there (a shelf's top board is no ceiling); NaN where none was seen.
 double local_ceiling(const PlanMaps& m, const Vector2d& q, const Vector2d& n, double side) {
   double best = std::numeric_limits<double>::quiet_NaN();
   for (double off : {0.15, 0.3, 0.5}) {
@@ -177,7 +190,7 @@ double local_ceiling(const PlanMaps& m, const Vector2d& q, const Vector2d& n, do
     if (k >= 0 && !std::isnan(m.ceil_z[static_cast<std::size_t>(k)]) && !(m.ceil_z[static_cast<std::size_t>(k)] <= best))
       best = m.ceil_z[static_cast<std::size_t>(k)];
   }
-  return std::isnan(best) ? m.ceil_default : best;
+  return best;
 }
 
 std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vector<Plane>& planes, const std::vector<int>& vert, const PlanMaps& maps,
@@ -241,6 +254,9 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
         sz.push_back({s, q.z()});
         s0 = std::min(s0, s), s1 = std::max(s1, s);
       }
+    // Bins of 10 cm, longer on a sparse wall (about a dozen points a bin, at most 40 cm) so
+    // that each bin's lowest and highest point mean something.
+    const double kBin = std::clamp(12.0 * (s1 - s0) / std::max<std::size_t>(1, sz.size()), 0.1, 0.4);
     const int nb = std::max(1, static_cast<int>(std::ceil((s1 - s0) / kBin)));
     std::vector<float> zlo(nb, 1e30f), zhi(nb, -1e30f);
     std::vector<int> cnt(nb, 0);
@@ -256,8 +272,16 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       const Vector2d q = -c.d * c.n + (s0 + (b + 0.5) * kBin) * c.t;
       // Against the ceiling of either side (a low room's wall next to a tall one reaches its own).
       std::uint8_t state = partial;
-      for (double side : {1.0, -1.0}) {
-        const double top = local_ceiling(maps, q, c.n, side), H = top - floor_z;
+      const double c1 = local_ceiling(maps, q, c.n, 1), c2 = local_ceiling(maps, q, c.n, -1);
+      if (std::isnan(c1) && std::isnan(c2)) {
+        // No ceiling seen by this wall (an RGB-D sweep that missed it): a wall stands from
+        // near the floor to most of the storey's height.
+        const double H = maps.ceil_default - floor_z;
+        if (zhi[b] >= floor_z + 0.75 * H && (zlo[b] <= floor_z + 0.5 || zhi[b] - zlo[b] >= std::max(opt.min_wall_span, 0.3 * H))) state = wall;
+      }
+      for (double top : {c1, c2}) {
+        if (std::isnan(top)) continue;
+        const double H = top - floor_z;
         if (zhi[b] < top - opt.wall_top_tolerance) continue;
         // A wall is seen from near the floor to near the ceiling, or over clutter up to the
         // ceiling over a good part of the height; a strip only under the ceiling is a beam,
@@ -269,6 +293,12 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       wall_bins += state == wall;
     }
     c.wall_len = wall_bins * kBin;
+    if (c.wall_len < opt.min_support && std::getenv("ROOMTRACE_DEBUG_ROOM")) {
+      float zh = -1e30f, zl = 1e30f;
+      for (int b = 0; b < nb; ++b) if (cnt[b] >= 2) zh = std::max(zh, zhi[b]), zl = std::min(zl, zlo[b]);
+      const Vector2d q = -c.d * c.n + (s0 + 0.5 * (s1 - s0)) * c.t;
+      std::fprintf(stderr, "drop len %.2f pts %zu z %.2f..%.2f top %.2f / %.2f at (%.1f,%.1f)\n", s1 - s0, sz.size(), zl, zh, local_ceiling(maps, q, c.n, 1), local_ceiling(maps, q, c.n, -1), q.x(), q.y());
+    }
     if (c.wall_len < opt.min_support) {
       int lint = 0, part = 0;
       for (auto b : c.bins) lint += b == lintel, part += b == partial;
@@ -282,8 +312,8 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       int e = b;
       while (e + 1 < nb) {
         int g = e + 1;
-        while (g < nb && g <= e + 3 && c.bins[g] != wall) ++g;
-        if (g < nb && g <= e + 3 && c.bins[g] == wall) e = g;
+        while (g < nb && (g - e - 1) * kBin <= 0.25 && c.bins[g] != wall) ++g;
+        if (g < nb && (g - e - 1) * kBin <= 0.25 && c.bins[g] == wall) e = g;
         else break;
       }
       runs.push_back({b, e + 1});
@@ -437,7 +467,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     maps.grid = {x0 - pad, y0 - pad, cell, static_cast<int>(std::ceil((x1 - x0 + 2 * pad) / cell)), static_cast<int>(std::ceil((y1 - y0 + 2 * pad) / cell))};
   }
   const std::size_t ncell = maps.grid.size();
-  maps.floor_hits.assign(ncell, 0), maps.ceil_hits.assign(ncell, 0), maps.free_hits.assign(ncell, 0);
+  maps.floor_hits.assign(ncell, 0), maps.ceil_hits.assign(ncell, 0), maps.free_hits.assign(ncell, 0), maps.top_hits.assign(ncell, 0);
   maps.ceil_z.assign(ncell, std::numeric_limits<float>::quiet_NaN());
   std::vector<double> czs;
   for (int li : lv.ceiling_layers)
@@ -453,6 +483,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     std::nth_element(czs.begin(), czs.begin() + czs.size() / 2, czs.end());
     maps.ceil_default = czs[czs.size() / 2];
   } else {  // no ceiling: walls end where their points end
+    if (!opt.allow_missing_ceiling) fail("no ceiling found: no large horizontal plane 1.8-6 m over the floor at z = " + std::to_string(lv.floor_z));
     std::vector<double> zs;
     for (int k : vert)
       for (auto i : planes[k].inliers) zs.push_back(pt(cloud, i).z());
@@ -489,6 +520,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   };
   add_hits(lv.floor_layers, maps.floor_hits);
   add_hits(lv.ceiling_layers, maps.ceil_hits);
+  add_hits(lv.mid_layers, maps.top_hits);
   trace_free_space(cloud, scan_origins, maps);
 
   // Complex.
@@ -497,7 +529,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     const Candidate& c = cands[k];
     // A wall seen over a long stretch may continue unseen to a far corner (a door and a
     // column's shadow at its end): the longer the wall, the farther its line reaches.
-    const double ext = opt.extend + c.wall_len;
+    const double ext = opt.extend > 0 ? opt.extend + c.wall_len : 1e4;
     Vector2d a = -c.d * c.n + (c.lo - ext) * c.t, b = -c.d * c.n + (c.hi + ext) * c.t;
     clip_to_box(a, b, maps.grid);
     segs.push_back({{a.x(), a.y()}, {b.x(), b.y()}, static_cast<int>(k)});
@@ -512,7 +544,9 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     const int f = cx.cell_face[k];
     if (f < 0) continue;
     cells[f] += 1;
-    if (maps.floor_hits[k] || maps.ceil_hits[k] || maps.free_hits[k] >= 2) seen[f] += 1;
+    // Floor, ceiling, a furniture top (the floor under a desk is hidden, the desk is indoors)
+    // or free space from a scanner.
+    if (maps.floor_hits[k] || maps.ceil_hits[k] || maps.top_hits[k] || maps.free_hits[k] >= 2) seen[f] += 1;
   }
   std::vector<double> cost_in(nf), cost_out(nf);
   std::vector<bool> forced(nf, false);

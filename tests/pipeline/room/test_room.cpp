@@ -106,27 +106,22 @@ TEST(Room, MissingSurfacesFailWithWhatIsMissingAndWhatWasSeen) {
     for (int j = 0; j < 40; ++j) c.add_world(i * 0.05, j * 0.05, 0);  // a floor, nothing else
   PlanesResult pr = detect_planes_rht(c, RhtOptions{});
   ASSERT_EQ(pr.planes.size(), 1u);
+  RoomOptions strict;
+  strict.allow_missing_ceiling = false;
   try {
-    build_room(c, pr, {{1, 1, 1.5}}, RoomOptions{});
+    build_room(c, pr, {{1, 1, 1.5}}, strict);
     FAIL();
   } catch (const RoomError& e) {
     const std::string m = e.what();
-    EXPECT_NE(m.find("no ceiling found"), std::string::npos) << m;
+    EXPECT_NE(m.find("no interior found"), std::string::npos) << m;
+    EXPECT_NE(m.find("no vertical plane"), std::string::npos) << m;
     EXPECT_NE(m.find("planes seen: P1 n=(0.00,0.00,1.00)"), std::string::npos) << m;
-  }
-  RoomOptions o;
-  o.allow_missing_ceiling = true;
-  try {
-    build_room(c, pr, {{1, 1, 1.5}}, o);
-    FAIL();
-  } catch (const RoomError& e) {
-    EXPECT_NE(std::string(e.what()).find("apart"), std::string::npos) << e.what();  // no walls above the floor
   }
   try {
     build_room(c, PlanesResult{}, {{1, 1, 1.5}}, RoomOptions{});
     FAIL();
   } catch (const RoomError& e) {
-    EXPECT_NE(std::string(e.what()).find("no floor and ceiling found"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("no interior found: no floor"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("planes seen: none"), std::string::npos) << e.what();
   }
 }
@@ -205,7 +200,8 @@ TEST(RealData, ScanNetRoomFloorAndWallsFound) {
   EXPECT_GE(good, 8) << report;
 }
 
-// A scan with no ceiling: the default refuses to invent one, saying so.
+// A scan with no ceiling: the room has floor and walls and no invented ceiling, and says so;
+// with allow_missing_ceiling off it is refused.
 TEST(RealData, ScanNetWithoutItsTopHasNoCeilingAndSaysSo) {
   RT_REQUIRE_SHARED_DATA();
   io::Scan s = io::read_scan(rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt");
@@ -214,15 +210,24 @@ TEST(RealData, ScanNetWithoutItsTopHasNoCeilingAndSaysSo) {
     if (s.cloud.world(i)[2] < 2.3) keep.push_back(i);  // the unlabelled ceiling points above 2.35 m go
   PointCloud cut = s.cloud.subset(keep);
   PlanesResult pr = detect_planes_rht(cut, rgbd().rht);
+  RoomModel room = build_room(cut, pr, {}, rgbd().room);
+  EXPECT_FALSE(room.ceiling_z.has_value()) << "a ceiling was invented";
+  EXPECT_GE(room.summary.walls, 4);
+  bool warned = false;
+  for (auto& w : room.summary.warnings) warned = warned || w.find("no ceiling found") != std::string::npos;
+  EXPECT_TRUE(warned);
+  RoomOptions strict = rgbd().room;
+  strict.allow_missing_ceiling = false;
   try {
-    build_room(cut, pr, {}, rgbd().room);
+    build_room(cut, pr, {}, strict);
     FAIL() << "a ceiling was invented";
   } catch (const RoomError& e) {
     EXPECT_NE(std::string(e.what()).find("no ceiling found"), std::string::npos) << e.what();
   }
 }
 
-// With allow_missing_ceiling the room is open at the top and the warning says why.
+// Without a ceiling the room is open at the top and the warning says why (allow_missing_ceiling,
+// the default); with it off the room is refused.
 TEST(Room, MissingCeilingAllowedGivesAnOpenRoomAndAWarning) {
   rt_test::TempDir d;
   SynthOptions so;
@@ -235,10 +240,10 @@ TEST(Room, MissingCeilingAllowedGivesAnOpenRoomAndAWarning) {
     if (s.cloud.world(i)[2] < 2.6) keep.push_back(i);  // the ceiling (about 2.8 m) is cut away
   PointCloud cut = voxel_reduce(s.cloud.subset(keep), VoxelOptions{});
   PlanesResult pr = detect_planes_rht(cut, RhtOptions{});
-  EXPECT_THROW(build_room(cut, pr, {*s.cloud.origin}, RoomOptions{}), RoomError);
-  RoomOptions o;
-  o.allow_missing_ceiling = true;
-  RoomModel room = build_room(cut, pr, {*s.cloud.origin}, o);
+  RoomOptions strict;
+  strict.allow_missing_ceiling = false;
+  EXPECT_THROW(build_room(cut, pr, {*s.cloud.origin}, strict), RoomError);
+  RoomModel room = build_room(cut, pr, {*s.cloud.origin}, RoomOptions{});
   EXPECT_FALSE(room.ceiling_z.has_value());
   EXPECT_EQ(room.summary.walls, 4);
   ASSERT_FALSE(room.summary.warnings.empty());
