@@ -19,7 +19,7 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-BIN = os.path.join(HERE, "..", "build", "bin", "roomtrace")
+BIN = os.environ.get("ROOMTRACE_BIN", os.path.join(HERE, "..", "build", "bin", "roomtrace"))
 
 
 def seeds_arg(s):

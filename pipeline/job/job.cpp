@@ -168,12 +168,24 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   for (auto& w : occ.summary.warnings) warnings.push_back(w);
   OpeningOptions oo = opt.openings;
   if (opt.debug_images && oo.debug_dir.empty()) oo.debug_dir = (fs::path(out_dir) / "debug").string();
+  std::vector<DoorSeen> doors;
   stage("openings.svm", [&] {
     for (std::size_t r = 0; r < storey.rooms.size(); ++r) {
       OcclusionResult part;
       const std::size_t b = room_first[r], e = r + 1 < room_first.size() ? room_first[r + 1] : occ.surfaces.size();
       part.surfaces.assign(std::make_move_iterator(occ.surfaces.begin() + b), std::make_move_iterator(occ.surfaces.begin() + e));
       OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx);
+      for (const WallOpenings& w : o.walls)
+        for (const Opening& op : w.openings) {
+          if (op.kind != "door") continue;
+          for (const RoomSurface& s : storey.rooms[r].surfaces)
+            if (s.id == w.surface) {
+              DoorSeen d{storey.rooms[r].id, s.id, op.id, {0, 0, 0}, s.normal, op.width};
+              for (auto& c : op.corners)
+                for (int k = 0; k < 3; ++k) d.centre[k] += c[k] / op.corners.size();
+              doors.push_back(d);
+            }
+        }
       std::move(part.surfaces.begin(), part.surfaces.end(), occ.surfaces.begin() + b);
       for (auto& w : o.walls) ops.walls.push_back(std::move(w));
       ops.summary.candidates += o.summary.candidates, ops.summary.accepted += o.summary.accepted, ops.summary.openings += o.summary.openings;
@@ -182,6 +194,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
     return 0;
   });
 
+  link_doors(storey, doors, opt.room.max_wall_thickness);
   JobResult res;
   json jrooms = json::array();
   for (const RoomModel& room : storey.rooms) jrooms.push_back(to_json(room));

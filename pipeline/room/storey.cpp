@@ -174,6 +174,7 @@ struct PlanMaps {
   plan::Grid grid;
   std::vector<std::uint16_t> floor_hits, ceil_hits, free_hits, top_hits;
   std::vector<float> ceil_z;  // highest ceiling point per cell, NaN where none
+  std::vector<std::uint8_t> raw_floor;  // any floor point in the cell (walls' feet too)
   double ceil_default = 0;    // median ceiling height (no local one known)
 };
 
@@ -305,6 +306,18 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       ++discarded[lint > part ? "vertical, only under the ceiling (beam, duct, bulkhead)" : "vertical, not reaching the ceiling (furniture, shelf)"];
       continue;
     }
+    // Floor seen on the line itself over most of a gap: open floor (the two walls of a
+    // corridor's two sides in line), not a wall hidden behind a shelf.
+    auto floor_seen_on = [&](const Candidate& cc, int g0, int g1, double bin) {
+      int seen = 0, all = 0;
+      for (double sg = cc.s0 + g0 * bin; sg < cc.s0 + g1 * bin; sg += 0.5 * maps.grid.cell) {
+        const Vector2d q = -cc.d * cc.n + sg * cc.t;
+        const long k = maps.grid.index(q.x(), q.y());
+        ++all;
+        seen += k >= 0 && maps.raw_floor[static_cast<std::size_t>(k)];
+      }
+      return all > 0 && seen * 5 >= all * 2;
+    };
     // Runs of wall bins (sampling holes of up to 2 bins closed), then the gaps between them.
     std::vector<std::array<int, 2>> runs;
     for (int b = 0; b < nb;) {
@@ -331,7 +344,7 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       if (gap >= opt.door_min_width && gap <= opt.door_max_width && lint * 3 >= 2 * (g1 - g0)) {
         c.doors.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // a door gap: a lintel over a floor-reaching hole
         c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});
-      } else if (lint * 3 < (g1 - g0) && gap <= opt.max_gap && gap <= len_a + len_b) {
+      } else if (lint * 3 < (g1 - g0) && gap <= opt.max_gap && gap <= len_a + len_b && !floor_seen_on(c, g0, g1, kBin)) {
         c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // unseen wall (a shelf in front): bridged
       }
       (void)pts;
@@ -479,6 +492,14 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
         if (!(maps.ceil_z[c] >= q.z())) maps.ceil_z[c] = static_cast<float>(q.z());
         czs.push_back(q.z());
       }
+  maps.raw_floor.assign(ncell, 0);
+  for (int li : lv.floor_layers)
+    for (int k : lv.layers[li].planes)
+      for (auto i : planes[k].inliers) {
+        const Vector3d q = pt(cloud, i);
+        const long c = maps.grid.index(q.x(), q.y());
+        if (c >= 0) maps.raw_floor[static_cast<std::size_t>(c)] = 1;
+      }
   if (!czs.empty()) {
     std::nth_element(czs.begin(), czs.begin() + czs.size() / 2, czs.end());
     maps.ceil_default = czs[czs.size() / 2];
@@ -609,7 +630,8 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     if (support[k] >= 0.5) continue;
     // A small face that is inside by its neighbours' pull, not by its own evidence (the
     // inside of a wall by a door), joins no room.
-    auto weak = [&](int f) { return evidence[f] < 0.5 && cx.face_area[f] < opt.min_room_area; };
+    // (A sliver with no cell centre in it has no evidence of its own and joins.)
+    auto weak = [&](int f) { return cells[f] > 0 && evidence[f] < 0.5 && cx.face_area[f] < opt.min_room_area; };
     if (weak(e.left) || weak(e.right)) continue;
     parent[root(e.left)] = root(e.right);
   }
@@ -874,6 +896,41 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   for (auto& [why, n] : discarded) sum.discarded.push_back({why, n});
   sum.seconds = now_seconds() - t0;
   return st;
+}
+
+void link_doors(Storey& st, const std::vector<DoorSeen>& doors, double max_wall_thickness) {
+  auto room_at = [&](double x, double y, const std::string& not_this) {
+    for (const auto& r : st.rooms)
+      if (r.id != not_this && in_poly(r.polygon, x, y)) return r.id;
+    return std::string();
+  };
+  std::vector<RoomLink> links;
+  std::vector<bool> used(doors.size(), false);
+  for (std::size_t i = 0; i < doors.size(); ++i) {
+    if (used[i]) continue;
+    const DoorSeen& d = doors[i];
+    used[i] = true;
+    RoomLink l;
+    l.kind = "door", l.a = d.room, l.at = {d.centre[0], d.centre[1]}, l.width = d.width, l.openings = {d.opening};
+    // Behind the wall: against its normal, past its thickness.
+    for (double off = 0.1; off <= max_wall_thickness + 0.4 && l.b.empty(); off += 0.05)
+      l.b = room_at(d.centre[0] - off * d.normal[0], d.centre[1] - off * d.normal[1], d.room);
+    // The same door found on the other room's face.
+    for (std::size_t j = i + 1; j < doors.size(); ++j)
+      if (!used[j] && doors[j].room == l.b && std::hypot(doors[j].centre[0] - d.centre[0], doors[j].centre[1] - d.centre[1]) < max_wall_thickness + 0.3) {
+        used[j] = true;
+        l.openings.push_back(doors[j].opening);
+        l.at = {(d.centre[0] + doors[j].centre[0]) / 2, (d.centre[1] + doors[j].centre[1]) / 2};
+      }
+    if (l.b.empty()) l.b = "outside";
+    links.push_back(std::move(l));
+  }
+  for (const RoomLink& g : st.links) {
+    bool explained = false;
+    for (const RoomLink& l : links) explained = explained || std::hypot(l.at[0] - g.at[0], l.at[1] - g.at[1]) < max_wall_thickness + 0.6;
+    if (!explained) links.push_back(g);
+  }
+  st.links = std::move(links);
 }
 
 }  // namespace roomtrace

@@ -26,6 +26,13 @@ struct RoomLink {               // a passage in the plan: a door gap between two
   std::string a, b;             // room ids; b = "outside" for an exterior door
   std::array<double, 2> at{0, 0};  // its centre in plan
   double width = 0;             // m
+  std::vector<std::string> openings;  // the door's openings on the room faces (one per face it was found on)
+};
+
+struct DoorSeen {               // a door the openings stage found on a room's wall
+  std::string room, surface, opening;
+  std::array<double, 3> centre{0, 0, 0}, normal{0, 0, 0};  // normal: the wall's, into `room`
+  double width = 0;
 };
 
 struct StoreySummary {
@@ -50,5 +57,10 @@ struct Storey {
 // what was seen).
 Storey build_storey(const PointCloud& cloud, const PlanesResult& planes, const std::vector<std::optional<Vec3d>>& scan_origins,
                     const RoomOptions& opt);
+
+// The door graph from the doors found on the walls: a door joins its room and the room behind
+// its wall (or the outside); one door seen from both faces of a wall is one link. The plan's
+// door gaps that no found door explains stay. Replaces st.links.
+void link_doors(Storey& st, const std::vector<DoorSeen>& doors, double max_wall_thickness);
 
 }  // namespace roomtrace
