@@ -29,6 +29,7 @@ PKGS=(
   liblzf-dev
   libssl-dev
   wrk                                # tests/bench/bench_server.sh
+  chromium                           # the dashboard's browser test (driven by playwright-core)
 )
 
 stamp=/var/lib/apt/periodic/roomtrace-update-stamp
@@ -46,13 +47,17 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 echo "install-deps.sh: all ${#PKGS[@]} packages present"
 
-# Real readers for the export tests (Khronos glTF validator, web-ifc), pinned in tools/package-lock.json.
-# Node comes from the machine or from Debian.
+# npm packages, pinned by their package-lock.json: web/ holds three.js, which the build
+# embeds into the daemon (the dashboard); tools/ the test tools (Khronos glTF validator,
+# web-ifc, playwright-core, @readme/openapi-parser). Node comes from the machine or Debian.
 if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
   apt-get install -y -q --no-install-recommends nodejs npm
 fi
-tools="$(cd "$(dirname "$0")/.." && pwd)/tools"
-if [ ! -d "$tools/node_modules/gltf-validator" ] || [ ! -d "$tools/node_modules/web-ifc" ]; then
-  npm ci --prefix "$tools" --no-audit --no-fund
-fi
-echo "install-deps.sh: node $(node --version), test tools in $tools/node_modules"
+root="$(cd "$(dirname "$0")/.." && pwd)"
+for dir in "$root/web" "$root/tools"; do
+  # npm ci again whenever the lock file is newer than what is installed.
+  if [ ! -f "$dir/node_modules/.package-lock.json" ] || [ "$dir/package-lock.json" -nt "$dir/node_modules/.package-lock.json" ]; then
+    npm ci --prefix "$dir" --no-audit --no-fund
+  fi
+done
+echo "install-deps.sh: node $(node --version), npm packages in web/node_modules and tools/node_modules"
