@@ -34,6 +34,7 @@
 #include "server/metrics.hpp"
 #include "server/runner.hpp"
 #include "server/store.hpp"
+#include "server/ui.hpp"
 
 namespace roomtrace::server {
 namespace fs = std::filesystem;
@@ -49,7 +50,9 @@ std::vector<std::pair<std::string, std::string>> routes() {
           {"DELETE", "/v1/jobs/{id}"},      {"GET", "/v1/jobs/{id}/results"},
           {"GET", "/v1/jobs/{id}/artifacts/{name}"},
           {"GET", "/healthz"},              {"GET", "/readyz"},
-          {"GET", "/metrics"},              {"GET", "/openapi.json"}};
+          {"GET", "/metrics"},              {"GET", "/openapi.json"},
+          {"POST", "/v1/jobs/{id}/retry"},  {"GET", "/"},
+          {"GET", "/ui/{path}"},            {"GET", "/schemas/{name}"}};
 }
 
 namespace {
@@ -148,6 +151,10 @@ std::map<std::string, std::string> parse_query(const std::string& q) {
   return out;
 }
 
+std::string_view sv(beast::string_view s) { return {s.data(), s.size()}; }
+
+bool is_api_path(const std::string& path) { return path.rfind("/v1/", 0) == 0; }
+
 bool is_loopback_only(const App& a) { return a.cfg.tokens.empty(); }
 
 // Bearer token -> tenant; nullopt when missing or unknown.
@@ -241,6 +248,29 @@ Reply create_job_from_json(App& a, const std::string& tenant, const std::string&
     }
     write_text_atomic((input / "scans.json").string(), manifest.dump(1) + "\n");
   });
+}
+
+// A failed or dismissed job runs again as a new job over the same input (its scans are
+// linked, not copied); the old one keeps its error for the record.
+Reply retry_job(App& a, const std::string& tenant, const Job& old) {
+  if (old.status != "failed" && old.status != "dismissed")
+    return problem(http::status::conflict, "not-retryable", "Only a failed or dismissed job can be retried", "job " + old.id + " is " + old.status);
+  const fs::path from = fs::path(a.runner->job_dir(old.id)) / "input";
+  if (!fs::is_directory(from)) return problem(http::status::gone, "input-gone", "The job's input is gone", "job " + old.id + " has no input folder");
+  const json options = old.request.is_object() ? old.request.value("options", json::object()) : json::object();
+  Reply r = create_job(a, tenant, "", random_id("j_"), options, [&](const fs::path& input) {
+    for (auto& e : fs::recursive_directory_iterator(from)) {
+      const fs::path to = input / fs::relative(e.path(), from);
+      if (e.is_directory()) {
+        fs::create_directories(to);
+        continue;
+      }
+      std::error_code ec;
+      fs::create_hard_link(e.path(), to, ec);
+      if (ec) fs::copy_file(e.path(), to, fs::copy_options::overwrite_existing);
+    }
+  });
+  return r;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -569,12 +599,21 @@ class Session : public std::enable_shared_from_this<Session> {
       r.body = app_.metrics.text(*app_.store);
       return send(r, keep);
     }
-    if (path == "/openapi.json" && verb == http::verb::get) return send(json_reply(http::status::ok, builtin_schema("openapi")), keep);
+    if (verb == http::verb::get && !is_api_path(path))
+      if (auto st = static_get(path, sv(req[http::field::if_none_match]), sv(req[http::field::accept_encoding]))) {
+        route_ = path == "/" || path == "/openapi.json" ? path : path.rfind("/ui/", 0) == 0 ? "/ui/{path}" : "/schemas/{name}";
+        Reply r;
+        r.status = static_cast<http::status>(st->status);
+        r.content_type = st->content_type;
+        r.body.assign(st->body.data(), st->body.size());
+        r.headers = std::move(st->headers);
+        return send(std::move(r), keep);
+      }
     if (path == "/v1/jobs" && verb == http::verb::post) {
       route_ = "/v1/jobs";
       return send(create_job_from_json(app_, tenant, std::string(req["Idempotency-Key"]), req.body()), keep);
     }
-    if (path == "/v1/jobs" && verb == http::verb::get) return send(list_jobs(tenant, query), keep);
+    if (path == "/v1/jobs" && verb == http::verb::get) return send(conditional(list_jobs(tenant, query), req), keep);
     const std::string pre = "/v1/jobs/";
     if (path.rfind(pre, 0) == 0) {
       std::string rest = path.substr(pre.size());
@@ -589,7 +628,11 @@ class Session : public std::enable_shared_from_this<Session> {
         route_ = "/v1/jobs/{id}";
         Reply r;
         r.body = app_.rendered(*j);
-        return send(std::move(r), keep);
+        return send(conditional(std::move(r), req), keep);
+      }
+      if (sub == "retry" && verb == http::verb::post) {
+        route_ = "/v1/jobs/{id}/retry";
+        return send(retry_job(app_, tenant, *j), keep);
       }
       if (sub.empty() && verb == http::verb::delete_) {
         route_ = "/v1/jobs/{id}";
@@ -611,6 +654,20 @@ class Session : public std::enable_shared_from_this<Session> {
     }
     route_ = "unknown";
     return send(problem(http::status::not_found, "not-found", "No such route", method_ + " " + path), keep);
+  }
+
+  // Status polling: an ETag from the body, and 304 without one when it has not changed.
+  static Reply conditional(Reply r, const http::request<http::string_body>& req) {
+    if (r.status != http::status::ok) return r;
+    const std::string etag = "\"" + sha256_hex(r.body).substr(0, 32) + "\"";
+    r.headers.push_back({"ETag", etag});
+    r.headers.push_back({"Cache-Control", "no-cache"});
+    const std::string inm(req[http::field::if_none_match]);
+    if (!inm.empty() && (inm == "*" || inm.find(etag) != std::string::npos)) {
+      r.status = http::status::not_modified;
+      r.body.clear();
+    }
+    return r;
   }
 
   Reply list_jobs(const std::string& tenant, const std::string& query) {

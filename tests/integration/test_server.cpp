@@ -15,6 +15,7 @@
 #include <boost/beast/http.hpp>
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -326,6 +327,133 @@ TEST(Server, OpenApiDocumentMatchesTheRoutes) {
       }
   for (auto& r2 : roomtrace::server::routes()) served.insert(r2);
   EXPECT_EQ(documented, served);
+}
+
+TEST(Server, OpenApiDocumentIsWholeByItself) {
+  Daemon d;
+  json doc = d.get("/openapi.json").js();
+  std::vector<std::string> refs;
+  std::function<void(const json&)> walk = [&](const json& j) {
+    if (j.is_object())
+      for (auto& [k, v] : j.items()) k == "$ref" ? refs.push_back(v) : walk(v);
+    else if (j.is_array())
+      for (auto& v : j) walk(v);
+  };
+  walk(doc);
+  ASSERT_GT(refs.size(), 5u);
+  for (auto& r : refs) {
+    ASSERT_EQ(r.rfind("#/", 0), 0u) << r;  // no other host, no other file
+    json at = doc;
+    std::string rest = r.substr(2);
+    for (std::size_t s = 0; !rest.empty(); rest = s == std::string::npos ? "" : rest.substr(s + 1)) {
+      s = rest.find('/');
+      const std::string key = rest.substr(0, s);
+      ASSERT_TRUE(at.contains(key)) << r;
+      at = at[key];
+    }
+  }
+  EXPECT_EQ(doc["components"]["schemas"]["Model"]["title"], roomtrace::builtin_schema("model")["title"]);
+  // The schemas alone, as files.
+  Response m = d.get("/schemas/model.schema.json");
+  EXPECT_EQ(m.status, 200);
+  EXPECT_EQ(m.headers["Content-Type"], "application/schema+json");
+  EXPECT_EQ(m.js(), roomtrace::builtin_schema("model"));
+  EXPECT_EQ(d.get("/schemas/nothing.schema.json").status, 404);
+}
+
+TEST(Server, DashboardFilesAreEmbeddedWithCachingAndCsp) {
+  Daemon d;
+  Response page = d.get("/");
+  ASSERT_EQ(page.status, 200);
+  EXPECT_EQ(page.headers["Content-Type"], "text/html; charset=utf-8");
+  EXPECT_NE(page.body.find("/ui/app.js"), std::string::npos);
+  const std::string csp = page.headers["Content-Security-Policy"];
+  EXPECT_NE(csp.find("default-src 'none'"), std::string::npos) << csp;
+  EXPECT_NE(csp.find("script-src 'self'"), std::string::npos) << csp;
+  EXPECT_EQ(csp.find("unsafe"), std::string::npos) << csp;
+  EXPECT_EQ(page.headers["Cache-Control"], "no-cache");
+  const std::string etag = page.headers["ETag"];
+  ASSERT_FALSE(etag.empty());
+  Response again = d.get("/", {{"If-None-Match", etag}});
+  EXPECT_EQ(again.status, 304);
+  EXPECT_TRUE(again.body.empty());
+
+  Response js = d.get("/ui/app.js");
+  EXPECT_EQ(js.status, 200);
+  EXPECT_EQ(js.headers["Content-Type"], "text/javascript; charset=utf-8");
+  EXPECT_EQ(d.get("/ui/app.css").headers["Content-Type"], "text/css; charset=utf-8");
+  EXPECT_EQ(d.get("/ui/nothing.js").status, 404);
+
+  // three.js: versioned path, cached for good, gzip when asked for, the bare specifier gone.
+  Response viewer = d.get("/ui/viewer.js");
+  const auto at = viewer.body.find("/ui/vendor/three-");
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_EQ(viewer.body.find("from 'three'"), std::string::npos);
+  const std::string vendor = viewer.body.substr(at, viewer.body.find('/', at + 17) - at);
+  Response core = d.get(vendor + "/build/three.core.js");
+  ASSERT_EQ(core.status, 200);
+  EXPECT_EQ(core.headers["Cache-Control"], "public, max-age=31536000, immutable");
+  EXPECT_EQ(core.headers.count("Content-Encoding"), 0u);
+  Response gz = d.get(vendor + "/build/three.core.js", {{"Accept-Encoding", "gzip, deflate, br"}});
+  EXPECT_EQ(gz.headers["Content-Encoding"], "gzip");
+  EXPECT_EQ(gz.headers["Vary"], "Accept-Encoding");
+  EXPECT_LT(gz.body.size() * 3, core.body.size());
+  EXPECT_EQ(static_cast<unsigned char>(gz.body[0]), 0x1f);
+  Response loader = d.get(vendor + "/examples/jsm/loaders/GLTFLoader.js");
+  EXPECT_EQ(loader.status, 200);
+  EXPECT_EQ(loader.body.find("from 'three'"), std::string::npos);
+  EXPECT_NE(loader.body.find("from '../../../build/three.module.js'"), std::string::npos);
+}
+
+TEST(Server, JobStatusPollingWithEtags) {
+  Daemon d;
+  const std::string id = d.job(d.upload(scenes().small), scenes().small_origin);
+  d.wait(id, {"successful", "failed"});
+  for (const std::string target : {"/v1/jobs/" + id, std::string("/v1/jobs")}) {
+    Response a = d.get(target);
+    ASSERT_EQ(a.status, 200);
+    const std::string etag = a.headers["ETag"];
+    ASSERT_FALSE(etag.empty()) << target;
+    Response b = d.get(target, {{"If-None-Match", etag}});
+    EXPECT_EQ(b.status, 304) << target;
+    EXPECT_TRUE(b.body.empty());
+    EXPECT_EQ(b.headers["ETag"], etag);
+    EXPECT_EQ(d.get(target, {{"If-None-Match", "\"stale\""}}).status, 200);
+  }
+  // A change is a new ETag.
+  const std::string before = d.get("/v1/jobs").headers["ETag"];
+  d.job(d.upload(scenes().small), scenes().small_origin);
+  EXPECT_NE(d.get("/v1/jobs").headers["ETag"], before);
+}
+
+TEST(Server, RetryRunsAFailedJobAgainAsANewJob) {
+  Daemon d;
+  const std::string dir = scenes().dir;
+  {
+    std::ofstream(dir + "/truncated.ply") << "ply\nformat binary_little_endian 1.0\nelement vertex 5000\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+                                          << std::string(100, 'x');
+  }
+  const std::string bad = d.job(d.upload(dir + "/truncated.ply"), scenes().small_origin);
+  json failed = d.wait(bad, {"successful", "failed"});
+  ASSERT_EQ(failed["status"], "failed");
+  ASSERT_FALSE(failed.value("error", "").empty());
+  Response r = d.post("/v1/jobs/" + bad + "/retry", "", {});
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string again = r.js()["id"];
+  EXPECT_NE(again, bad);
+  EXPECT_EQ(r.headers["Location"], "/v1/jobs/" + again);
+  json j = d.wait(again, {"successful", "failed"});
+  EXPECT_EQ(j["status"], "failed");
+  const std::string err = failed["error"];
+  ASSERT_NE(err.find("truncated"), std::string::npos) << err;
+  const std::string why = err.substr(err.find("truncated"));
+  EXPECT_NE(j.value("error", "").find(why), std::string::npos) << j.dump();  // the same input (the error names the job's folder)
+  EXPECT_EQ(d.get("/v1/jobs/" + bad).js()["error"], failed["error"]);  // the old one keeps its record
+
+  const std::string good = d.job(d.upload(scenes().small), scenes().small_origin);
+  d.wait(good, {"successful", "failed"});
+  EXPECT_EQ(d.post("/v1/jobs/" + good + "/retry", "", {}).status, 409);
+  EXPECT_EQ(d.post("/v1/jobs/j_000000000000000000000000/retry", "", {}).status, 404);
 }
 
 TEST(Server, BundlesAreUnpackedSafely) {
