@@ -62,3 +62,10 @@ target_compile_definitions(roomtrace_ply_cgal_tests PRIVATE ${RT_TEST_DEFS})
 target_link_libraries(roomtrace_ply_cgal_tests PRIVATE roomtrace_io CGAL::CGAL GTest::gtest_main)
 add_dependencies(roomtrace_ply_cgal_tests roomtrace)
 gtest_discover_tests(roomtrace_ply_cgal_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# The dashboard in a real browser (Debian's chromium, playwright-core from tools/node_modules)
+# against daemons on loopback; it prints "N passed, M failed".
+find_program(NODE_PROGRAM node REQUIRED)
+add_test(NAME dashboard_browser COMMAND ${NODE_PROGRAM} ${CMAKE_CURRENT_SOURCE_DIR}/integration/dashboard_test.cjs)
+set_tests_properties(dashboard_browser PROPERTIES TIMEOUT 1500
+  ENVIRONMENT "NODE_PATH=${PROJECT_SOURCE_DIR}/tools/node_modules;ROOMTRACE_BIN=${CMAKE_BINARY_DIR}/bin/roomtrace")

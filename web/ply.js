@@ -86,6 +86,16 @@ export function parsePly(buffer, { budget = 1_000_000, attributes = ['label', 's
       kept++;
     }
   }
+  // Shuffled, so that any prefix is an even subset too (the view draws a prefix while the
+  // camera moves).
+  let seed = 12345;
+  const ex = Object.values(extra);
+  for (let i = kept - 1; i > 0; i--) {
+    seed = (Math.imul(seed, 1664525) + 1013904223) >>> 0;
+    const j = seed % (i + 1);
+    for (let c = 0; c < 3; c++) { const t = xyz[3 * i + c]; xyz[3 * i + c] = xyz[3 * j + c]; xyz[3 * j + c] = t; }
+    for (const a of ex) { const t = a[i]; a[i] = a[j]; a[j] = t; }
+  }
   const out = { count, kept, xyz: xyz.subarray(0, 3 * kept), attributes: {} };
   for (const a in extra) out.attributes[a] = extra[a].subarray(0, kept);
   return out;

@@ -14,6 +14,11 @@ const SOURCE_COLOURS = [0x3b6ea8, 0xff7f0e]; // 0 measured, 1 reconstructed
 const LAYERS = [['wall', 'Walls'], ['floor', 'Floors'], ['ceiling', 'Ceilings'], ['window', 'Windows'], ['door', 'Doors']];
 // Points drawn at most: enough to read a storey, few enough for a laptop GPU (README).
 export const POINT_BUDGET = 1_000_000;
+// While the camera moves only a prefix of the (shuffled) points is drawn, sized so a frame
+// takes about FRAME_MS; the whole cloud is drawn again once it rests.
+// At rest the cloud is drawn in growing prefixes while a frame stays under REST_MS (a slow,
+// software-rendered browser settles on fewer points instead of freezing for seconds).
+const FRAME_MS = 40, MIN_MOVING_POINTS = 20_000, REST_MS = 250, FIRST_REST_POINTS = 250_000;
 
 export class Viewer {
   constructor(container) {
@@ -47,7 +52,12 @@ export class Viewer {
     canvasBox.append(canvas);
     this.controls = new OrbitControls(this.camera, canvas);
     this.controls.listenToKeyEvents(canvas);
-    this.controls.addEventListener('change', () => this.render());
+    this.controls.addEventListener('change', () => {
+      this.moving = true;
+      clearTimeout(this.rest);
+      this.rest = setTimeout(() => { this.moving = false; this.render(); }, 150);
+      this.render();
+    });
     this.resize = new ResizeObserver(() => this.fit());
     this.resize.observe(canvasBox);
     this.canvasBox = canvasBox;
@@ -68,9 +78,32 @@ export class Viewer {
     if (!this.renderer || this.pending) return;
     this.pending = requestAnimationFrame(() => {
       this.pending = 0;
+      const pts = this.points?.visible ? this.points : null;
+      const n = pts ? pts.geometry.attributes.position.count : 0;
+      const drawn = pts ? Math.min(n, this.moving ? Math.min(this.movingPoints, this.restPoints) : this.restPoints) : 0;
+      if (pts) pts.geometry.setDrawRange(0, drawn);
       const t0 = performance.now();
       this.renderer.render(this.scene, this.camera);
-      this.lastFrameMs = performance.now() - t0;
+      if (pts) {
+        // What the frame cost, GPU included (a one-pixel read waits for it).
+        const gl = this.renderer.getContext();
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, this.pixel);
+        const dt = performance.now() - t0;
+        if (this.moving) {
+          if (dt > FRAME_MS * 1.5) this.movingPoints = Math.max(MIN_MOVING_POINTS, Math.floor(drawn * Math.max(0.2, FRAME_MS / dt)));
+          else if (dt < FRAME_MS * 0.6) this.movingPoints = Math.min(n, Math.ceil(drawn * 1.25));
+          this.lastMovingMs = dt;
+        } else {
+          if (dt > REST_MS) this.restPoints = Math.max(MIN_MOVING_POINTS, Math.floor(drawn * REST_MS / dt));
+          else if (drawn < n && dt < REST_MS / 2) {
+            this.restPoints = Math.min(n, drawn * 2);
+            setTimeout(() => this.render(), 0);
+          }
+          this.lastRestMs = dt;
+        }
+        this.container.dataset.drawn = String(drawn);
+        if (this.drawnNote) this.drawnNote.textContent = drawn < n ? ` Drawing ${drawn.toLocaleString()} of them at rest (this browser draws slowly).` : '';
+      }
       this.container.dataset.frames = String((Number(this.container.dataset.frames) || 0) + 1);
     });
   }
@@ -168,6 +201,9 @@ export class Viewer {
     geo.setAttribute('color', byLabel);
     this.points = new THREE.Points(geo, new THREE.PointsMaterial({ size: 2, sizeAttenuation: false, vertexColors: true }));
     this.points.visible = false;
+    this.movingPoints = n;
+    this.restPoints = Math.min(n, FIRST_REST_POINTS);
+    this.pixel = new Uint8Array(4);
     this.scene.add(this.points);
     this.container.dataset.points = String(n);
     this.toggle(`Point cloud (${n.toLocaleString()}${n < cloud.count ? ` of ${cloud.count.toLocaleString()}` : ''})`, 'layer-points', false, (on) => { this.points.visible = on; });
@@ -178,6 +214,8 @@ export class Viewer {
     status.textContent = n < cloud.count
       ? ` Cloud: ${n.toLocaleString()} of ${cloud.count.toLocaleString()} points shown (an even random subset).`
       : ` Cloud: ${n.toLocaleString()} points.`;
+    this.drawnNote = h('span');
+    this.info.append(this.drawnNote);
     this.render();
   }
 
@@ -209,6 +247,7 @@ export class Viewer {
 
   dispose() {
     this.resize?.disconnect();
+    clearTimeout(this.rest);
     if (this.pending) cancelAnimationFrame(this.pending);
     this.controls?.dispose();
     this.scene.traverse((o) => { o.geometry?.dispose(); o.material?.dispose?.(); });
