@@ -39,9 +39,11 @@ export async function api(path, { method = 'GET', body, headers = {}, token } = 
 
 // A resource polled with If-None-Match: get() answers null while nothing changed (304).
 export class Poller {
-  constructor(path) { this.path = path; this.etag = ''; this.value = null; }
+  // token: for a check before the token is kept; else the signed-in one.
+  constructor(path, token) { this.path = path; this.etag = ''; this.value = null; this.token = token; }
   async get() {
-    const headers = auth.headers(this.etag ? { 'If-None-Match': this.etag } : {});
+    const extra = this.etag ? { 'If-None-Match': this.etag } : {};
+    const headers = this.token !== undefined ? (this.token ? { ...extra, Authorization: `Bearer ${this.token}` } : extra) : auth.headers(extra);
     const res = await fetch(this.path, { headers, cache: 'no-store' });
     if (res.status === 304) return null;
     if (res.status === 401) auth.required = true;

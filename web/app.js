@@ -1,6 +1,6 @@
 // The dashboard's shell: sign-in, the hash router (#/, #/jobs/ID, #/api) and the views'
 // lifetimes (each view returns a function that stops its polling and frees its GPU memory).
-import { api, auth, ApiError } from './api.js';
+import { auth, ApiError, Poller } from './api.js';
 import { h, clear } from './dom.js';
 import { jobsView } from './jobs.js';
 import { resultView } from './result.js';
@@ -9,9 +9,13 @@ import { apiView } from './apiref.js';
 const main = document.getElementById('main');
 let stop = null;
 
+// The job list's first poll doubles as the check of the token (one round trip, not two).
+let firstPoll = null;
 async function probe(token) {
+  const p = new Poller('/v1/jobs?limit=50', token);
   try {
-    await api('/v1/jobs?limit=1', { token });
+    await p.get();
+    firstPoll = p;
     return true;
   } catch (e) {
     if (e instanceof ApiError && e.status === 401) return false;
@@ -84,7 +88,7 @@ async function route() {
   const m = hash.match(/^\/jobs\/([A-Za-z0-9_]+)$/);
   if (m) stop = resultView(main, m[1]);
   else if (hash === '/api') stop = apiView(main);
-  else stop = jobsView(main);
+  else stop = jobsView(main, firstPoll);
 }
 
 window.addEventListener('hashchange', route);

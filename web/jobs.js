@@ -183,8 +183,10 @@ function jobRow(j, act) {
     actions.length ? h('div', { class: 'actions' }, actions) : null);
 }
 
-export function jobsView(root) {
+export function jobsView(root, first) {
+  // `first`: the poll that checked the token; later polls go with the kept token.
   const poller = new Poller('/v1/jobs?limit=50');
+  if (first?.value) Object.assign(poller, { etag: first.etag, value: first.value });
   const list = h('ol', { class: 'jobs', id: 'jobs', 'aria-live': 'polite', 'aria-busy': 'true' });
   const status = h('p', { class: 'muted', id: 'list-status' }, 'Loading jobs…');
   let timer = 0;
@@ -241,7 +243,12 @@ export function jobsView(root) {
     h('section', { class: 'card', 'aria-labelledby': 'jobs-title' }, h('h2', { id: 'jobs-title' }, 'Jobs'), status, list));
   const onVis = () => { if (!document.hidden) tick(true); };
   document.addEventListener('visibilitychange', onVis);
-  tick(true);
+  if (poller.value) {
+    render(poller.value);
+    timer = setTimeout(tick, 700);
+  } else {
+    tick(true);
+  }
   return () => { stopped = true; clearTimeout(timer); document.removeEventListener('visibilitychange', onVis); };
 }
 

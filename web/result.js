@@ -55,6 +55,12 @@ export function resultView(root, id) {
   async function renderResult(j) {
     const arts = j.links?.artifacts || [];
     const byName = new Map(arts.map((a) => [a.name, a]));
+    // three.js, model.glb and model.json are fetched at the same time.
+    const viewerModule = import('./viewer.js');
+    viewerModule.catch(() => {});
+    const glbArt = byName.get('model.glb');
+    const glbBuf = glbArt ? artifact(glbArt.href).then((r) => r.arrayBuffer()) : null;
+    glbBuf?.catch(() => {});
     let model;
     try {
       model = await api(`/v1/jobs/${id}/results`);
@@ -68,13 +74,11 @@ export function resultView(root, id) {
     // 3D view: three.js is loaded only here, not with the job list.
     const view = h('div', { class: 'viewer', id: 'viewer' }, h('p', { class: 'muted' }, 'Loading the 3D view…'));
     body.append(section('Model', 'model-title', view));
-    import('./viewer.js').then(async ({ Viewer }) => {
+    viewerModule.then(async ({ Viewer }) => {
       if (stopped) return;
       viewer = new Viewer(view);
-      const glb = byName.get('model.glb');
       const ply = byName.get('reconstructed.ply');
-      await viewer.load(glb ? () => artifact(glb.href).then((r) => r.arrayBuffer()) : null,
-        ply ? () => artifact(ply.href) : null, ply?.bytes || 0);
+      await viewer.load(glbBuf ? () => glbBuf : null, ply ? () => artifact(ply.href) : null, ply?.bytes || 0);
     }).catch((e) => {
       clear(view).append(h('p', { class: 'error', role: 'alert' }, `The 3D view failed: ${e.message}`));
     });

@@ -157,6 +157,7 @@ export class Viewer {
         this.toggle(`${label} (${n})`, `layer-${k}`, k !== 'ceiling', (on) => { this.groups[k].visible = on; });
       }
       this.frame();
+      requestAnimationFrame(() => requestAnimationFrame(() => performance.mark('rt-model-drawn')));
     }
     this.container.dataset.state = 'model';
     this.info.textContent = `${mesh} surfaces, ${openings} openings. Drag to orbit, scroll to zoom, arrow keys pan (focus the view first).`;

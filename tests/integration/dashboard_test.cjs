@@ -162,6 +162,10 @@ async function main() {
     // ---- a loopback daemon without tokens ----
     const d = await startDaemon({ workers: 2 });
     const page = await newPage(browser, d.url);
+    // A listener from the start: Playwright turns on file-chooser interception
+    // asynchronously, and a chooser opened before that is missed.
+    const choosers = [];
+    page.on('filechooser', (c) => choosers.push(c));
     const t0 = Date.now();
     await page.goto(`${d.url}/`);
     await page.waitForSelector('#jobs[aria-busy="false"]', { state: 'attached' });
@@ -184,7 +188,9 @@ async function main() {
     // Keyboard: Tab reaches the file chooser's button, Enter opens the chooser.
     let tabs = 0;
     while (tabs++ < 20 && (await page.evaluate(() => document.activeElement?.id)) !== 'choose') await page.keyboard.press('Tab');
-    const [chooser] = await Promise.all([page.waitForEvent('filechooser', { timeout: 10e3 }).catch(() => null), page.keyboard.press('Enter')]);
+    await page.keyboard.press('Enter');
+    for (let i = 0; i < 100 && !choosers.length; i++) await new Promise((r) => setTimeout(r, 100));
+    const chooser = choosers[0];
     check('the file chooser opens from the keyboard (Tab, Enter)', tabs <= 20 && !!chooser && chooser.isMultiple(),
       `${tabs} tabs, focus on ${await page.evaluate(() => document.activeElement?.outerHTML.slice(0, 80))}`);
     await chooser?.setFiles([]);
@@ -240,9 +246,28 @@ async function main() {
       await page.uncheck('#layer-points');
       await page.evaluate(() => window.scrollTo(0, 0));
       await page.screenshot({ path: path.join(SHOTS, 'dashboard-result.png'), fullPage: false });
-      await page.screenshot({ path: path.join(SHOTS, 'dashboard-result-full.png'), fullPage: true });
+      await (await page.$('section[aria-labelledby="walls-title"]')).screenshot({ path: path.join(SHOTS, 'dashboard-walls.png') });
     }
     await openResult(page, sampleId, {});
+
+    // A result page loaded cold, as from a link: the page, its code and three.js, then the
+    // model (artifacts not counted: they are the user's data, not the page).
+    const cold = await newPage(browser, d.url);
+    await cold.goto(`${d.url}/#/jobs/${officeId}`);
+    await cold.waitForSelector('#viewer[data-state="ready"]', { timeout: 120e3 });
+    const rc = await cold.evaluate(() => {
+      const n = performance.getEntriesByType('navigation')[0];
+      const res = performance.getEntriesByType('resource');
+      const code = res.filter((r) => !r.name.includes('/v1/'));
+      return { code_bytes: n.transferSize + code.reduce((a, r) => a + r.transferSize, 0), code_files: code.length + 1,
+        artifact_bytes: res.filter((r) => r.name.includes('/artifacts/')).reduce((a, r) => a + r.transferSize, 0),
+        model_drawn_ms: performance.getEntriesByName('rt-model-drawn')[0]?.startTime };
+    });
+    figures.result_page_cold = rc;
+    check('a result page loads under 1 MB of page and code (three.js included)', rc.code_bytes <= 1e6, JSON.stringify(rc));
+    check(`a result page draws its model in under ${3 * bound} ms`, rc.model_drawn_ms < 3 * bound, JSON.stringify(rc));
+    check('cold result page: no console errors', cold.log.errors.length === 0 && offOrigin(cold).length === 0, cold.log.errors.join(' | '));
+    await cold.close();
 
     // Narrow window: nothing wider than the screen.
     const narrow = await newPage(browser, d.url, { width: 400, height: 800 });
