@@ -601,7 +601,10 @@ class Session : public std::enable_shared_from_this<Session> {
     }
     if (verb == http::verb::get && !is_api_path(path))
       if (auto st = static_get(path, sv(req[http::field::if_none_match]), sv(req[http::field::accept_encoding]))) {
-        route_ = path == "/" || path == "/openapi.json" ? path : path.rfind("/ui/", 0) == 0 ? "/ui/{path}" : "/schemas/{name}";
+        route_ = path == "/openapi.json"                ? path
+                 : path.rfind("/ui/", 0) == 0         ? "/ui/{path}"
+                 : path.rfind("/schemas/", 0) == 0    ? "/schemas/{name}"
+                                                      : "/";
         Reply r;
         r.status = static_cast<http::status>(st->status);
         r.content_type = st->content_type;

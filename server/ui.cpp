@@ -22,12 +22,25 @@ constexpr const char* kCsp =
     "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; connect-src 'self'; "
     "font-src 'self'; manifest-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
 
+// Accept-Encoding: gzip (or *) listed without q=0.
 bool accepts_gzip(std::string_view ae) {
-  // Enough for browsers and curl --compressed; "gzip;q=0" is the one refusal worth honouring.
-  const auto at = ae.find("gzip");
-  if (at == std::string_view::npos) return false;
-  const auto rest = ae.substr(at + 4, 6);
-  return rest.rfind(";q=0", 0) != 0 || rest.rfind(";q=0.", 0) == 0;
+  while (!ae.empty()) {
+    const auto comma = ae.find(',');
+    std::string_view item = ae.substr(0, comma);
+    ae = comma == std::string_view::npos ? std::string_view() : ae.substr(comma + 1);
+    while (!item.empty() && item.front() == ' ') item.remove_prefix(1);
+    const auto semi = item.find(';');
+    std::string_view name = item.substr(0, semi);
+    while (!name.empty() && name.back() == ' ') name.remove_suffix(1);
+    if (name != "gzip" && name != "*") continue;
+    if (semi == std::string_view::npos) return true;
+    std::string_view q = item.substr(semi + 1);
+    while (!q.empty() && q.front() == ' ') q.remove_prefix(1);
+    if (q.rfind("q=", 0) != 0) return true;
+    q.remove_prefix(2);
+    return q.find_first_not_of("0.") != std::string_view::npos;  // q=0, q=0.0, q=0.000: refused
+  }
+  return false;
 }
 
 bool etag_matches(std::string_view inm, std::string_view etag) {

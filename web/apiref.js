@@ -27,7 +27,7 @@ function schemaText(s) {
 function operation(doc, path, verb, op, shared) {
   const params = [...(shared || []), ...(op.parameters || [])].map((p) => resolve(doc, p));
   const anchor = `op-${op.operationId || `${verb}-${path}`}`;
-  const el = h('article', { class: 'op', id: anchor },
+  const el = h('article', { class: 'op', id: anchor, tabindex: -1 },
     h('h3', {}, h('span', { class: `verb v-${verb}` }, verb.toUpperCase()), ' ', h('code', {}, path)),
     op.summary ? h('p', {}, op.summary) : null,
     Array.isArray(op.security) && op.security.length === 0 ? h('p', { class: 'muted' }, 'No token needed.') : null);

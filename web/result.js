@@ -114,7 +114,8 @@ export function resultView(root, id) {
       const ops = Array.isArray(s.openings) ? s.openings : [];
       const fig = h('figure', { class: 'wall', dataset: { surface: s.id } });
       const cap = h('figcaption', {}, h('strong', {}, s.id), room?.name || room?.id ? ` · ${room.name || room.id}` : '',
-        s.labels ? h('span', { class: 'muted' }, ` · occupied ${num(100 * (s.labels.occupied ?? NaN), 0)} %, occluded ${num(100 * (s.labels.occluded ?? NaN), 0)} %, empty ${num(100 * (s.labels.empty ?? NaN), 0)} %`) : '');
+        s.labels ? h('span', { class: 'muted' }, ' · ' + ['occupied', 'occluded', 'empty', 'opening'].filter((k) => typeof s.labels[k] === 'number')
+          .map((k) => `${k} ${num(100 * s.labels[k], 0)} %`).join(', ')) : '');
       fig.append(cap);
       const art = s.labels_image && byName.get(s.labels_image);
       if (art) {

@@ -140,6 +140,10 @@ async function openResult(page, id, auth) {
   const links = await page.$$eval('a.download', (as) => as.map((a) => a.getAttribute('href')));
   const codes = await page.evaluate(async ({ links, h }) => Promise.all(links.map(async (l) => (await fetch(l, { headers: h })).status)), { links, h: auth });
   const job = await page.evaluate(async ({ id, h }) => (await fetch(`/v1/jobs/${id}`, { headers: h })).json(), { id, h: auth });
+  if ((job.links?.artifacts || []).some((a) => a.name === 'plan.png')) {
+    const plan = await page.waitForFunction(() => { const i = document.querySelector('img.plan'); return i && i.complete && i.naturalWidth > 0; }, null, { timeout: 30e3 }).then(() => true, () => false);
+    check(`result ${id}: plan.png is shown`, plan);
+  }
   check(`result ${id}: a download link per artifact (${links.length})`, links.length === (job.links?.artifacts || []).length && links.length >= 5);
   check(`result ${id}: every download link answers 200`, codes.every((c) => c === 200), JSON.stringify(codes));
   return { model, links };

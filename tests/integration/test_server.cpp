@@ -399,6 +399,8 @@ TEST(Server, DashboardFilesAreEmbeddedWithCachingAndCsp) {
   EXPECT_EQ(gz.headers["Vary"], "Accept-Encoding");
   EXPECT_LT(gz.body.size() * 3, core.body.size());
   EXPECT_EQ(static_cast<unsigned char>(gz.body[0]), 0x1f);
+  EXPECT_EQ(d.get(vendor + "/build/three.core.js", {{"Accept-Encoding", "br, gzip;q=0"}}).headers.count("Content-Encoding"), 0u);
+  EXPECT_EQ(d.get(vendor + "/build/three.core.js", {{"Accept-Encoding", "deflate, gzip;q=0.5"}}).headers["Content-Encoding"], "gzip");
   Response loader = d.get(vendor + "/examples/jsm/loaders/GLTFLoader.js");
   EXPECT_EQ(loader.status, 200);
   EXPECT_EQ(loader.body.find("from 'three'"), std::string::npos);
