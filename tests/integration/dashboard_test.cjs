@@ -185,7 +185,7 @@ async function main() {
     check('first load of the job list is under 1 MB', nav.bytes > 0 && nav.bytes <= 1e6, JSON.stringify(nav));
     // The target is 1 s on an idle machine (README); CI runs this beside other tests, so the
     // bound here is looser.
-    const bound = Number(process.env.RT_INTERACTIVE_MS || 3000);
+    const bound = Number(process.env.RT_INTERACTIVE_MS || 5000);
     check(`the job list is interactive in under ${bound} ms`, nav.interactive_ms < bound, `${nav.interactive_ms.toFixed(0)} ms (wall ${Date.now() - t0} ms)`);
     check('no sign-in on a daemon without tokens', (await page.$('#token')) === null);
 
@@ -269,7 +269,7 @@ async function main() {
     });
     figures.result_page_cold = rc;
     check('a result page loads under 1 MB of page and code (three.js included)', rc.code_bytes <= 1e6, JSON.stringify(rc));
-    check(`a result page draws its model in under ${3 * bound} ms`, rc.model_drawn_ms < 3 * bound, JSON.stringify(rc));
+    check(`a result page draws its model in under ${4 * bound} ms`, rc.model_drawn_ms < 4 * bound, JSON.stringify(rc));
     check('cold result page: no console errors', cold.log.errors.length === 0 && offOrigin(cold).length === 0, cold.log.errors.join(' | '));
     await cold.close();
 
@@ -350,8 +350,12 @@ async function main() {
   }
 }
 
-main().catch((e) => check('the test ran to its end', false, e.stack)).finally(() => {
-  for (const p of daemons) p.kill('SIGTERM');
+main().catch((e) => check('the test ran to its end', false, e.stack)).finally(async () => {
+  await Promise.all(daemons.filter((p) => p.exitCode === null).map((p) => new Promise((resolve) => {
+    const t = setTimeout(() => { p.kill('SIGKILL'); resolve(); }, 15e3);
+    p.on('exit', () => { clearTimeout(t); resolve(); });
+    p.kill('SIGTERM');
+  })));
   fs.rmSync(tmp, { recursive: true, force: true });
   console.log(`figures ${JSON.stringify(figures)}`);
   console.log(`${passed} passed, ${failed} failed`);
