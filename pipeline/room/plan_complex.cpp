@@ -9,9 +9,6 @@
 
 #include <boost/graph/adjacency_list.hpp>
 #include <boost/graph/boykov_kolmogorov_max_flow.hpp>
-#include <boost/graph/push_relabel_max_flow.hpp>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 
 namespace roomtrace::plan {
@@ -126,8 +123,7 @@ std::vector<bool> cut_inside(const Complex& c, const std::vector<double>& cost_i
   }
   for (int f = 0; f < nf; ++f)
     if (to_outside[static_cast<std::size_t>(f)] > 0) link(f, T, to_outside[static_cast<std::size_t>(f)], 0);
-  const double fl = std::getenv("RT_PR") ? push_relabel_max_flow(g, S, T) : boykov_kolmogorov_max_flow(g, S, T);
-  if (std::getenv("ROOMTRACE_DEBUG_ROOM")) std::fprintf(stderr, "flow %g\n", fl);
+  boykov_kolmogorov_max_flow(g, S, T);
   // The source side of the minimum cut: what the source reaches through unsaturated edges.
   // (BK's colour map leaves nodes it never needed to visit gray, so it is not the cut.)
   auto res = get(edge_residual_capacity, g);

@@ -1,21 +1,12 @@
 #include "pipeline/room/room.hpp"
 
-#include "pipeline/room/storey.hpp"
-
-#include <Eigen/Dense>
-#include <algorithm>
 #include <cmath>
-#include <map>
 #include <sstream>
-#include <unordered_map>
 
 #include "pipeline/core/error.hpp"
-#include "pipeline/core/sysinfo.hpp"
-#include "pipeline/geometry2d/hull2d.hpp"
+#include "pipeline/room/storey.hpp"
 
 namespace roomtrace {
-using Eigen::Vector2d;
-using Eigen::Vector3d;
 
 void RoomOptions::check() const {
   auto bad = [](const char* f, double v, const char* rule) {
@@ -26,10 +17,7 @@ void RoomOptions::check() const {
   if (!(angle_epsilon_deg > 0 && angle_epsilon_deg < 30)) bad("angle_epsilon_deg", angle_epsilon_deg, "must be within (0, 30) degrees");
   if (!(min_floor_area > 0)) bad("min_floor_area", min_floor_area, "must be positive");
   if (!(layer_merge > 0 && layer_merge < 1)) bad("layer_merge", layer_merge, "must be within (0, 1) m");
-  if (!(alpha >= 0)) bad("alpha", alpha, "must be >= 0 (0 = automatic)");
-  if (!(hull_cell > 0.005 && hull_cell < 1)) bad("hull_cell", hull_cell, "must be within (0.005, 1) m");
   if (!(max_gap >= 0)) bad("max_gap", max_gap, "must be >= 0 m");
-  if (!(corner_gap >= 0)) bad("corner_gap", corner_gap, "must be >= 0 m (0 = never extend walls to a corner)");
   if (!(min_support > 0)) bad("min_support", min_support, "must be positive");
   if (!(merge_angle_deg > 0 && merge_angle_deg < 30)) bad("merge_angle_deg", merge_angle_deg, "must be within (0, 30) degrees");
   if (!(merge_offset > 0)) bad("merge_offset", merge_offset, "must be positive");

@@ -16,11 +16,8 @@ struct RoomOptions {
   double angle_epsilon_deg = 3.0;   // deg, horizontal/vertical split tolerance
   double min_floor_area = 1.5;      // m², floor and ceiling candidates at least this large
   double layer_merge = 0.05;        // m, horizontal pieces within this height are one layer
-  double alpha = 0.0;               // m, alpha radius of the concave hull; 0 = 6 hull cells, at least 0.25
-  double hull_cell = 0.04;          // m, grid of the projected points fed to the alpha shape
-  double min_support = 0.25;        // m, hull boundary length a plane must carry to be a wall candidate
-  double max_gap = 3.0;             // m, coplanar wall pieces are bridged across gaps up to this
-  double corner_gap = 1.5;          // m, an open ring's walls are extended to an unseen corner by up to this
+  double min_support = 0.25;        // m, length of wall (floor to ceiling, or over clutter to it) a candidate needs
+  double max_gap = 3.0;             // m, an unseen gap in a wall (a shelf in front) is bridged up to this
   double merge_angle_deg = 2.0;     // deg, wall pieces within this angle...
   double merge_offset = 0.05;       // m, ...and this offset are one wall
   bool allow_missing_ceiling = true;   // build rooms without a ceiling (walls end at their points' top, a warning) instead of failing
@@ -54,8 +51,6 @@ struct RoomSummary {
   int planes_in = 0, horizontal = 0, vertical = 0, other = 0;
   int wall_pieces = 0, walls = 0;
   std::vector<std::pair<std::string, int>> discarded;  // reason, count
-  double alpha = 0;
-  std::array<double, 2> band{0, 0};  // z range of the points that made the outline
   double seconds = 0;
   std::vector<std::string> warnings;
 };

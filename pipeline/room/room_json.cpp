@@ -19,7 +19,7 @@ json to_json(const RoomSummary& s) {
   json d = json::object();
   for (auto& [why, n] : s.discarded) d[why] = n;
   return {{"planes_in", s.planes_in}, {"horizontal", s.horizontal}, {"vertical", s.vertical}, {"other", s.other},
-          {"wall_pieces", s.wall_pieces}, {"walls", s.walls}, {"discarded", d}, {"alpha", s.alpha}, {"band_z", s.band}, {"seconds", s.seconds}};
+          {"wall_pieces", s.wall_pieces}, {"walls", s.walls}, {"discarded", d}, {"seconds", s.seconds}};
 }
 
 json to_json(const StoreySummary& s) {
@@ -47,7 +47,7 @@ json connections_json(const Storey& s) {
 
 void read_options(JsonFields& f, RoomOptions& o) {
   f.get("angle_epsilon_deg", o.angle_epsilon_deg).get("min_floor_area", o.min_floor_area).get("layer_merge", o.layer_merge)
-      .get("alpha", o.alpha).get("hull_cell", o.hull_cell).get("min_support", o.min_support).get("max_gap", o.max_gap).get("corner_gap", o.corner_gap).get("merge_angle_deg", o.merge_angle_deg)
+      .get("min_support", o.min_support).get("max_gap", o.max_gap).get("merge_angle_deg", o.merge_angle_deg)
       .get("merge_offset", o.merge_offset).get("allow_missing_ceiling", o.allow_missing_ceiling)
       .get("plan_cell", o.plan_cell).get("extend", o.extend).get("wall_top_tolerance", o.wall_top_tolerance).get("min_wall_span", o.min_wall_span)
       .get("door_min_width", o.door_min_width).get("door_max_width", o.door_max_width).get("smoothness", o.smoothness)

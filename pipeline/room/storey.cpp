@@ -2,8 +2,6 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -294,12 +292,6 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       wall_bins += state == wall;
     }
     c.wall_len = wall_bins * kBin;
-    if (c.wall_len < opt.min_support && std::getenv("ROOMTRACE_DEBUG_ROOM")) {
-      float zh = -1e30f, zl = 1e30f;
-      for (int b = 0; b < nb; ++b) if (cnt[b] >= 2) zh = std::max(zh, zhi[b]), zl = std::min(zl, zlo[b]);
-      const Vector2d q = -c.d * c.n + (s0 + 0.5 * (s1 - s0)) * c.t;
-      std::fprintf(stderr, "drop len %.2f pts %zu z %.2f..%.2f top %.2f / %.2f at (%.1f,%.1f)\n", s1 - s0, sz.size(), zl, zh, local_ceiling(maps, q, c.n, 1), local_ceiling(maps, q, c.n, -1), q.x(), q.y());
-    }
     if (c.wall_len < opt.min_support) {
       int lint = 0, part = 0;
       for (auto b : c.bins) lint += b == lintel, part += b == partial;
@@ -338,8 +330,8 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       if (r + 1 == runs.size()) break;
       const int g0 = runs[r][1], g1 = runs[r + 1][0];
       const double gap = (g1 - g0) * kBin;
-      int lint = 0, pts = 0;
-      for (int q = g0; q < g1; ++q) lint += c.bins[q] == lintel, pts += c.bins[q] != none;
+      int lint = 0;
+      for (int q = g0; q < g1; ++q) lint += c.bins[q] == lintel;
       const double len_a = (runs[r][1] - runs[r][0]) * kBin, len_b = (runs[r + 1][1] - runs[r + 1][0]) * kBin;
       if (gap >= opt.door_min_width && gap <= opt.door_max_width && lint * 3 >= 2 * (g1 - g0)) {
         c.doors.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // a door gap: a lintel over a floor-reaching hole
@@ -347,7 +339,6 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       } else if (lint * 3 < (g1 - g0) && gap <= opt.max_gap && gap <= len_a + len_b && !floor_seen_on(c, g0, g1, kBin)) {
         c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // unseen wall (a shelf in front): bridged
       }
-      (void)pts;
     }
     std::sort(c.barrier.begin(), c.barrier.end());
     c.lo = c.barrier.front()[0], c.hi = c.barrier.back()[1];
@@ -602,24 +593,8 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   std::vector<double> edge_cost(cx.edges.size());
   for (std::size_t k = 0; k < cx.edges.size(); ++k) edge_cost[k] = opt.smoothness * elen[k] * std::max(0.0, 1 - support[k]);
 
-  if (std::getenv("ROOMTRACE_DEBUG_ROOM")) {
-    std::fprintf(stderr, "grid x0 %.2f y0 %.2f cell %.2f %dx%d\n", maps.grid.x0, maps.grid.y0, maps.grid.cell, maps.grid.nx, maps.grid.ny);
-    std::vector<double> fh(nf), chh(nf), frh(nf);
-    for (std::size_t k = 0; k < ncell; ++k) { const int f = cx.cell_face[k]; if (f < 0) continue; fh[f] += maps.floor_hits[k] > 0; chh[f] += maps.ceil_hits[k] > 0; frh[f] += maps.free_hits[k] >= 2; }
-    for (int f = 0; f < nf; ++f) std::fprintf(stderr, "face %d floor %.0f ceil %.0f free %.0f\n", f, fh[f], chh[f], frh[f]);
-    for (int f = 0; f < nf; ++f) std::fprintf(stderr, "face %d area %.2f cells %.0f evidence %.3f forced %d\n", f, cx.face_area[f], cells[f], evidence[f], int(forced[f]));
-    for (auto& c : cands) std::fprintf(stderr, "cand n (%.3f %.3f) d %.3f barrier %zu [%.2f..%.2f] doors %zu wall %.2f\n", c.n.x(), c.n.y(), c.d, c.barrier.size(), c.lo, c.hi, c.doors.size(), c.wall_len);
-  }
   // Cut: inside or outside.
   std::vector<bool> in = plan::cut_inside(cx, cost_in, cost_out, edge_cost, forced);
-  if (std::getenv("ROOMTRACE_DEBUG_ROOM"))
-    for (std::size_t k = 0; k < cx.edges.size(); ++k)
-      if (edge_cost[k] > 0.05 && cx.edges[k].left != cx.edges[k].right)
-        std::fprintf(stderr, "edge %zu faces %d|%d (%.2f,%.2f)-(%.2f,%.2f) support %.2f cost %.2f cand %d\n", k, cx.edges[k].left, cx.edges[k].right,
-                     cx.vertices[cx.edges[k].v0][0], cx.vertices[cx.edges[k].v0][1], cx.vertices[cx.edges[k].v1][0], cx.vertices[cx.edges[k].v1][1], support[k], edge_cost[k], edge_cand[k]);
-  if (std::getenv("ROOMTRACE_DEBUG_ROOM"))
-    for (int f = 0; f < nf; ++f) std::fprintf(stderr, "cut face %d in %d cost_in %.2f cost_out %.2f\n", f, int(in[f]), cost_in[f], cost_out[f]);
-
   // Rooms: inside faces joined across edges that carry no wall (and no door).
   std::vector<int> parent(nf);
   std::iota(parent.begin(), parent.end(), 0);
@@ -654,7 +629,6 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     Proto p;
     p.faces = fs;
     for (int f : fs) p.area += cx.face_area[f];
-    if (std::getenv("ROOMTRACE_DEBUG_ROOM")) { std::fprintf(stderr, "comp area %.2f faces", p.area); for (int f : fs) std::fprintf(stderr, " %d", f); std::fprintf(stderr, "\n"); }
     if (p.area < opt.min_room_area) {
       ++discarded["plan region smaller than min_room_area (a door reveal, a sliver)"];
       continue;
@@ -892,7 +866,6 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       if (!dup) st.links.push_back(l);
     }
   sum.rooms = static_cast<int>(st.rooms.size());
-  for (int k : vert) (void)k;
   for (auto& [why, n] : discarded) sum.discarded.push_back({why, n});
   sum.seconds = now_seconds() - t0;
   return st;

@@ -129,12 +129,12 @@ TEST(Room, MissingSurfacesFailWithWhatIsMissingAndWhatWasSeen) {
 TEST(Room, OptionsAreChecked) {
   EXPECT_NO_THROW(RoomOptions{}.check());
   RoomOptions o;
-  o.alpha = -1;
+  o.door_min_width = 2, o.door_max_width = 1;
   try {
     o.check();
     FAIL();
   } catch (const OptionError& e) {
-    EXPECT_NE(std::string(e.what()).find("RoomOptions.alpha = -1"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("RoomOptions.door_max_width = 1"), std::string::npos) << e.what();
   }
 }
 
