@@ -26,6 +26,7 @@ PKGS=(
   libbenchmark-dev
   prometheus-cpp-dev
   libarchive-dev
+  libpugixml-dev                     # E57 XML section
   liblzf-dev
   libssl-dev
   wrk                                # tests/bench/bench_server.sh
@@ -46,13 +47,13 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 echo "install-deps.sh: all ${#PKGS[@]} packages present"
 
-# Real readers for the export tests (Khronos glTF validator, web-ifc), pinned in tools/package-lock.json.
+# Real readers for the export and E57 tests (Khronos glTF validator, web-ifc, web-e57), pinned in tools/package-lock.json.
 # Node comes from the machine or from Debian.
 if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
   apt-get install -y -q --no-install-recommends nodejs npm
 fi
 tools="$(cd "$(dirname "$0")/.." && pwd)/tools"
-if [ ! -d "$tools/node_modules/gltf-validator" ] || [ ! -d "$tools/node_modules/web-ifc" ]; then
+if [ ! -d "$tools/node_modules/gltf-validator" ] || [ ! -d "$tools/node_modules/web-ifc" ] || [ ! -d "$tools/node_modules/web-e57" ]; then
   npm ci --prefix "$tools" --no-audit --no-fund
 fi
 echo "install-deps.sh: node $(node --version), test tools in $tools/node_modules"

@@ -53,7 +53,7 @@ std::string detect_format(const std::string& path) {
   if (ext == ".xyz" || ext == ".txt" || ext == ".csv" || ext == ".asc") return "xyz";
   if (n == 0) throw InputError(path + ": empty file");
   throw InputError(path + ": unknown scan format (extension '" + ext +
-                   "'); known: ply, xyz/txt/pts, pcd, 3DTK .3d (uos), las");
+                   "'); known: ply, xyz/txt/pts, pcd, 3DTK .3d (uos), las, e57");
 }
 
 namespace {
@@ -66,11 +66,36 @@ std::string pose_beside(const std::string& path) {
 }
 }  // namespace
 
+std::vector<Scan> read_scans(const std::string& path, const ReadOptions& opt) {
+  const std::string format = opt.format.empty() ? detect_format(path) : lower(opt.format);
+  if (format != "e57") return {read_scan(path, opt)};
+  FilePtr f = open_input(path);
+  std::vector<Scan> all = read_e57(f.get(), path, opt), out;
+  std::size_t points = 0;
+  for (auto& s : all) {
+    points += s.cloud.size();
+    const std::string what = path + ": scan " + std::to_string(s.e57_index) + (s.e57_name.empty() ? "" : " '" + s.e57_name + "'");
+    if (s.dropped_invalid > 0) s.warnings.push_back(what + ": dropped " + std::to_string(s.dropped_invalid) + " invalid points (invalid state set)");
+    if (s.cloud.dropped_nonfinite > 0)
+      s.warnings.push_back(what + ": dropped " + std::to_string(s.cloud.dropped_nonfinite) + " points with NaN/Inf coordinates");
+    if (s.cloud.empty()) continue;  // an empty scan of a multi-scan file is no scan of the job
+    out.push_back(std::move(s));
+  }
+  if (points == 0)
+    throw InputError(path + ": no valid points (" + std::to_string(all.size()) + (all.size() == 1 ? " scan" : " scans") + " in /data3D)");
+  return out;
+}
+
 Scan read_scan(const std::string& path, const ReadOptions& opt) {
   Scan s;
   s.file = path;
   s.format = opt.format.empty() ? detect_format(path) : lower(opt.format);
-  if (s.format == "e57") throw InputError(path + ": E57 is not supported yet; export to PLY or LAS");
+  if (s.format == "e57") {
+    std::vector<Scan> v = read_scans(path, opt);
+    if (v.size() != 1)
+      throw InputError(path + ": holds " + std::to_string(v.size()) + " scans with points; select one (manifest \"scan\")");
+    return std::move(v[0]);
+  }
   if (s.format == "laz") throw InputError(path + ": LAZ is not supported yet; decompress to LAS (laszip) or export to PLY");
   FilePtr f = open_input(path);
   if (s.format == "ply") s.cloud = read_ply(f.get(), path, opt);
@@ -83,7 +108,7 @@ Scan read_scan(const std::string& path, const ReadOptions& opt) {
     if (pose.empty()) s.warnings.push_back(path + ": no .pose or .frames beside the 3DTK scan; identity pose used");
     s.cloud = read_3dtk(f.get(), path, opt, s.format == "xyz3dtk", pose);
   } else {
-    throw InputError(path + ": unknown format '" + s.format + "'; known: ply, xyz, pts, pcd, uos, xyz3dtk, las");
+    throw InputError(path + ": unknown format '" + s.format + "'; known: ply, xyz, pts, pcd, uos, xyz3dtk, las, e57");
   }
   if (s.cloud.dropped_nonfinite > 0)
     s.warnings.push_back(path + ": dropped " + std::to_string(s.cloud.dropped_nonfinite) + " points with NaN/Inf coordinates");

@@ -16,10 +16,12 @@ struct ReadOptions {
   std::optional<Vec3d> offset;      // shared origin offset for a multi-scan job (m)
   std::string pose_file;            // 3DTK: .pose or .frames; "" = look beside the scan
   std::size_t max_line = 1u << 20;  // longest accepted text line (bytes)
+  std::string scan;                 // E57: one scan by index ("0") or guid; "" = every scan
+  bool e57_apply_pose = true;       // E57: false = points stay in each scan's own frame
 };
 
 // Known format names: ply, xyz (also .txt/.pts text columns), pts, pcd, uos (3DTK .3d),
-// xyz3dtk (3DTK xyz), las; laz and e57 are recognised and refused.
+// xyz3dtk (3DTK xyz), las, e57; laz is recognised and refused.
 std::string detect_format(const std::string& path);
 
 struct Scan {
@@ -27,14 +29,26 @@ struct Scan {
   std::string format;
   PointCloud cloud;
   std::vector<std::string> warnings;
+  std::size_t dropped_invalid = 0;  // E57: records whose invalid-state field was set
+  // E57 only: which scan of /data3D this is, its name, guid, prototype fields, pose.
+  int e57_index = -1;
+  std::string e57_name, e57_guid;
+  std::vector<std::string> e57_fields;
+  bool e57_pose = false;
 };
+// One scan; an E57 file must then hold exactly one (or opt.scan picks one).
 Scan read_scan(const std::string& path, const ReadOptions& opt = {});
+// Every scan in the file: one for most formats, each selected /data3D scan for E57.
+std::vector<Scan> read_scans(const std::string& path, const ReadOptions& opt = {});
 
 // Stream entry points (used by read_scan and the fuzz targets); `name` appears in errors.
 PointCloud read_ply(std::FILE* f, const std::string& name, const ReadOptions& opt);
 PointCloud read_text(std::FILE* f, const std::string& name, const ReadOptions& opt, bool pts);
 PointCloud read_pcd(std::FILE* f, const std::string& name, const ReadOptions& opt);
 PointCloud read_las(std::FILE* f, const std::string& name, const ReadOptions& opt);
+// E57: each scan's points in the file's frame (its pose applied), origin = pose translation.
+// Scans share one offset; invalid-state records are dropped and counted.
+std::vector<Scan> read_e57(std::FILE* f, const std::string& name, const ReadOptions& opt);
 // 3DTK: points in left-handed, y-up centimetres (uos) or right-handed z-up centimetres
 // (xyz3dtk), transformed by the pose, returned right-handed z-up metres.
 PointCloud read_3dtk(std::FILE* f, const std::string& name, const ReadOptions& opt, bool rh_xyz,
