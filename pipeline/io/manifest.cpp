@@ -60,6 +60,7 @@ Manifest load_manifest(const std::string& path) {
     e.format = s.value("format", "");
     e.columns = s.value("columns", "");
     e.frame = s.value("frame", "world");
+    if (s.contains("scan")) e.scan = s["scan"].is_string() ? s["scan"].get<std::string>() : std::to_string(s["scan"].get<long long>());
     if (s.contains("origin")) e.origin = vec3(s["origin"]);
     if (s.contains("pose_file")) e.pose_file = inside(dir, s["pose_file"], at + ".pose_file", path);
     if (s.contains("pose")) {
@@ -94,39 +95,52 @@ std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manif
   const double scale = manifest ? manifest->unit_scale : 1.0;
   std::vector<Scan> out;
   std::optional<Vec3d> offset = base.offset;
-  for (const auto& e : entries) {
+  for (const auto& entry : entries) {
     ReadOptions o = base;
-    o.format = e.format;
-    o.columns = e.columns;
-    o.pose_file = e.pose_file;
+    o.format = entry.format;
+    o.columns = entry.columns;
+    o.pose_file = entry.pose_file;
+    o.scan = entry.scan;
+    ScanEntry e = entry;
+    const bool e57 = (e.format.empty() ? detect_format(e.file) : e.format) == "e57";
+    if (!e.scan.empty() && !e57) throw InputError(e.file + ": \"scan\" selects a scan of an E57 file; this is not one");
+    if (e57 && e.position) {  // the manifest's pose replaces the file's: read the scan in its own frame
+      e.frame = "scanner";
+      o.e57_apply_pose = false;
+    }
     // Scanner-frame points are read on their own offset, then moved into the shared one.
     const bool may_transform = scale != 1.0 || e.frame == "scanner";
     o.offset = may_transform ? std::nullopt : offset;
-    Scan s = read_scan(e.file, o);
-    const bool tdtk = s.format == "uos" || s.format == "xyz3dtk";  // the reader made them metres
-    const double sc = tdtk ? 1.0 : scale;
-    const bool scanner = e.frame == "scanner";
-    if (sc != 1.0 || scanner || (offset && s.cloud.offset() != *offset)) {
-      Eigen::Quaterniond q(e.quat_wxyz[0], e.quat_wxyz[1], e.quat_wxyz[2], e.quat_wxyz[3]);
-      const Eigen::Matrix3d R = scanner ? q.toRotationMatrix() : Eigen::Matrix3d::Identity();
-      const Eigen::Vector3d t = scanner ? Eigen::Vector3d(Eigen::Vector3d(e.position->data()) * scale) : Eigen::Vector3d::Zero();
-      auto move = [&](const Vec3d& w) { Eigen::Vector3d p = R * (Eigen::Vector3d(w[0], w[1], w[2]) * sc) + t; return Vec3d{p.x(), p.y(), p.z()}; };
-      PointCloud c;
-      if (offset) c.set_offset(*offset);
-      c.reserve(s.cloud.size());
-      for (std::size_t i = 0; i < s.cloud.size(); ++i) {
-        Vec3d w = move(s.cloud.world(i));
-        c.add_world(w[0], w[1], w[2]);
+    std::vector<Scan> read = read_scans(e.file, o);
+    if (read.size() > 1 && (e.position || e.origin))
+      throw InputError(e.file + ": holds " + std::to_string(read.size()) +
+                       " scans; a manifest pose or origin needs one of them selected (\"scan\": index or guid)");
+    for (Scan& s : read) {
+      const bool tdtk = s.format == "uos" || s.format == "xyz3dtk";  // the reader made them metres
+      const double sc = tdtk ? 1.0 : scale;
+      const bool scanner = e.frame == "scanner";
+      if (sc != 1.0 || scanner || (offset && s.cloud.offset() != *offset)) {
+        Eigen::Quaterniond q(e.quat_wxyz[0], e.quat_wxyz[1], e.quat_wxyz[2], e.quat_wxyz[3]);
+        const Eigen::Matrix3d R = scanner ? q.toRotationMatrix() : Eigen::Matrix3d::Identity();
+        const Eigen::Vector3d t = scanner ? Eigen::Vector3d(Eigen::Vector3d(e.position->data()) * scale) : Eigen::Vector3d::Zero();
+        auto move = [&](const Vec3d& w) { Eigen::Vector3d p = R * (Eigen::Vector3d(w[0], w[1], w[2]) * sc) + t; return Vec3d{p.x(), p.y(), p.z()}; };
+        PointCloud c;
+        if (offset) c.set_offset(*offset);
+        c.reserve(s.cloud.size());
+        for (std::size_t i = 0; i < s.cloud.size(); ++i) {
+          Vec3d w = move(s.cloud.world(i));
+          c.add_world(w[0], w[1], w[2]);
+        }
+        c.attributes_mut() = std::move(s.cloud.attributes_mut());
+        c.dropped_nonfinite = s.cloud.dropped_nonfinite;
+        if (s.cloud.origin) c.origin = move(*s.cloud.origin);
+        else if (scanner) c.origin = Vec3d{t.x(), t.y(), t.z()};
+        s.cloud = std::move(c);
       }
-      c.attributes_mut() = std::move(s.cloud.attributes_mut());
-      c.dropped_nonfinite = s.cloud.dropped_nonfinite;
-      if (s.cloud.origin) c.origin = move(*s.cloud.origin);
-      else if (scanner) c.origin = Vec3d{t.x(), t.y(), t.z()};
-      s.cloud = std::move(c);
+      if (e.origin) s.cloud.origin = Vec3d{(*e.origin)[0] * scale, (*e.origin)[1] * scale, (*e.origin)[2] * scale};
+      if (!offset) offset = s.cloud.offset();
+      out.push_back(std::move(s));
     }
-    if (e.origin) s.cloud.origin = Vec3d{(*e.origin)[0] * scale, (*e.origin)[1] * scale, (*e.origin)[2] * scale};
-    if (!offset) offset = s.cloud.offset();
-    out.push_back(std::move(s));
   }
   return out;
 }

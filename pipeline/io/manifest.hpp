@@ -18,6 +18,7 @@ struct ScanEntry {
   std::optional<Vec3d> position;                 // pose (frame "scanner")
   std::array<double, 4> quat_wxyz{1, 0, 0, 0};
   std::string pose_file;   // 3DTK, resolved
+  std::string scan;        // E57: one scan by index or guid; "" = every scan in the file
 };
 
 struct Manifest {
@@ -31,6 +32,8 @@ Manifest load_manifest(const std::string& path);
 
 // Reads every scan of the manifest (or the plain files when there is none) into one shared
 // offset, applies units and poses; origins come from the manifest, else from the file.
+// An E57 file gives one Scan per scan it holds (each with its pose applied and its origin);
+// a manifest pose on an E57 entry replaces the scan's own pose.
 std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manifest* manifest,
                               const ReadOptions& base = {});
 
