@@ -15,9 +15,9 @@ Run add_info(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("info", "Read scans and print their point counts, bounds, origins and attributes as JSON");
-  sub->add_option("inputs", a->inputs, "scan files (PLY, XYZ/PTS/TXT, PCD, 3DTK .3d, LAS)");
+  sub->add_option("inputs", a->inputs, "scan files (PLY, XYZ/PTS/TXT, PCD, 3DTK .3d, LAS, E57: one entry per scan inside)");
   sub->add_option("--manifest", a->manifest, "scans.json tying scans to origins/poses");
-  sub->add_option("--format", a->format, "force the format of the INPUT files (ply, xyz, pts, pcd, uos, xyz3dtk, las)");
+  sub->add_option("--format", a->format, "force the format of the INPUT files (ply, xyz, pts, pcd, uos, xyz3dtk, las, e57)");
   sub->add_option("--columns", a->columns, "text formats: column names, e.g. \"x y z r g b label instance\"");
   return [a]() {
     if (a->inputs.empty() && a->manifest.empty()) throw InputError("info: give at least one INPUT file or --manifest");
@@ -41,6 +41,10 @@ Run add_info(CLI::App& app) {
                           {"bbox_max", hi},
                           {"origin", s.cloud.origin ? nlohmann::json(*s.cloud.origin) : nlohmann::json(nullptr)},
                           {"attributes", attrs}};
+      if (s.format == "e57") {
+        j["e57"] = {{"scan", s.e57_index}, {"name", s.e57_name}, {"guid", s.e57_guid}, {"fields", s.e57_fields},
+                    {"pose", s.e57_pose}, {"dropped_invalid", s.dropped_invalid}};
+      }
       if (!s.warnings.empty()) j["warnings"] = s.warnings;
       out["scans"].push_back(j);
       total += s.cloud.size();

@@ -24,6 +24,8 @@ Run add_synth(CLI::App& app) {
   sub->add_option("--cell", o->cell, "cell of the truth visibility grids in metres")->capture_default_str();
   sub->add_option("--rooms", o->rooms, "preset floor: number of rooms (default 3)");
   sub->add_flag("--intensity", o->intensity, "write a per-point intensity");
+  sub->add_option("--format", o->format, "ply: scan_NNN.ply per scan; e57: one scans.e57 with every scan, its pose, spherical coordinates and invalid records")
+      ->check(CLI::IsMember({"ply", "e57"}))->capture_default_str();
   sub->add_option("-o,--out", *out, "output folder")->required();
   return [o, out]() {
     bool known = false;

@@ -6,6 +6,7 @@
 namespace roomtrace::cli {
 using Run = std::function<int()>;
 Run add_info(CLI::App& app);
+Run add_convert(CLI::App& app);
 Run add_synth(CLI::App& app);
 Run add_eval(CLI::App& app);
 Run add_planes(CLI::App& app);

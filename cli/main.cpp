@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
     runs[app.get_subcommands({}).back()] = std::move(r);
   };
   reg(roomtrace::cli::add_info);
+  reg(roomtrace::cli::add_convert);
   reg(roomtrace::cli::add_synth);
   reg(roomtrace::cli::add_eval);
   reg(roomtrace::cli::add_planes);

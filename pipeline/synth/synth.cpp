@@ -13,6 +13,7 @@
 #include "pipeline/core/point_cloud.hpp"
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/imageio/png.hpp"
+#include "pipeline/io/e57_writer.hpp"
 #include "pipeline/io/ply_writer.hpp"
 #include "pipeline/synth/spec.hpp"
 
@@ -32,6 +33,7 @@ void SynthOptions::check() const {
   if (!(cell >= 0.005 && cell <= 0.5)) bad("cell", cell, "must be within [0.005, 0.5] m");
   if (!(distance > 0 && distance < 1)) bad("distance", distance, "must be within (0, 1) m");
   if (rooms < 0 || rooms > 12) bad("rooms", rooms, "must be within [0, 12]");
+  if (format != "ply" && format != "e57") throw OptionError("SynthOptions.format = '" + format + "': must be ply or e57");
 }
 
 const std::vector<std::string>& synth_presets() { return preset_names(); }
@@ -164,15 +166,18 @@ struct ScanOut {
   std::vector<std::uint8_t> label;
   std::vector<std::int32_t> instance;
   std::vector<float> intensity;
+  std::vector<std::int32_t> row;  // e57: the ray's row (column is the ScanOut's index)
 };
 
 // Casts every ray of one scan; columns split over threads, each column with its own RNG
 // so the result does not depend on the thread count.
-PointCloud scan(const Scene& sc, const SceneSpec& spec, const V3& o, const SynthOptions& opt, double step, std::uint64_t seed) {
+PointCloud scan(const Scene& sc, const SceneSpec& spec, const V3& o, const SynthOptions& opt, double step, std::uint64_t seed,
+                bool grid, int* rows_out) {
   const double d2r = M_PI / 180;
   const int ncol = static_cast<int>(std::lround(360.0 / step));
   const int nrow = static_cast<int>(std::floor((opt.fov_max_deg - opt.fov_min_deg) / step + 1e-9)) + 1;
   std::vector<ScanOut> cols(ncol);
+  if (rows_out) *rows_out = nrow;
   static const float refl[] = {0.45f, 0.8f, 0.7f, 0.55f, 0.35f, 0.5f, 0.3f};
   auto work = [&](int c0, int c1) {
     for (int c = c0; c < c1; ++c) {
@@ -193,6 +198,7 @@ PointCloud scan(const Scene& sc, const SceneSpec& spec, const V3& o, const Synth
         out.label.push_back(static_cast<std::uint8_t>(lab));
         out.instance.push_back(sc.solids[h.solid].instance);
         if (opt.intensity) out.intensity.push_back(std::clamp(refl[lab] * static_cast<float>(std::exp(-h.t / 40)) + in, 0.f, 1.f));
+        if (grid) out.row.push_back(r);
       }
     }
   };
@@ -208,13 +214,17 @@ PointCloud scan(const Scene& sc, const SceneSpec& spec, const V3& o, const Synth
   Attribute& lab = cloud.attribute("label");
   Attribute& ins = cloud.attribute("instance");
   Attribute* inten = opt.intensity ? &cloud.attribute("intensity") : nullptr;
+  Attribute* row = grid ? &cloud.attribute("row_index") : nullptr;
+  Attribute* column = grid ? &cloud.attribute("column_index") : nullptr;
   lab.data.reserve(n), ins.data.reserve(n);
-  for (auto& c : cols) {
+  for (std::size_t ci = 0; ci < cols.size(); ++ci) {
+    auto& c = cols[ci];
     for (std::size_t i = 0; i < c.label.size(); ++i) {
       cloud.add_world(c.xyz[3 * i], c.xyz[3 * i + 1], c.xyz[3 * i + 2]);
       lab.data.push_back(c.label[i]);
       ins.data.push_back(static_cast<float>(c.instance[i]));
       if (inten) inten->data.push_back(c.intensity[i]);
+      if (row) row->data.push_back(static_cast<float>(c.row[i])), column->data.push_back(static_cast<float>(ci));
     }
     c = ScanOut();
   }
@@ -320,16 +330,33 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
 
   SynthSummary sum;
   json scans = json::array(), manifest_scans = json::array();
+  const bool e57 = opt.format == "e57";
+  std::vector<PointCloud> e57_clouds;
+  std::vector<io::E57WriteScan> e57_scans;
   for (std::size_t k = 0; k < spec.scans.size(); ++k) {
     const V3& o = spec.scans[k];
     char name[32];
     std::snprintf(name, sizeof name, "scan_%03zu.ply", k);
-    PointCloud cloud = scan(sc, spec, o, opt, step, mix(opt.seed, 1000 + k));
-    io::write_ply((fs::path(dir) / name).string(), cloud);
+    int rows = 0;
+    PointCloud cloud = scan(sc, spec, o, opt, step, mix(opt.seed, 1000 + k), e57, &rows);
     sum.points_per_scan.push_back(cloud.size());
     sum.points_total += cloud.size();
-    scans.push_back({{"file", name}, {"origin", {o[0], o[1], o[2]}}, {"points", cloud.size()}});
-    manifest_scans.push_back({{"file", name}, {"origin", {o[0], o[1], o[2]}}});
+    if (e57) {
+      // Each scan gets its own heading, as a scanner set up anew would have.
+      const double yaw = 0.5 * static_cast<double>(k);
+      io::E57WriteScan w;
+      w.name = "scan_" + std::to_string(k);
+      w.quat_wxyz = {std::cos(yaw / 2), 0, 0, std::sin(yaw / 2)};
+      w.translation = {o[0], o[1], o[2]};
+      w.grid_rows = rows;
+      e57_scans.push_back(w);
+      e57_clouds.push_back(std::move(cloud));
+      scans.push_back({{"file", "scans.e57"}, {"scan", k}, {"origin", {o[0], o[1], o[2]}}, {"points", sum.points_per_scan.back()}});
+    } else {
+      io::write_ply((fs::path(dir) / name).string(), cloud);
+      scans.push_back({{"file", name}, {"origin", {o[0], o[1], o[2]}}, {"points", cloud.size()}});
+      manifest_scans.push_back({{"file", name}, {"origin", {o[0], o[1], o[2]}}});
+    }
     // Truth visibility of every surface cell from this scanner.
     for (auto& s : surfaces) {
       Image<std::uint8_t> img(s.width, s.height, none);
@@ -346,6 +373,12 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
       th.join();
       s.per_scan.push_back(std::move(img));
     }
+  }
+  if (e57) {
+    for (std::size_t k = 0; k < e57_scans.size(); ++k) e57_scans[k].cloud = &e57_clouds[k];
+    io::write_e57((fs::path(dir) / "scans.e57").string(), e57_scans);
+    e57_clouds.clear();
+    manifest_scans.push_back({{"file", "scans.e57"}});  // every scan, each with its pose
   }
   json jsurf = json::array();
   for (auto& s : surfaces) {

@@ -19,6 +19,7 @@ struct SynthOptions {
   double distance = 0.10;       // m, points within this of a surface count as the surface (as the pipeline's d)
   bool intensity = false;       // write a per-point intensity
   int rooms = 0;                // preset floor: number of rooms (0 = 3)
+  std::string format = "ply";   // ply: one PLY per scan; e57: every scan in DIR/scans.e57 (poses, spherical, invalid records)
   void check() const;           // throws OptionError naming the field
 };
 
@@ -29,7 +30,7 @@ struct SynthSummary {
 };
 
 const std::vector<std::string>& synth_presets();
-// Writes DIR/scans.json, DIR/scan_NNN.ply, DIR/truth.json and DIR/truth/*.png.
+// Writes DIR/scans.json, DIR/scan_NNN.ply (or DIR/scans.e57), DIR/truth.json and DIR/truth/*.png.
 SynthSummary run_synth(const SynthOptions& opt, const std::string& dir);
 
 }  // namespace roomtrace
