@@ -39,6 +39,12 @@ target_link_libraries(roomtrace_cli_tests PRIVATE roomtrace_core nlohmann_json::
 add_dependencies(roomtrace_cli_tests roomtrace)
 gtest_discover_tests(roomtrace_cli_tests DISCOVERY_TIMEOUT 60)
 
+# E57 reader/writer (its own binary: quick to rebuild, links only io and job).
+add_executable(roomtrace_e57_tests pipeline/io/test_e57.cpp pipeline/io/test_e57_multiscan.cpp)
+target_compile_definitions(roomtrace_e57_tests PRIVATE ${RT_TEST_DEFS})
+target_link_libraries(roomtrace_e57_tests PRIVATE roomtrace_io roomtrace_synth roomtrace_job nlohmann_json::nlohmann_json GTest::gtest_main)
+gtest_discover_tests(roomtrace_e57_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
 find_package(LibArchive REQUIRED)
 find_package(Boost 1.74 REQUIRED COMPONENTS system)
 find_package(OpenSSL REQUIRED)

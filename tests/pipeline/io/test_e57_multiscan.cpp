@@ -1,0 +1,56 @@
+// The 4-scan generated room written as one E57 (poses, spherical scaled integers) builds
+// the same model as the same scans written as PLY + manifest.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/job/job.hpp"
+#include "pipeline/synth/synth.hpp"
+#include "tests/test_util.hpp"
+
+using namespace roomtrace;
+
+TEST(E57Multiscan, OneE57ReconstructsTheSameModelAsPlyAndManifest) {
+  rt_test::TempDir tmp;
+  nlohmann::json model[2];
+  for (int k = 0; k < 2; ++k) {
+    SynthOptions so;
+    so.preset = "multiscan", so.seed = 202, so.format = k == 0 ? "ply" : "e57";
+    const std::string scene = tmp.file(so.format), out = scene + "_out";
+    run_synth(so, scene);
+    JobInputs in;
+    in.manifest = scene + "/scans.json";
+    model[k] = run_job(in, JobOptions{}, out).model;
+  }
+  ASSERT_TRUE(fs::exists(tmp.file("e57/scans.e57")));
+  const auto& a = model[0]["rooms"][0];
+  const auto& b = model[1]["rooms"][0];
+  EXPECT_NEAR(a["floor_z"].get<double>(), b["floor_z"].get<double>(), 1e-3);
+  EXPECT_NEAR(a["ceiling_z"].get<double>(), b["ceiling_z"].get<double>(), 1e-3);
+  ASSERT_EQ(a["surfaces"].size(), b["surfaces"].size());
+  ASSERT_GE(a["surfaces"].size(), 6u);
+  auto far = [](const nlohmann::json& p, const nlohmann::json& q) {
+    double d = 0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      for (int c = 0; c < 3; ++c) d = std::max(d, std::fabs(p[i][c].get<double>() - q[i][c].get<double>()));
+    return d;
+  };
+  std::size_t openings = 0;
+  for (std::size_t i = 0; i < a["surfaces"].size(); ++i) {
+    const auto& sa = a["surfaces"][i];
+    const auto& sb = b["surfaces"][i];
+    EXPECT_EQ(sa["id"], sb["id"]);
+    EXPECT_EQ(sa["kind"], sb["kind"]);
+    EXPECT_LT(far(sa["corners"], sb["corners"]), 0.005) << sa["id"];
+    for (const char* l : {"occupied", "occluded", "opening", "empty"})
+      EXPECT_NEAR(sa["labels"][l].get<double>(), sb["labels"][l].get<double>(), 0.005) << sa["id"] << " " << l;
+    const auto oa = sa.value("openings", nlohmann::json::array()), ob = sb.value("openings", nlohmann::json::array());
+    ASSERT_EQ(oa.size(), ob.size()) << sa["id"];
+    for (std::size_t k = 0; k < oa.size(); ++k) {
+      EXPECT_EQ(oa[k]["kind"], ob[k]["kind"]);
+      EXPECT_LT(far(oa[k]["corners"], ob[k]["corners"]), 0.01) << sa["id"];
+    }
+    openings += oa.size();
+  }
+  EXPECT_GE(openings, 2u);
+}
