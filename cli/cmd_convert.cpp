@@ -54,7 +54,8 @@ Run add_convert(CLI::App& app) {
         w.cloud = &scans[k].cloud;
         w.name = scans[k].e57_name.empty() ? std::filesystem::path(scans[k].file).filename().string() : scans[k].e57_name;
         if (!scans[k].e57_guid.empty()) w.guid = scans[k].e57_guid;
-        if (scans[k].cloud.origin) w.translation = *scans[k].cloud.origin;
+        w.pose = scans[k].cloud.origin.has_value();
+        if (w.pose) w.translation = *scans[k].cloud.origin;
         ws.push_back(w);
       }
       io::write_e57(a->out, ws, wo);

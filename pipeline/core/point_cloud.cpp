@@ -37,7 +37,10 @@ void prefer_huge_pages(void* p, std::size_t bytes) {
 void PointCloud::reserve(std::size_t n) {
   xyz_.reserve(3 * n);
   prefer_huge_pages(xyz_.data(), xyz_.capacity() * sizeof(float));
-  for (auto& a : attrs_) a.data.reserve(a.components * n);
+  for (auto& a : attrs_) {
+    a.data.reserve(a.components * n);
+    prefer_huge_pages(a.data.data(), a.data.capacity() * sizeof(float));
+  }
 }
 
 Attribute* PointCloud::find(const std::string& name) {

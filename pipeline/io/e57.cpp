@@ -367,8 +367,12 @@ class Unpacker {
   explicit Unpacker(const Field& f) : f_(f), mask_(f.bits >= 64 ? ~0ull : ((1ull << f.bits) - 1)) {}
   bool constant() const { return f_.bits == 0; }
   std::size_t ready() const { return vals_.size() - head_; }
-  const double* values() const { return vals_.data() + head_; }
-  double constant_value() const { return f_.lo(); }
+  // The next n values (a constant field repeats its one value).
+  const double* values(std::size_t n) {
+    if (!constant()) return vals_.data() + head_;
+    if (vals_.size() < n) vals_.assign(n, f_.lo());
+    return vals_.data();
+  }
   void consume(std::size_t n) {
     head_ += n;
     if (head_ == vals_.size()) vals_.clear(), head_ = 0;
@@ -478,7 +482,6 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
 
   PointCloud& cloud = s.cloud;
   const std::size_t base = cloud.size();
-  cloud.reserve(base + static_cast<std::size_t>(std::min<std::uint64_t>(d.records, bits > 0 ? d.records : (1u << 20))));
   const int nf = static_cast<int>(d.fields.size());
   std::vector<std::unique_ptr<Unpacker>> un(nf);
   auto need = [&](int role) {
@@ -494,6 +497,8 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
   Attribute* row = d.role[ROW] >= 0 ? &cloud.attribute("row_index") : nullptr;
   Attribute* col = d.role[COL] >= 0 ? &cloud.attribute("column_index") : nullptr;
   const int inv = d.spherical ? d.role[SPH_INVALID] : d.role[CART_INVALID];
+  // After the attributes exist, so theirs are reserved too (no doubling growth).
+  cloud.reserve(base + static_cast<std::size_t>(std::min<std::uint64_t>(d.records, bits > 0 ? d.records : (1u << 20))));
 
   const bool pose = opt.e57_apply_pose && d.has_pose;
   const double w = d.q[0], qx = d.q[1], qy = d.q[2], qz = d.q[3];
@@ -504,24 +509,42 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
   std::uint64_t done = 0;
   std::vector<std::uint8_t> pkt;
   std::vector<const double*> vp(nf, nullptr);
-  std::vector<double> cval(nf, 0);
+  // Scanner grids repeat each azimuth down a column and each elevation across columns:
+  // a small direct-mapped memo saves most of the sin/cos work of spherical data.
+  struct SinCos {
+    double key, s, c;
+  };
+  std::vector<SinCos> memo(d.spherical ? 8192 : 0, SinCos{std::nan(""), 0, 0});
+  auto sincos = [&](double v, double& sn, double& cs) {
+    std::uint64_t b;
+    std::memcpy(&b, &v, 8);
+    SinCos& e = memo[((b ^ (b >> 31)) * 0x9E3779B97F4A7C15ull) >> 51];
+    if (e.key != v) e = {v, std::sin(v), std::cos(v)};
+    sn = e.s, cs = e.c;
+  };
   auto emit = [&](std::size_t n) {
     for (int i = 0; i < nf; ++i)
-      if (un[i]) {
-        if (un[i]->constant()) cval[i] = un[i]->constant_value(), vp[i] = nullptr;
-        else vp[i] = un[i]->values();
-      }
-    auto val = [&](int fi, std::size_t k) { return vp[fi] ? vp[fi][k] : cval[fi]; };
-    const int a = d.role[c0], b = d.role[c0 + 1], c = d.role[c0 + 2];
+      if (un[i]) vp[i] = un[i]->values(n);
+    const double* A = vp[d.role[c0]];
+    const double* B = vp[d.role[c0 + 1]];
+    const double* C = vp[d.role[c0 + 2]];
+    const double* I = inv >= 0 ? vp[inv] : nullptr;
+    const std::size_t first = cloud.size();
+    float* out = cloud.grow(n);
+    std::size_t m = 0;
+    const Vec3d* off = cloud.has_offset() ? &cloud.offset() : nullptr;
     for (std::size_t k = 0; k < n; ++k) {
-      if (inv >= 0 && val(inv, k) != 0) {
+      if (I && I[k] != 0) {
         ++s.dropped_invalid;
         continue;
       }
-      double x = val(a, k), y = val(b, k), z = val(c, k);
+      double x = A[k], y = B[k], z = C[k];
       if (d.spherical) {
-        const double r = x, ce = std::cos(z);
-        x = r * ce * std::cos(y), y = r * ce * std::sin(y), z = r * std::sin(z);
+        double sa, ca, se, ce;
+        sincos(y, sa, ca);
+        sincos(z, se, ce);
+        const double r = x;
+        x = r * ce * ca, y = r * ce * sa, z = r * se;
       }
       if (pose) {
         const double px = x, py = y, pz = z;
@@ -533,20 +556,25 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
         ++cloud.dropped_nonfinite;
         continue;
       }
-      cloud.add_world(x, y, z);
+      if (!off) cloud.ensure_offset(x, y, z), off = &cloud.offset();
+      out[3 * m] = static_cast<float>(x - (*off)[0]);
+      out[3 * m + 1] = static_cast<float>(y - (*off)[1]);
+      out[3 * m + 2] = static_cast<float>(z - (*off)[2]);
+      ++m;
       if (inten) {
-        const double v = val(d.role[INTENSITY], k);
+        const double v = vp[d.role[INTENSITY]][k];
         inten->data.push_back(static_cast<float>(d.inorm ? (v - d.imin) / (d.imax - d.imin) : v));
       }
       if (rgb)
         for (int ch = 0; ch < 3; ++ch) {
           const int fi = d.role[RED + ch];
-          const double v = fi >= 0 ? val(fi, k) : d.cmin[ch];
+          const double v = fi >= 0 ? vp[fi][k] : d.cmin[ch];
           rgb->data.push_back(static_cast<float>((v - d.cmin[ch]) / (d.cmax[ch] - d.cmin[ch]) * 255.0));
         }
-      if (row) row->data.push_back(static_cast<float>(val(d.role[ROW], k)));
-      if (col) col->data.push_back(static_cast<float>(val(d.role[COL], k)));
+      if (row) row->data.push_back(static_cast<float>(vp[d.role[ROW]][k]));
+      if (col) col->data.push_back(static_cast<float>(vp[d.role[COL]][k]));
     }
+    cloud.truncate(first + m);
     for (auto& u : un)
       if (u && !u->constant()) u->consume(n);
     done += n;

@@ -162,9 +162,9 @@ void write_e57(const std::string& path, const std::vector<E57WriteScan>& scans, 
       double rmax = 1;
       // Range bound from the bounding box corners seen from the scanner.
       auto [lo, hi] = c.bounds();
+      const Vec3d t = s.pose ? s.translation : Vec3d{0, 0, 0};
       for (int i = 0; i < 8; ++i) {
-        const double dx = ((i & 1) ? hi[0] : lo[0]) - s.translation[0], dy = ((i & 2) ? hi[1] : lo[1]) - s.translation[1],
-                     dz = ((i & 4) ? hi[2] : lo[2]) - s.translation[2];
+        const double dx = ((i & 1) ? hi[0] : lo[0]) - t[0], dy = ((i & 2) ? hi[1] : lo[1]) - t[1], dz = ((i & 4) ? hi[2] : lo[2]) - t[2];
         rmax = std::max(rmax, std::sqrt(dx * dx + dy * dy + dz * dz));
       }
       p.fields.push_back(scaled("sphericalRange", 0, rmax * 1.01, opt.range_step));
@@ -200,8 +200,7 @@ void write_e57(const std::string& path, const std::vector<E57WriteScan>& scans, 
     }
     p.records = c.size();
     if (grid && c.size() > 0) {
-      const std::uint64_t last = static_cast<std::uint64_t>(col->data.back()) * s.grid_rows + static_cast<std::uint64_t>(row->data.back());
-      p.records = last + 1;
+      p.records = (static_cast<std::uint64_t>(col->data.back()) + 1) * s.grid_rows;
       for (std::size_t i = 0; i < c.size(); ++i)  // the fill needs cells in order, each once
         if (row->data[i] >= s.grid_rows ||
             (i > 0 && static_cast<std::uint64_t>(col->data[i]) * s.grid_rows + static_cast<std::uint64_t>(row->data[i]) <=
@@ -247,7 +246,9 @@ void write_e57(const std::string& path, const std::vector<E57WriteScan>& scans, 
       offsets[k] = to_physical(start);
 
       // Pose inverse: scan = R^T (file - t).
-      const double qw = s.quat_wxyz[0], qx = s.quat_wxyz[1], qy = s.quat_wxyz[2], qz = s.quat_wxyz[3];
+      const std::array<double, 4> q = s.pose ? s.quat_wxyz : std::array<double, 4>{1, 0, 0, 0};
+      const Vec3d t = s.pose ? s.translation : Vec3d{0, 0, 0};
+      const double qw = q[0], qx = q[1], qy = q[2], qz = q[3];
       const double R[9] = {1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
                            2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
                            2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)};
@@ -263,7 +264,7 @@ void write_e57(const std::string& path, const std::vector<E57WriteScan>& scans, 
         std::fill(v.begin(), v.end(), 0.0);
         bool have = true;
         if (grid) {
-          const std::uint64_t pc = static_cast<std::uint64_t>(col->data[i]) * s.grid_rows + static_cast<std::uint64_t>(row->data[i]);
+          const std::uint64_t pc = i >= c.size() ? ~0ull : static_cast<std::uint64_t>(col->data[i]) * s.grid_rows + static_cast<std::uint64_t>(row->data[i]);
           have = pc == cell;
           if (!have) {  // a ray that came back with nothing
             v[p.role_inv] = 2;
@@ -273,7 +274,7 @@ void write_e57(const std::string& path, const std::vector<E57WriteScan>& scans, 
         }
         if (have) {
           const Vec3d wp = c.world(i);
-          const double dx = wp[0] - s.translation[0], dy = wp[1] - s.translation[1], dz = wp[2] - s.translation[2];
+          const double dx = wp[0] - t[0], dy = wp[1] - t[1], dz = wp[2] - t[2];
           const double lx = R[0] * dx + R[3] * dy + R[6] * dz, ly = R[1] * dx + R[4] * dy + R[7] * dz, lz = R[2] * dx + R[5] * dy + R[8] * dz;
           if (sph) {
             const double r = std::sqrt(lx * lx + ly * ly + lz * lz);
@@ -346,12 +347,14 @@ void write_e57(const std::string& path, const std::vector<E57WriteScan>& scans, 
       pugi::xml_node sc = child(d3, "vectorChild", "Structure");
       leaf(sc, "guid", "String", s.guid.empty() ? guid_of(s.name + "#" + std::to_string(k)) : s.guid);
       leaf(sc, "name", "String", s.name);
-      pugi::xml_node pose = child(sc, "pose", "Structure");
-      pugi::xml_node rot = child(pose, "rotation", "Structure");
-      const char* qn[4] = {"w", "x", "y", "z"};
-      for (int c = 0; c < 4; ++c) leaf(rot, qn[c], "Float", num(s.quat_wxyz[c]));
-      pugi::xml_node tr = child(pose, "translation", "Structure");
-      for (int c = 0; c < 3; ++c) leaf(tr, qn[c + 1], "Float", num(s.translation[c]));
+      if (s.pose) {
+        pugi::xml_node pose = child(sc, "pose", "Structure");
+        pugi::xml_node rot = child(pose, "rotation", "Structure");
+        const char* qn[4] = {"w", "x", "y", "z"};
+        for (int c = 0; c < 4; ++c) leaf(rot, qn[c], "Float", num(s.quat_wxyz[c]));
+        pugi::xml_node tr = child(pose, "translation", "Structure");
+        for (int c = 0; c < 3; ++c) leaf(tr, qn[c + 1], "Float", num(s.translation[c]));
+      }
       if (p.role_inten >= 0) {
         pugi::xml_node l = child(sc, "intensityLimits", "Structure");
         leaf(l, "intensityMinimum", "Float", "0");

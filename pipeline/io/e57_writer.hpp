@@ -14,8 +14,10 @@ struct E57WriteScan {
   std::string name, guid;             // guid "" = derived from the name
   std::array<double, 4> quat_wxyz{1, 0, 0, 0};  // the scan's pose: file = R * scan + translation
   Vec3d translation{0, 0, 0};
+  bool pose = true;  // false: no pose element (cartesian points of an unknown scanner position)
   // > 0 with row_index/column_index attributes (column-major, rows ascending): the grid's
-  // cells without a point are written as records with sphericalInvalidState 2.
+  // cells without a point, up to the end of the last column, are written as records with
+  // sphericalInvalidState 2.
   int grid_rows = 0;
 };
 

@@ -279,10 +279,11 @@ TEST(E57Writer, CartesianFloatIsExactAndManyPacketsAndOddWidths) {
     o.coords = coords;
     io::E57WriteScan w;
     w.cloud = &c;
+    w.pose = false;
     io::write_e57(tmp.file("c.e57"), {w}, o);
     io::Scan s = io::read_scan(tmp.file("c.e57"));
     ASSERT_EQ(s.cloud.size(), c.size());
-    EXPECT_FALSE(s.cloud.origin.has_value());  // no pose translation given, cartesian: position unknown
+    EXPECT_FALSE(s.cloud.origin.has_value());  // no pose, cartesian: the scanner position is unknown
     for (std::size_t i = 0; i < c.size(); i += 97) {
       const Vec3d p0 = c.world(i), p1 = s.cloud.world(i);
       for (int k = 0; k < 3; ++k) EXPECT_NEAR(p0[k], p1[k], 1e-5) << i;
