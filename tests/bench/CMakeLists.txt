@@ -13,3 +13,6 @@ target_link_libraries(bench_occlusion PRIVATE roomtrace_job roomtrace_synth)
 find_package(OpenCV REQUIRED COMPONENTS core photo)
 add_executable(bench_inpaint bench_inpaint.cpp)
 target_link_libraries(bench_inpaint PRIVATE roomtrace_reconstruct roomtrace_core opencv_core opencv_photo)
+
+add_executable(bench_e57 bench_e57.cpp)
+target_link_libraries(bench_e57 PRIVATE roomtrace_io)

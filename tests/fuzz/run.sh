@@ -7,10 +7,10 @@ secs=${1:-20}
 if ! command -v clang++ >/dev/null; then echo "fuzz: clang++ not found, skipped"; exit 0; fi
 CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DROOMTRACE_FUZZ=ON \
   -DROOMTRACE_TESTS=OFF -DROOMTRACE_BENCH=OFF >/dev/null
-cmake --build build-fuzz --target fuzz_ply fuzz_pcd fuzz_manifest fuzz_text fuzz_las
+cmake --build build-fuzz --target fuzz_ply fuzz_pcd fuzz_manifest fuzz_text fuzz_las fuzz_e57
 corpus=build-fuzz/corpus
 rm -f build-fuzz/crash-* build-fuzz/leak-* build-fuzz/timeout-* build-fuzz/oom-*
-for t in ply pcd manifest text las; do
+for t in ply pcd manifest text las e57; do
   mkdir -p "$corpus/$t"
   case $t in
     ply) cp tests/data/invalid/*.ply data/sample/tiny_room.ply "$corpus/$t/" ;;
@@ -18,6 +18,7 @@ for t in ply pcd manifest text las; do
     manifest) cp tests/data/invalid/manifest_*.json data/sample/scans.json "$corpus/$t/" ;;
     text) cp tests/data/invalid/*.xyz tests/data/invalid/*.pts "$corpus/$t/" ;;
     las) cp tests/data/invalid/*.las "$corpus/$t/" ;;
+    e57) cp tests/data/invalid/*.e57 tests/data/e57/*.e57 "$corpus/$t/" ;;
   esac
   echo "fuzz_$t: ${secs}s"
   build-fuzz/bin/fuzz_$t -max_total_time="$secs" -artifact_prefix=build-fuzz/ -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 \

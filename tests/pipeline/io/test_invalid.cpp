@@ -32,7 +32,15 @@ const Case kCases[] = {
     {"pts_count_mismatch.pts", "count line promises 3 points, file has 2"},
     {"las_truncated.las", "truncated: header promises 50 points, file has 1"},
     {"las_compressed.laz", "LAZ is not supported yet"},
-    {"scan.e57", "E57 is not supported yet; export to PLY or LAS"},
+    {"scan.e57", "byte 8: unsupported E57 version 0"},
+    {"e57_truncated.e57", "byte 2048: truncated: the header gives 3072 bytes, the file has 2048"},
+    {"e57_page_size.e57", "byte 40: page size 2048"},
+    {"e57_bad_crc.e57", "byte 1024: page 1: CRC-32C checksum mismatch"},
+    {"e57_bad_xml.e57", "XML section is not well formed"},
+    {"e57_unknown_type.e57", "XML /data3D/0/points/prototype/sphericalRange: unknown field type 'ScaledIntegar'"},
+    {"e57_quaternion.e57", "XML /data3D/0/pose/rotation: rotation quaternion has norm 2, not 1"},
+    {"e57_bytestream.e57", "byte 80: data packet's bytestreams (65724 bytes) are longer than the packet"},
+    {"e57_count.e57", "XML /data3D/0/points claims 99 records of 78 bits, its section of 284 bytes holds at most 25"},
     {"tdtk_bad_pose.3d", "tdtk_bad_pose.pose: line 1: .pose line has 2 numbers, expected 3"},
 };
 }  // namespace
