@@ -129,7 +129,8 @@ std::string App::rendered(const Job& j) {
 
 std::string ext_for(const std::string& format) {
   static const std::map<std::string, std::string> m = {{"ply", ".ply"}, {"xyz", ".xyz"}, {"txt", ".txt"}, {"pts", ".pts"},
-                                                       {"pcd", ".pcd"}, {"uos", ".3d"},  {"xyz3dtk", ".3d"}, {"las", ".las"}};
+                                                       {"pcd", ".pcd"}, {"uos", ".3d"},  {"xyz3dtk", ".3d"}, {"las", ".las"},
+                                                       {"e57", ".e57"}};
   auto it = m.find(format);
   return it == m.end() ? "" : it->second;
 }
@@ -235,7 +236,7 @@ Reply create_job_from_json(App& a, const std::string& tenant, const std::string&
       fs::create_hard_link(src, input / name, ec);
       if (ec) fs::copy_file(src, input / name, fs::copy_options::overwrite_existing);
       json e = {{"file", name}};
-      for (const char* f : {"format", "columns", "frame", "origin", "pose"})
+      for (const char* f : {"format", "columns", "frame", "origin", "pose", "scan"})
         if (s.contains(f)) e[f] = s[f];
       manifest["scans"].push_back(e);
     }

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
@@ -11,6 +12,7 @@
 
 #include "pipeline/core/json_schema.hpp"
 #include <string>
+#include <vector>
 
 namespace {
 struct Result {
@@ -66,6 +68,48 @@ TEST(Cli, HelpForEverySubcommand) {
   EXPECT_NE(r.out.find("--manifest"), std::string::npos);
   EXPECT_NE(run("").code, 0);  // a subcommand is required
   EXPECT_NE(run("info").code, 0);
+}
+
+// convert: the sample (PLY + manifest origin) to E57 and back; info lists the E57's scans.
+TEST(Cli, ConvertToE57AndBackAndInfoListsItsScans) {
+  namespace fs = std::filesystem;
+  char tmpl[] = "/tmp/roomtrace-cli-e57-XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  Result r = run("convert --manifest " + kSample + "/scans.json -o " + dir + "/one.e57", true);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("convert: 1 scan(s), 9432 points"), std::string::npos) << r.out;
+  // Two scans in one file: the E57 twice.
+  ASSERT_EQ(run("convert " + dir + "/one.e57 " + dir + "/one.e57 -o " + dir + "/two.e57").code, 0);
+  r = run("info " + dir + "/two.e57");
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["scans"].size(), 2u);
+  EXPECT_EQ(j["points_total"], 2 * 9432);
+  for (int k = 0; k < 2; ++k) {
+    const auto& s = j["scans"][k];
+    EXPECT_EQ(s["format"], "e57");
+    EXPECT_EQ(s["e57"]["scan"], k);
+    EXPECT_EQ(s["e57"]["name"], "tiny_room.ply");
+    EXPECT_EQ(s["e57"]["fields"], nlohmann::json({"sphericalRange", "sphericalAzimuth", "sphericalElevation", "sphericalInvalidState"}));
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(s["origin"][c].get<double>(), std::vector<double>{2.0, 1.5, 1.4}[c], 1e-9);
+  }
+  EXPECT_NE(j["scans"][0]["e57"]["guid"], j["scans"][1]["e57"]["guid"]);
+  // Back to one PLY with a scan_id per point; the points within the writer's 0.1 mm.
+  ASSERT_EQ(run("convert " + dir + "/two.e57 -o " + dir + "/back.ply").code, 0);
+  r = run("info " + dir + "/back.ply");
+  ASSERT_EQ(r.code, 0) << r.out;
+  j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["scans"][0]["points"], 2 * 9432);
+  EXPECT_NE(std::find(j["scans"][0]["attributes"].begin(), j["scans"][0]["attributes"].end(), "scan_id"), j["scans"][0]["attributes"].end());
+  auto orig = nlohmann::json::parse(run("info --manifest " + kSample + "/scans.json").out)["scans"][0];
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(j["scans"][0]["bbox_min"][c].get<double>(), orig["bbox_min"][c].get<double>(), 1e-4);
+    EXPECT_NEAR(j["scans"][0]["bbox_max"][c].get<double>(), orig["bbox_max"][c].get<double>(), 1e-4);
+  }
+  r = run("info " + kInvalid + "e57_bad_crc.e57", true);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("e57_bad_crc.e57: byte 1024: page 1: CRC-32C checksum mismatch"), std::string::npos) << r.out;
+  fs::remove_all(dir);
 }
 
 TEST(Cli, SynthThenEvalThroughTheCommandLine) {

@@ -356,6 +356,34 @@ TEST(Server, BundlesAreUnpackedSafely) {
   EXPECT_FALSE(fs::exists(d.data() + "/evil.ply"));
 }
 
+// An E57 upload (no format given: found by its magic) and a bundle holding one.
+TEST(Server, E57UploadsAndBundles) {
+  Daemon d;
+  const std::string dir = scenes().dir, e57 = dir + "/small.e57";
+  ASSERT_EQ(sh(std::string(ROOMTRACE_BIN) + " convert --manifest " + dir + "/small/scans.json -o " + e57 + " > /dev/null 2>&1"), 0);
+  Response up = d.post("/v1/uploads", slurp(e57), {{"Content-Type", "application/octet-stream"}});
+  ASSERT_EQ(up.status, 201) << up.body;
+  Response jr = d.post("/v1/jobs", json{{"scans", {{{"upload", up.js()["id"]}}}}}.dump(), {{"Content-Type", "application/json"}});
+  ASSERT_EQ(jr.status, 201) << jr.body;
+  json j = d.wait(jr.js()["id"], {"successful", "failed"});
+  ASSERT_EQ(j["status"], "successful") << j.dump();
+  EXPECT_EQ(d.get("/v1/jobs/" + j["id"].get<std::string>() + "/results").js()["rooms"][0]["surfaces"].size(), 6u);
+
+  json manifest = {{"scans", {{{"file", "site.e57"}, {"scan", 0}}}}};
+  std::string tar = make_archive(dir + "/e57.tar", {{"scans.json", manifest.dump()}, {"site.e57", slurp(e57)}});
+  Response b = d.post("/v1/jobs", tar, {{"Content-Type", "application/x-tar"}});
+  ASSERT_EQ(b.status, 201) << b.body;
+  EXPECT_EQ(d.wait(b.js()["id"], {"successful", "failed"})["status"], "successful");
+  // A scan the file does not hold fails the job with the reader's message.
+  json bad = {{"scans", {{{"file", "site.e57"}, {"scan", 3}}}}};
+  Response bb = d.post("/v1/jobs", make_archive(dir + "/e57bad.tar", {{"scans.json", bad.dump()}, {"site.e57", slurp(e57)}}),
+                       {{"Content-Type", "application/x-tar"}});
+  ASSERT_EQ(bb.status, 201) << bb.body;
+  json f = d.wait(bb.js()["id"], {"successful", "failed"});
+  EXPECT_EQ(f["status"], "failed");
+  EXPECT_NE(f.value("error", "").find("no scan '3'"), std::string::npos) << f.dump();
+}
+
 TEST(Server, BadRequestsGetClearProblems) {
   Daemon d;
   auto post_json = [&](const json& j) { return d.post("/v1/jobs", j.dump(), {{"Content-Type", "application/json"}}); };

@@ -22,7 +22,7 @@ TEST(E57Multiscan, OneE57ReconstructsTheSameModelAsPlyAndManifest) {
     in.manifest = scene + "/scans.json";
     model[k] = run_job(in, JobOptions{}, out).model;
   }
-  ASSERT_TRUE(fs::exists(tmp.file("e57/scans.e57")));
+  ASSERT_TRUE(std::filesystem::exists(tmp.file("e57/scans.e57")));
   const auto& a = model[0]["rooms"][0];
   const auto& b = model[1]["rooms"][0];
   EXPECT_NEAR(a["floor_z"].get<double>(), b["floor_z"].get<double>(), 1e-3);
