@@ -378,11 +378,15 @@ class Unpacker {
     if (head_ == vals_.size()) vals_.clear(), head_ = 0;
     else if (head_ > (1u << 16) && head_ * 2 > vals_.size()) vals_.erase(vals_.begin(), vals_.begin() + head_), head_ = 0;
   }
-  void feed(const std::uint8_t* p, std::size_t n) {
+  std::size_t staged() const { return stage_len_; }
+  // Appends n bytes and decodes at most `limit` values (the records still wanted); bytes past
+  // them stay staged (bounded by the caller), never decoded into a queue 64x their size.
+  void feed(const std::uint8_t* p, std::size_t n, std::uint64_t limit) {
     if (constant() || n == 0) return;
+    const std::uint64_t want = limit > ready() ? limit - ready() : 0;
     // Fast path: byte-aligned floats with nothing pending.
     if (stage_len_ == 0 && bit_ == 0 && (f_.kind == Field::f32 || f_.kind == Field::f64)) {
-      const std::size_t w = f_.kind == Field::f32 ? 4 : 8, cnt = n / w;
+      const std::size_t w = f_.kind == Field::f32 ? 4 : 8, cnt = static_cast<std::size_t>(std::min<std::uint64_t>(n / w, want));
       const std::size_t at = vals_.size();
       vals_.resize(at + cnt);
       double* o = vals_.data() + at;
@@ -395,7 +399,7 @@ class Unpacker {
     }
     append_stage(p, n);
     const std::uint64_t avail = static_cast<std::uint64_t>(stage_len_) * 8 - bit_;
-    const std::size_t cnt = static_cast<std::size_t>(avail / f_.bits);
+    const std::size_t cnt = static_cast<std::size_t>(std::min<std::uint64_t>(avail / f_.bits, want));
     const std::size_t at = vals_.size();
     vals_.resize(at + cnt);
     double* o = vals_.data() + at;
@@ -479,6 +483,7 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
     pg.fail(phys, where + " claims " + std::to_string(d.records) + " records of " + std::to_string(bits) + " bits, its section of " +
                       std::to_string(sec_len) + " bytes holds at most " + std::to_string((sec_len - kSectionHeader) * 8 / bits));
   if (d.records == 0) return;
+  if (bits == 0) pg.fail(phys, where + ": every prototype field is a constant (0 bits); " + std::to_string(d.records) + " records would all be one point");
 
   PointCloud& cloud = s.cloud;
   const std::size_t base = cloud.size();
@@ -617,7 +622,11 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
                                    std::to_string(len - pos) + " bytes after its header)");
     for (std::size_t i = 0; i < nbs; ++i) {
       const std::size_t bl = get<std::uint16_t>(pkt.data() + 6 + 2 * i);
-      if (un[i]) un[i]->feed(pkt.data() + pos, bl);
+      if (un[i]) {
+        un[i]->feed(pkt.data() + pos, bl, d.records - done);
+        if (un[i]->staged() > (64u << 20))
+          pg.fail(to_physical(at), "bytestream '" + d.fields[i].name + "' runs more than 64 MiB ahead of the others (" + where + ")");
+      }
       pos += bl;
     }
     for (std::size_t n; (n = ready()) > 0;) emit(std::min<std::size_t>(n, 1u << 16));
