@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <set>
 
 #include "cli/commands.hpp"
 #include "cli/inputs.hpp"
@@ -49,11 +50,12 @@ Run add_convert(CLI::App& app) {
                   : c == "float"   ? io::E57WriteOptions::Coords::cartesian_float
                                    : io::E57WriteOptions::Coords::cartesian_double;
       std::vector<io::E57WriteScan> ws;
+      std::set<std::string> guids;  // a guid read from an input is kept unless another scan took it
       for (std::size_t k = 0; k < scans.size(); ++k) {
         io::E57WriteScan w;
         w.cloud = &scans[k].cloud;
         w.name = scans[k].e57_name.empty() ? std::filesystem::path(scans[k].file).filename().string() : scans[k].e57_name;
-        if (!scans[k].e57_guid.empty()) w.guid = scans[k].e57_guid;
+        if (!scans[k].e57_guid.empty() && guids.insert(scans[k].e57_guid).second) w.guid = scans[k].e57_guid;
         w.pose = scans[k].cloud.origin.has_value();
         if (w.pose) w.translation = *scans[k].cloud.origin;
         ws.push_back(w);

@@ -345,7 +345,11 @@ void write_e57(const std::string& path, const std::vector<E57WriteScan>& scans, 
       const E57WriteScan& s = scans[k];
       const Plan& p = plans[k];
       pugi::xml_node sc = child(d3, "vectorChild", "Structure");
-      leaf(sc, "guid", "String", s.guid.empty() ? guid_of(s.name + "#" + std::to_string(k)) : s.guid);
+      // Derived from the content, so the same scans give the same file (and other scans another guid).
+      std::string seed = s.name + "#" + std::to_string(k) + "#" + std::to_string(s.cloud->size());
+      if (!s.cloud->empty())
+        for (const Vec3d& p : {s.cloud->world(0), s.cloud->world(s.cloud->size() - 1)}) seed += num(p[0]) + num(p[1]) + num(p[2]);
+      leaf(sc, "guid", "String", s.guid.empty() ? guid_of(seed) : s.guid);
       leaf(sc, "name", "String", s.name);
       if (s.pose) {
         pugi::xml_node pose = child(sc, "pose", "Structure");

@@ -12,7 +12,6 @@
 
 #include "pipeline/core/json_schema.hpp"
 #include <string>
-#include <vector>
 
 namespace {
 struct Result {
@@ -91,7 +90,8 @@ TEST(Cli, ConvertToE57AndBackAndInfoListsItsScans) {
     EXPECT_EQ(s["e57"]["scan"], k);
     EXPECT_EQ(s["e57"]["name"], "tiny_room.ply");
     EXPECT_EQ(s["e57"]["fields"], nlohmann::json({"sphericalRange", "sphericalAzimuth", "sphericalElevation", "sphericalInvalidState"}));
-    for (int c = 0; c < 3; ++c) EXPECT_NEAR(s["origin"][c].get<double>(), std::vector<double>{2.0, 1.5, 1.4}[c], 1e-9);
+    const double want[3] = {2.0, 1.5, 1.4};
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(s["origin"][c].get<double>(), want[c], 1e-9);
   }
   EXPECT_NE(j["scans"][0]["e57"]["guid"], j["scans"][1]["e57"]["guid"]);
   // Back to one PLY with a scan_id per point; the points within the writer's 0.1 mm.
