@@ -460,6 +460,11 @@ class Unpacker {
   std::size_t head_ = 0;
 };
 
+// Attribute values as float without overflowing (a file may hold any double).
+float to_float(double v) {
+  return std::isnan(v) ? static_cast<float>(v) : static_cast<float>(std::clamp(v, -3.0e38, 3.0e38));
+}
+
 void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) {
   const std::string where = "XML " + d.xml_path + "/points";
   const std::uint64_t phys = d.file_offset;
@@ -557,7 +562,8 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
         y = R[3] * px + R[4] * py + R[5] * pz + d.t[1];
         z = R[6] * px + R[7] * py + R[8] * pz + d.t[2];
       }
-      if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
+      // Beyond 10^12 m is no scan (and would overflow the float storage): counted with NaN/Inf.
+      if (!(std::fabs(x) < 1e12 && std::fabs(y) < 1e12 && std::fabs(z) < 1e12)) {
         ++cloud.dropped_nonfinite;
         continue;
       }
@@ -568,16 +574,16 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
       ++m;
       if (inten) {
         const double v = vp[d.role[INTENSITY]][k];
-        inten->data.push_back(static_cast<float>(d.inorm ? (v - d.imin) / (d.imax - d.imin) : v));
+        inten->data.push_back(to_float(d.inorm ? (v - d.imin) / (d.imax - d.imin) : v));
       }
       if (rgb)
         for (int ch = 0; ch < 3; ++ch) {
           const int fi = d.role[RED + ch];
           const double v = fi >= 0 ? vp[fi][k] : d.cmin[ch];
-          rgb->data.push_back(static_cast<float>((v - d.cmin[ch]) / (d.cmax[ch] - d.cmin[ch]) * 255.0));
+          rgb->data.push_back(to_float((v - d.cmin[ch]) / (d.cmax[ch] - d.cmin[ch]) * 255.0));
         }
-      if (row) row->data.push_back(static_cast<float>(vp[d.role[ROW]][k]));
-      if (col) col->data.push_back(static_cast<float>(vp[d.role[COL]][k]));
+      if (row) row->data.push_back(to_float(vp[d.role[ROW]][k]));
+      if (col) col->data.push_back(to_float(vp[d.role[COL]][k]));
     }
     cloud.truncate(first + m);
     for (auto& u : un)
