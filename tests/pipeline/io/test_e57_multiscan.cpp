@@ -16,6 +16,7 @@ TEST(E57Multiscan, OneE57ReconstructsTheSameModelAsPlyAndManifest) {
   for (int k = 0; k < 2; ++k) {
     SynthOptions so;
     so.preset = "multiscan", so.seed = 202, so.format = k == 0 ? "ply" : "e57";
+    so.step_deg = 0.3;  // 4 x 400 k points: the same room as at 0.2°, under ASan in half the time
     const std::string scene = tmp.file(so.format), out = scene + "_out";
     run_synth(so, scene);
     JobInputs in;
