@@ -26,6 +26,7 @@ PKGS=(
   libbenchmark-dev
   prometheus-cpp-dev
   libarchive-dev
+  libpugixml-dev                     # E57 XML section
   liblzf-dev
   libssl-dev
   wrk                                # tests/bench/bench_server.sh
@@ -49,7 +50,7 @@ echo "install-deps.sh: all ${#PKGS[@]} packages present"
 
 # npm packages, pinned by their package-lock.json: web/ holds three.js, which the build
 # embeds into the daemon (the dashboard); tools/ the test tools (Khronos glTF validator,
-# web-ifc, playwright-core, @readme/openapi-parser). Node comes from the machine or Debian.
+# web-ifc, web-e57, playwright-core, @readme/openapi-parser). Node comes from the machine or Debian.
 if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
   apt-get install -y -q --no-install-recommends nodejs npm
 fi
