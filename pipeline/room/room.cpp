@@ -27,6 +27,7 @@ void RoomOptions::check() const {
   if (!(min_wall_span > 0)) bad("min_wall_span", min_wall_span, "must be positive");
   if (!(door_min_width > 0 && door_max_width > door_min_width)) bad("door_max_width", door_max_width, "must exceed door_min_width > 0");
   if (!(smoothness >= 0)) bad("smoothness", smoothness, "must be >= 0");
+  if (!(min_wall_length >= 0 && min_wall_length < 2)) bad("min_wall_length", min_wall_length, "must be within [0, 2) m");
   if (!(min_room_area > 0)) bad("min_room_area", min_room_area, "must be positive");
   if (!(wall_margin >= 0 && wall_margin < 0.5)) bad("wall_margin", wall_margin, "must be within [0, 0.5) m");
   if (!(max_wall_thickness > 0.03)) bad("max_wall_thickness", max_wall_thickness, "must exceed 0.03 m");

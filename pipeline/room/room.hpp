@@ -30,6 +30,7 @@ struct RoomOptions {
   double door_min_width = 0.6;      // m, a gap under a lintel this wide...
   double door_max_width = 1.6;      // m, ...up to this is a door between two rooms
   double smoothness = 1.0;          // m, weight of cutting the plan where no wall stands, per m of cut
+  double min_wall_length = 0.2;     // m, shorter walls of a room outline are steps between two rooms' lines, removed
   double min_room_area = 1.5;       // m², smaller inside regions are no room (door reveals, slivers)
   double wall_margin = 0.06;        // m, floor/ceiling points this near a wall line are no evidence of floor space (wall feet)
   double max_wall_thickness = 0.5;  // m, two facing walls of two rooms at most this apart are one wall

@@ -51,7 +51,7 @@ void read_options(JsonFields& f, RoomOptions& o) {
       .get("merge_offset", o.merge_offset).get("allow_missing_ceiling", o.allow_missing_ceiling)
       .get("plan_cell", o.plan_cell).get("extend", o.extend).get("wall_top_tolerance", o.wall_top_tolerance).get("min_wall_span", o.min_wall_span)
       .get("door_min_width", o.door_min_width).get("door_max_width", o.door_max_width).get("smoothness", o.smoothness)
-      .get("min_room_area", o.min_room_area).get("max_wall_thickness", o.max_wall_thickness).get("wall_margin", o.wall_margin);
+      .get("min_room_area", o.min_room_area).get("max_wall_thickness", o.max_wall_thickness).get("wall_margin", o.wall_margin).get("min_wall_length", o.min_wall_length);
 }
 
 }  // namespace roomtrace

@@ -199,6 +199,16 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
   std::sort(order.begin(), order.end(), [&](int a, int b) { return planes[a].inliers.size() > planes[b].inliers.size(); });
   const double ma = std::cos(opt.merge_angle_deg * M_PI / 180);
   std::vector<Candidate> cands;
+  std::vector<std::array<double, 2>> extent;  // per candidate, along its t
+  auto span = [&](const Plane& p, const Vector2d& t) {
+    std::array<double, 2> e{1e300, -1e300};
+    for (auto i : p.inliers) {
+      const Vector3d q = pt(cloud, i);
+      const double sv = t.dot(Vector2d(q.x(), q.y()));
+      e[0] = std::min(e[0], sv), e[1] = std::max(e[1], sv);
+    }
+    return e;
+  };
   for (int k : order) {
     const Plane& p = planes[k];
     Vector2d n(p.normal[0], p.normal[1]);
@@ -206,11 +216,19 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
     double d = p.d / len;
     n /= len;
     bool merged = false;
-    for (auto& c : cands) {
+    for (std::size_t ci = 0; ci < cands.size(); ++ci) {
+      Candidate& c = cands[ci];
       const double dot = c.n.dot(n);
       if (std::fabs(dot) < ma) continue;
       const Vector2d cen(p.centroid[0], p.centroid[1]);
-      if (std::fabs(c.n.dot(cen) + c.d) > opt.merge_offset) continue;
+      const double off = std::fabs(c.n.dot(cen) + c.d);
+      if (off > opt.merge_offset) continue;
+      // Pieces a few cm apart are one wall only where they meet along it (a door leaf in its
+      // gap); far apart along the line they are two rooms' walls nearly in line.
+      const auto e = span(p, c.t);
+      const double gap = std::max(e[0] - extent[ci][1], extent[ci][0] - e[1]);
+      if (off > 0.015 && gap > 0.5) continue;
+      extent[ci] = {std::min(extent[ci][0], e[0]), std::max(extent[ci][1], e[1])};
       c.planes.push_back(k);
       merged = true;
       break;
@@ -219,6 +237,7 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       Candidate c;
       c.n = n, c.d = d, c.t = Vector2d(-n.y(), n.x());
       c.planes.push_back(k);
+      extent.push_back(span(p, c.t));
       cands.push_back(std::move(c));
     }
   }
@@ -333,10 +352,12 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       int lint = 0;
       for (int q = g0; q < g1; ++q) lint += c.bins[q] == lintel;
       const double len_a = (runs[r][1] - runs[r][0]) * kBin, len_b = (runs[r + 1][1] - runs[r + 1][0]) * kBin;
-      if (gap >= opt.door_min_width && gap <= opt.door_max_width && lint * 3 >= 2 * (g1 - g0)) {
-        c.doors.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // a door gap: a lintel over a floor-reaching hole
+      // A door gap: a lintel over a floor-reaching hole through which the floor is seen (a
+      // cabinet against the wall leaves a lintel-like strip too, but hides the floor).
+      if (gap >= opt.door_min_width && gap <= opt.door_max_width && lint * 3 >= 2 * (g1 - g0) && floor_seen_on(c, g0, g1, kBin)) {
+        c.doors.push_back({s0 + g0 * kBin, s0 + g1 * kBin});
         c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});
-      } else if (lint * 3 < (g1 - g0) && gap <= opt.max_gap && gap <= len_a + len_b && !floor_seen_on(c, g0, g1, kBin)) {
+      } else if (gap <= opt.max_gap && gap <= len_a + len_b && !floor_seen_on(c, g0, g1, kBin)) {
         c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // unseen wall (a shelf in front): bridged
       }
     }
@@ -376,6 +397,54 @@ void clip_to_box(Vector2d& a, Vector2d& b, const plan::Grid& g) {
   if (t0 >= t1) return;
   const Vector2d a0 = a;
   a = a0 + t0 * d, b = a0 + t1 * d;
+}
+
+// Removes walls shorter than min_len from an outline: a short step between two parallel walls
+// (two rooms' lines a few cm apart, a sliver at a corner) goes with the shorter wall beside
+// it, a short cut across a corner goes; the neighbours meet where their lines cross.
+void simplify_outline(std::vector<P2>& poly, std::vector<int>& cand, double min_len) {
+  auto len = [&](std::size_t i) {
+    const P2 &a = poly[i], &b = poly[(i + 1) % poly.size()];
+    return std::hypot(b[0] - a[0], b[1] - a[1]);
+  };
+  auto dir = [&](std::size_t i) {
+    const P2 &a = poly[i], &b = poly[(i + 1) % poly.size()];
+    return Vector2d(b[0] - a[0], b[1] - a[1]).normalized();
+  };
+  // Lines of edges h and j meet at X; false when they are parallel.
+  auto meet = [&](std::size_t h, std::size_t j, P2& X) {
+    const Vector2d a(poly[h][0], poly[h][1]), u = dir(h), b(poly[j][0], poly[j][1]), v = dir(j);
+    const double den = u.x() * v.y() - u.y() * v.x();
+    if (std::fabs(den) < std::sin(10 * M_PI / 180)) return false;
+    const double t = ((b.x() - a.x()) * v.y() - (b.y() - a.y()) * v.x()) / den;
+    X = {a.x() + t * u.x(), a.y() + t * u.y()};
+    return true;
+  };
+  for (int guard = 0; guard < 1000 && poly.size() > 3; ++guard) {
+    std::size_t i = 0;
+    for (std::size_t k = 1; k < poly.size(); ++k)
+      if (len(k) < len(i)) i = k;
+    if (len(i) >= min_len) break;
+    const std::size_t n = poly.size(), h = (i + n - 1) % n, j = (i + 1) % n;
+    P2 X;
+    std::vector<std::size_t> drop;  // edges to remove (their start vertices)
+    std::size_t a = h, b = j;       // the edges that then meet
+    if (meet(h, j, X)) {
+      drop = {i};
+    } else {
+      // A step: the shorter neighbour goes too, its other neighbour meets the longer one.
+      if (len(h) <= len(j)) drop = {h, i}, a = (h + n - 1) % n, b = j;
+      else drop = {i, j}, a = h, b = (j + 1) % n;
+      if (poly.size() - drop.size() < 3 || !meet(a, b, X)) break;
+    }
+    // Vertex b (start of edge b) becomes X; the dropped edges' start vertices go.
+    poly[b] = X;
+    std::sort(drop.begin(), drop.end());
+    for (auto it = drop.rbegin(); it != drop.rend(); ++it) {
+      poly.erase(poly.begin() + static_cast<std::ptrdiff_t>(*it));
+      cand.erase(cand.begin() + static_cast<std::ptrdiff_t>(*it));
+    }
+  }
 }
 
 // ---- free space: scanner rays in plan ------------------------------------------------
@@ -688,6 +757,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
         p.edge_cands.push_back(ec[i]);
       }
     }
+    simplify_outline(p.poly, p.edge_cands, opt.min_wall_length);
   }
 
   // Surfaces per room.
