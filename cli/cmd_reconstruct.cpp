@@ -43,9 +43,12 @@ Run add_reconstruct(CLI::App& app) {
     };
     JobResult r = run_job({a->in.inputs, a->in.manifest, a->in.format, a->in.columns}, o, a->out, ctx);
     for (auto& w : r.model["warnings"]) std::cerr << "reconstruct: warning: " << w.get<std::string>() << "\n";
-    const auto& room = r.model["rooms"][0];
-    std::cerr << "reconstruct: " << room["surfaces"].size() << " surfaces, floor at " << room["floor_z"].get<double>() << " m -> "
-              << a->out << "/model.json (" << r.artifacts.size() << " artifacts)\n";
+    std::size_t surfaces = 0, openings = 0;
+    for (const auto& room : r.model["rooms"])
+      for (const auto& s : room["surfaces"]) ++surfaces, openings += s.value("openings", nlohmann::json::array()).size();
+    std::cerr << "reconstruct: " << r.model["rooms"].size() << " room(s), " << surfaces << " surfaces, " << openings << " openings, "
+              << r.model.value("connections", nlohmann::json::array()).size() << " door link(s) -> " << a->out << "/model.json, "
+              << a->out << "/plan.png (" << r.artifacts.size() << " artifacts)\n";
     return 0;
   };
 }

@@ -243,7 +243,12 @@ async function main() {
     check('the reconstructed cloud is drawn as points', pts > 1000, `${pts}`);
     await page.selectOption('#point-colour', 'source');
     await page.uncheck('#layer-wall');
-    const hidden = await wallPixels(page);
+    // The view redraws on its next frame: on a loaded machine that can take a while.
+    let hidden = await wallPixels(page);
+    for (const t0 = Date.now(); hidden.wall >= 0.01 && Date.now() - t0 < 15000;) {
+      await page.waitForTimeout(250);
+      hidden = await wallPixels(page);
+    }
     await page.check('#layer-wall');
     check('the wall layer toggles', hidden.wall < 0.01, JSON.stringify(hidden));
     if (SHOTS) {
