@@ -40,6 +40,7 @@ void RhtOptions::check() const {
   if (max_iterations < 1) bad("RhtOptions.max_iterations", static_cast<double>(max_iterations), "must be positive");
   if (stall_iterations < 1) bad("RhtOptions.stall_iterations", static_cast<double>(stall_iterations), "must be positive");
   if (max_rejections < 1) bad("RhtOptions.max_rejections", max_rejections, "must be positive");
+  if (!(block == 0 || (block >= 2 && block <= 1000))) bad("RhtOptions.block", block, "must be 0 (one accumulator) or within [2, 1000] m");
 }
 
 void RansacOptions::check() const {

@@ -19,7 +19,7 @@ struct PlaneFitOptions {
   double max_rms = 0.012;            // m, RMS of the inliers after the refit ("non-planar" above)
   double patch_cell = 0.08;          // m, grid of the connectivity test in the plane
   double outline_alpha = 0.0;        // m, alpha radius of the concave outline; 0 = 2 patch cells
-  int max_planes = 60;
+  int max_planes = 250;              // a storey of 15 rooms holds ~150 (walls, floors, ceilings, furniture tops)
   void check(const std::string& owner) const;
 };
 
@@ -30,6 +30,7 @@ struct RhtOptions {
   double rho_step = 0.05;            // m, accumulator step in distance from the centroid
   double angle_step_deg = 2.0;       // deg, latitude step of the ball; longitude bins shrink with cos(latitude)
   int accumulator_threshold = 40;    // votes in one cell that trigger a candidate
+  double block = 8.0;                // m, votes counted per plan block of this size, ρ from its centre (0 = one global accumulator)
   std::int64_t max_iterations = 3000000;   // triples sampled at most (guarantees termination)
   std::int64_t stall_iterations = 30000;   // stop after this many triples without a new plane
   int max_rejections = 400;          // stop after this many rejected candidates in a row

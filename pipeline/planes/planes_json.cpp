@@ -10,7 +10,7 @@ void read_options(JsonFields& f, PlaneFitOptions& o) {
 void read_options(JsonFields& f, RhtOptions& o) {
   f.object("fit", [&](JsonFields& s) { read_options(s, o.fit); })
       .get("min_point_distance", o.min_point_distance).get("max_point_distance", o.max_point_distance)
-      .get("rho_step", o.rho_step).get("angle_step_deg", o.angle_step_deg).get("accumulator_threshold", o.accumulator_threshold)
+      .get("rho_step", o.rho_step).get("angle_step_deg", o.angle_step_deg).get("accumulator_threshold", o.accumulator_threshold).get("block", o.block)
       .get("max_iterations", o.max_iterations).get("stall_iterations", o.stall_iterations).get("max_rejections", o.max_rejections)
       .get("random_seed", o.random_seed);
 }
@@ -29,7 +29,7 @@ json fit_json(const PlaneFitOptions& o) {
 
 json to_json(const RhtOptions& o) {
   return {{"fit", fit_json(o.fit)}, {"min_point_distance", o.min_point_distance}, {"max_point_distance", o.max_point_distance},
-          {"rho_step", o.rho_step}, {"angle_step_deg", o.angle_step_deg}, {"accumulator_threshold", o.accumulator_threshold},
+          {"rho_step", o.rho_step}, {"angle_step_deg", o.angle_step_deg}, {"accumulator_threshold", o.accumulator_threshold}, {"block", o.block},
           {"max_iterations", o.max_iterations}, {"stall_iterations", o.stall_iterations}, {"max_rejections", o.max_rejections},
           {"random_seed", o.random_seed}};
 }

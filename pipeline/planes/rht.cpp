@@ -1,5 +1,6 @@
 // Randomized Hough Transform (Borrmann et al. 2011) with the ball accumulator.
 #include <cmath>
+#include <unordered_map>
 
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/planes/plane_common.hpp"
@@ -38,10 +39,26 @@ class BallAccumulator {
     if (votes_[cell] < 65535) ++votes_[cell];
     return votes_[cell];
   }
+  // The same cells for a plan block other than the centre one, kept sparse (a storey has
+  // hundreds of blocks, most with a few thousand touched cells).
+  int vote_far(std::uint64_t block, const Eigen::Vector3d& n, double rho, std::uint64_t& key) {
+    std::size_t cell;
+    const int k = std::min(nphi_ - 1, static_cast<int>(std::acos(std::clamp(n.z(), -1.0, 1.0)) / dphi_));
+    double theta = std::atan2(n.y(), n.x());
+    if (theta < 0) theta += 2 * M_PI;
+    const int t = std::min(ntheta_[k] - 1, static_cast<int>(theta / (2 * M_PI) * ntheta_[k]));
+    cell = static_cast<std::size_t>(offset_[k] + t) * nrho_ + std::min(nrho_ - 1, static_cast<int>(rho / drho_));
+    key = block << 32 | cell;
+    std::uint16_t& v = far_[key];
+    if (v < 65535) ++v;
+    return v;
+  }
   void clear_cell(std::size_t cell) { votes_[cell] = 0; }
+  void clear_far(std::uint64_t key) { far_.erase(key); }
   void clear() {  // only the touched cells: cheap after every detection
     for (auto c : touched_) votes_[c] = 0;
     touched_.clear();
+    far_.clear();
   }
 
  private:
@@ -50,6 +67,7 @@ class BallAccumulator {
   std::vector<int> ntheta_, offset_;
   std::vector<std::uint16_t> votes_;
   std::vector<std::size_t> touched_;
+  std::unordered_map<std::uint64_t, std::uint16_t> far_;
 };
 
 }  // namespace
@@ -67,8 +85,14 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     sum.seconds = now_seconds() - t0;
     return planes::finish(std::move(out), std::move(sum), pool);
   }
+  // Votes are collected per plan block, ρ measured from the block's centre: a triple's normal
+  // is off by a degree or so, which moves ρ by |p| · 0.02, so far from one centre a storey's
+  // walls would smear over many ρ cells and never reach the threshold. The centre block
+  // (around the cloud's centre) is the classic global accumulator.
+  const double B = opt.block > 0 ? opt.block : 1e9;
   double rho_max = 0;
   for (const auto& p : pool.p) rho_max = std::max(rho_max, static_cast<double>(p.norm()));
+  rho_max = std::min(rho_max, B * 0.71 + 10.0);  // the reach of a block: half its diagonal and the storey's height
   BallAccumulator acc(opt.angle_step_deg * M_PI / 180, opt.rho_step, rho_max);
   planes::NeighbourGrid grid(pool);
   std::mt19937_64 rng(opt.random_seed);
@@ -93,10 +117,16 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     const double len = n.norm();
     if (len < 1e-9) continue;  // collinear
     n /= len;
-    double rho = n.dot(p1);
+    const double bx = std::floor(p1.x() / B + 0.5), by = std::floor(p1.y() / B + 0.5);
+    const bool centre_block = bx == 0 && by == 0;
+    double rho = n.dot(p1 - Eigen::Vector3d(bx * B, by * B, 0));
     if (rho < 0) n = -n, rho = -rho;
-    std::size_t cell;
-    if (acc.vote(n, rho, cell) < opt.accumulator_threshold) continue;
+    std::size_t cell = 0;
+    std::uint64_t key = 0;
+    const std::uint64_t block = (static_cast<std::uint64_t>(static_cast<std::int64_t>(bx) + 32768) & 0xffff) << 16 |
+                                (static_cast<std::uint64_t>(static_cast<std::int64_t>(by) + 32768) & 0xffff);
+    if ((centre_block ? acc.vote(n, rho, cell) : acc.vote_far(block, n, rho, key)) < opt.accumulator_threshold) continue;
+    rho = n.dot(p1);  // the plane in the pool's frame
     ++sum.candidates;
     Plane pl;
     std::vector<std::uint32_t> rejected;
@@ -105,7 +135,8 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
       ++sum.rejected[planes::verdict_name(v)];
       for (auto i : rejected) pool.spend(i);  // they keep their place in the pool, but stop voting
       ++rejections;
-      acc.clear_cell(cell);
+      if (centre_block) acc.clear_cell(cell);
+      else acc.clear_far(key);
       continue;
     }
     pl.votes = opt.accumulator_threshold;
@@ -113,7 +144,11 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     for (auto i : rejected) pool.spend(i);
     grid.maybe_compact(pool);
     out.push_back(std::move(pl));
-    acc.clear();
+    // Only the winning cell is emptied: the other cells keep their votes, so a storey's small
+    // walls gather votes over the whole run instead of starting again after every plane (a
+    // cell left over from a found plane's spread can only fire on a triple that fits it).
+    if (centre_block) acc.clear_cell(cell);
+    else acc.clear_far(key);
     since_plane = 0;
     rejections = 0;
   }
