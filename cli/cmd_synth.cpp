@@ -16,13 +16,13 @@ Run add_synth(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("synth", "Generate an interior, scan it with a simulated laser scanner, write scans and truth");
   sub->add_option("--preset", o->preset, "scene: " + names)->capture_default_str();
   sub->add_option("--seed", o->seed, "random seed (same seed, same files)")->capture_default_str();
-  sub->add_option("--step", o->step_deg, "angular step of the scanner in degrees (0 = preset default: 0.2, large 0.05)");
+  sub->add_option("--step", o->step_deg, "angular step of the scanner in degrees (0 = preset default: 0.2, large 0.05, storey 0.15)");
   sub->add_option("--noise", o->noise_sigma, "range noise sigma in metres")->capture_default_str();
   sub->add_option("--max-range", o->max_range, "scanner max range in metres")->capture_default_str();
   sub->add_option("--fov-min", o->fov_min_deg, "lowest elevation in degrees")->capture_default_str();
   sub->add_option("--fov-max", o->fov_max_deg, "highest elevation in degrees")->capture_default_str();
   sub->add_option("--cell", o->cell, "cell of the truth visibility grids in metres")->capture_default_str();
-  sub->add_option("--rooms", o->rooms, "preset floor: number of rooms (default 3)");
+  sub->add_option("--rooms", o->rooms, "floor, heights: rooms in the row (default 3); corridor, storey: offices per side of the corridor (default 3, storey 5)");
   sub->add_flag("--intensity", o->intensity, "write a per-point intensity");
   sub->add_option("--format", o->format, "ply: scan_NNN.ply per scan; e57: one scans.e57 with every scan, its pose, spherical coordinates and invalid records")
       ->check(CLI::IsMember({"ply", "e57"}))->capture_default_str();

@@ -313,6 +313,49 @@ SceneSpec corridor(Jitter& j, int n) {
   return s;
 }
 
+// The benchmark storey, L-shaped: the corridor wing (n offices per side, a corridor with a
+// suspended ceiling) and a wing of m walk-through rooms north of the east-most office, the
+// last with a slanted (non-Manhattan) outer wall; ceilings differ per room; every room has
+// a scan and the ground and facades are seen through the windows.
+SceneSpec storey(Jitter& j, int n) {
+  SceneSpec s = corridor(j, n);
+  const double to = 0.25, ti = 0.12, h = ti / 2;
+  RoomSpec& cor = s.rooms.back();
+  cor.ceiling_z = j(2.6, 0.03);
+  RoomSpec& east = s.rooms[2 * n - 1];  // north side, east-most: its outer wall becomes shared
+  const double xb0 = east.polygon[0].x, xb1 = east.polygon[1].x, Wb = xb1 - xb0;
+  double y = east.polygon[2].y + ti;
+  east.thickness[2] = h;
+  east.openings[2].clear();
+  auto shared_door = [&](RoomSpec& below, RoomSpec& above) {  // below's edge 2 runs xb1 → xb0, above's edge 0 xb0 → xb1
+    const double w = 0.9, u = j(Wb / 2 - 0.45, Wb / 2 - 0.8);
+    OpeningSpec a = door(u, w, 2.05, true), b = door(Wb - u - w, w, 2.05, true);
+    a.corridor = b.corridor = false;
+    b.leaf = false;
+    above.openings[0].push_back(a);
+    below.openings[2].push_back(b);
+  };
+  const int m = 4;
+  const double hs[] = {3.2, 2.8, 3.0, 2.7};
+  std::size_t below = static_cast<std::size_t>(2 * n - 1);
+  for (int k = 0; k < m; ++k) {
+    const double L = j(4.2, 0.4);
+    RoomSpec r = box_room("R" + std::to_string(2 * n + 2 + k), xb0, y, Wb, L, j(hs[k], 0.05), h);
+    r.thickness[1] = r.thickness[3] = to;
+    if (k + 1 == m) r.thickness[2] = to, r.polygon[2].y += j(1.0, 0.2);  // the slanted north wall (~14°)
+    r.openings[1] = {window(j(L / 2 - 0.6, 0.3), 1.2, j(0.9, 0.05), 1.3)};
+    if (k + 1 == m) r.openings[2] = {window(j(Wb / 2 - 0.6, 0.3), 1.2, j(0.9, 0.05), 1.3)};
+    shared_door(s.rooms[below], r);
+    table(s.extra, xb0 + Wb * 0.45, y + L * 0.55, 1.4, 0.7, 0.74, j(0, 0.1));
+    against_wall(s.extra, r.polygon[3], r.polygon[0], j(0.8, 0.2), 1.2, 0.45, 1.9, false);  // a cabinet on the west wall
+    s.scans.push_back(scanner(j, xb0 + Wb * 0.6, y + L * 0.35));
+    s.rooms.push_back(r);
+    below = s.rooms.size() - 1;
+    y += L + ti;
+  }
+  return s;
+}
+
 // Rooms in a row with different ceiling heights (a low room, a tall meeting room).
 SceneSpec heights(Jitter& j, int n) {
   SceneSpec s = floor_plan(j, n);
@@ -352,7 +395,7 @@ SceneSpec beams(Jitter& j) {
 }  // namespace
 
 const std::vector<std::string>& preset_names() {
-  static const std::vector<std::string> n = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large", "floor", "corridor", "heights", "beams"};
+  static const std::vector<std::string> n = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large", "floor", "corridor", "heights", "beams", "storey"};
   return n;
 }
 
@@ -371,6 +414,7 @@ SceneSpec make_preset(const std::string& name, std::mt19937_64& rng, int rooms) 
   else if (name == "corridor") s = corridor(j, rooms > 0 ? rooms : 3);
   else if (name == "heights") s = heights(j, rooms > 0 ? rooms : 3);
   else if (name == "beams") s = beams(j);
+  else if (name == "storey") s = storey(j, rooms > 0 ? rooms : 5);
   else {
     std::string known;
     for (auto& k : preset_names()) known += (known.empty() ? "" : ", ") + k;

@@ -271,7 +271,7 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
   const double t0 = now_seconds();
   std::mt19937_64 rng(mix(opt.seed, 0x5eed));
   SceneSpec spec = make_preset(opt.preset, rng, opt.rooms);
-  const double step = opt.step_deg > 0 ? opt.step_deg : (opt.preset == "large" ? 0.05 : 0.2);
+  const double step = opt.step_deg > 0 ? opt.step_deg : (opt.preset == "large" ? 0.05 : opt.preset == "storey" ? 0.15 : 0.2);
   Scene sc;
   build_solids(spec, sc);
   fs::create_directories(fs::path(dir) / "truth");

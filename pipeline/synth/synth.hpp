@@ -10,7 +10,7 @@ namespace roomtrace {
 struct SynthOptions {
   std::string preset = "office";
   std::uint64_t seed = 1;
-  double step_deg = 0;          // deg, angular step of the scanner; 0 = the preset's (0.2, large 0.05)
+  double step_deg = 0;          // deg, angular step of the scanner; 0 = the preset's (0.2, large 0.05, storey 0.15)
   double noise_sigma = 0.003;   // m, Gaussian range noise
   double max_range = 60;        // m
   double fov_min_deg = -40;     // deg, lowest elevation seen (a disc under the scanner is never seen)
@@ -18,7 +18,7 @@ struct SynthOptions {
   double cell = 0.02;           // m, cell of the truth visibility grids
   double distance = 0.10;       // m, points within this of a surface count as the surface (as the pipeline's d)
   bool intensity = false;       // write a per-point intensity
-  int rooms = 0;                // preset floor: number of rooms (0 = 3)
+  int rooms = 0;                // floor/heights: rooms in the row; corridor/storey: offices per side (0 = preset default)
   std::string format = "ply";   // ply: one PLY per scan; e57: every scan in DIR/scans.e57 (poses, spherical, invalid records)
   void check() const;           // throws OptionError naming the field
 };
