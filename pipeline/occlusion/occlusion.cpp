@@ -17,6 +17,7 @@
 namespace roomtrace {
 using Eigen::Vector2d;
 using Eigen::Vector3d;
+using Eigen::Vector3f;
 
 void OcclusionOptions::check() const {
   auto bad = [](const char* f, double v, const char* rule) {
@@ -217,6 +218,18 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     frames.push_back(make_frame(s, opt.cell, opt.max_cells));
     for (auto& c : s.corners) lo = lo.cwiseMin(v3(c)), hi = hi.cwiseMax(v3(c));
   }
+  // The points near the room's surfaces, found in one pass: each surface then looks at
+  // these, not at the whole storey's cloud (15 rooms × 6 surfaces passes over 25 M points
+  // took 50 s on the storey benchmark).
+  std::vector<std::uint32_t> near;
+  {
+    const Vector3f a = (lo - offv).cast<float>() - Vector3f::Constant(static_cast<float>(opt.distance + 0.01));
+    const Vector3f b = (hi - offv).cast<float>() + Vector3f::Constant(static_cast<float>(opt.distance + 0.01));
+    for (std::size_t i = 0; i < full.size(); ++i) {
+      const float* p = full.local(i);
+      if (p[0] >= a.x() && p[0] <= b.x() && p[1] >= a.y() && p[1] <= b.y() && p[2] >= a.z() && p[2] <= b.z()) near.push_back(static_cast<std::uint32_t>(i));
+    }
+  }
   for (auto& o : origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
   const bool need_behind = sum.origin_estimated && opt.see_through > 0;
   const Vector3d pad = Vector3d::Constant(opt.distance + opt.voxel + (need_behind ? opt.see_through : 0.0));
@@ -242,8 +255,9 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     const Vector3d u = v3(f.grid.u), v = v3(f.grid.v), o = v3(f.grid.origin) - offv;
     const double dl = f.d + f.n.dot(offv), inv = 1.0 / f.grid.cell, dist = opt.distance;
     const float nx = f.n.x(), ny = f.n.y(), nz = f.n.z();
-    for (std::size_t i = 0; i < full.size(); ++i) {
-      if ((i & 0xfffff) == 0) ctx.check_cancel();
+    for (std::size_t n = 0; n < near.size(); ++n) {
+      if ((n & 0xfffff) == 0) ctx.check_cancel();
+      const std::size_t i = near[n];
       const float* p = full.local(i);
       const double e = nx * p[0] + ny * p[1] + nz * p[2] + dl;
       if (std::fabs(e) > dist) continue;

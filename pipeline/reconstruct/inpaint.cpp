@@ -76,50 +76,105 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
     lab.push_back(l), surf.push_back(s), src.push_back(so);
   };
   std::mt19937_64 rng(opt.random_seed);
-  for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
+  const std::size_t ns = occ.surfaces.size();
+  auto in_surface = [&](std::size_t k, const Vec3d& p, std::uint8_t& lab) {
+    const SurfaceLabels& s = occ.surfaces[k];
+    const auto& g = s.grid;
+    const double q[3] = {p[0] - g.origin[0], p[1] - g.origin[1], p[2] - g.origin[2]};
+    const double su = (q[0] * g.u[0] + q[1] * g.u[1] + q[2] * g.u[2]) / g.cell, sv = (q[0] * g.v[0] + q[1] * g.v[1] + q[2] * g.v[2]) / g.cell;
+    if (su < 0 || sv < 0 || su >= g.width || sv >= g.height) return false;
+    lab = s.labels.at(static_cast<int>(su), g.height - 1 - static_cast<int>(sv));
+    return lab != static_cast<std::uint8_t>(CellLabel::none) && lab != static_cast<std::uint8_t>(CellLabel::opening);
+  };
+  auto plane_dist = [&](std::size_t k, const Vec3d& p) {
+    const SurfaceLabels& s = occ.surfaces[k];
+    const auto& g = s.grid;
+    return s.normal[0] * (p[0] - g.origin[0]) + s.normal[1] * (p[1] - g.origin[1]) + s.normal[2] * (p[2] - g.origin[2]);
+  };
+  // The surfaces near each 1 m plan cell (their grid rectangles padded by `pad`): a point
+  // is tested against those only, so a storey's ~100 surfaces cost two passes over the
+  // cloud, not two per surface (22 s of the storey benchmark's 96 s before).
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  std::vector<std::array<double, 6>> box(ns);
+  for (std::size_t k = 0; k < ns; ++k) {
+    const auto& g = occ.surfaces[k].grid;
+    auto& b = box[k];
+    b = {1e300, 1e300, 1e300, -1e300, -1e300, -1e300};
+    for (int c = 0; c < 4; ++c)
+      for (int i = 0; i < 3; ++i) {
+        const double v = g.origin[i] + (c & 1 ? g.width * g.cell * g.u[i] : 0.0) + (c & 2 ? g.height * g.cell * g.v[i] : 0.0);
+        b[i] = std::min(b[i], v), b[i + 3] = std::max(b[i + 3], v);
+      }
+    x0 = std::min(x0, b[0]), y0 = std::min(y0, b[1]), x1 = std::max(x1, b[3]), y1 = std::max(y1, b[4]);
+  }
+  const double pc = 1.0;
+  const int gw = ns ? static_cast<int>(std::ceil((x1 - x0) / pc)) + 3 : 0, gh = ns ? static_cast<int>(std::ceil((y1 - y0) / pc)) + 3 : 0;
+  std::vector<std::vector<std::uint32_t>> near;
+  auto index = [&](double pad) {
+    near.assign(static_cast<std::size_t>(gw) * gh, {});
+    for (std::size_t k = 0; k < ns; ++k) {
+      const auto& b = box[k];
+      const int i0 = static_cast<int>(std::floor((b[0] - pad - x0) / pc)) + 1, i1 = static_cast<int>(std::floor((b[3] + pad - x0) / pc)) + 1;
+      const int j0 = static_cast<int>(std::floor((b[1] - pad - y0) / pc)) + 1, j1 = static_cast<int>(std::floor((b[4] + pad - y0) / pc)) + 1;
+      for (int j = std::max(0, j0); j <= std::min(gh - 1, j1); ++j)
+        for (int i = std::max(0, i0); i <= std::min(gw - 1, i1); ++i) near[static_cast<std::size_t>(j) * gw + i].push_back(static_cast<std::uint32_t>(k));
+    }
+  };
+  static const std::vector<std::uint32_t> none;
+  auto near_of = [&](const Vec3d& p) -> const std::vector<std::uint32_t>& {
+    const int i = static_cast<int>(std::floor((p[0] - x0) / pc)) + 1, j = static_cast<int>(std::floor((p[1] - y0) / pc)) + 1;
+    if (i < 0 || j < 0 || i >= gw || j >= gh) return none;
+    return near[static_cast<std::size_t>(j) * gw + i];
+  };
+  // Spread of the measured surface: 1.4826 x the median absolute distance of the points
+  // within 3 cm of the plane (the depth image keeps only each cell's nearest point, which
+  // would understate it).
+  std::vector<std::vector<float>> ds(ns);
+  index(0.03);
+  const std::size_t step = std::max<std::size_t>(1, full.size() / 2000000);
+  for (std::size_t i = 0; i < full.size(); i += step) {
+    const Vec3d p = full.world(i);
+    for (auto k : near_of(p)) {
+      const double e = plane_dist(k, p);
+      std::uint8_t l;
+      if (std::fabs(e) < 0.03 && in_surface(k, p, l) && l == static_cast<std::uint8_t>(CellLabel::occupied)) ds[k].push_back(static_cast<float>(e));
+    }
+  }
+  std::vector<double> sigma(ns, 0.003), band(ns);
+  double pad = 0.03;
+  for (std::size_t k = 0; k < ns; ++k) {
+    auto& d = ds[k];
+    if (d.size() > 50) {
+      std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+      const float med = d[d.size() / 2];
+      for (auto& v : d) v = std::fabs(v - med);
+      std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+      sigma[k] = std::max(1e-4, 1.4826 * d[d.size() / 2]);
+    }
+    std::vector<float>().swap(d);
+    sum.sigma.push_back({occ.surfaces[k].id, sigma[k]});
+    band[k] = opt.keep_band > 0 ? opt.keep_band : std::max(0.01, 3 * sigma[k]);
+    pad = std::max(pad, band[k]);
+  }
+  // Measured points: near the plane, inside the surface, not in an opening, clutter gone.
+  index(pad);
+  for (std::size_t i = 0; i < full.size(); ++i) {
+    if ((i & 0xfffff) == 0) ctx.check_cancel();
+    const Vec3d p = full.world(i);
+    for (auto k : near_of(p)) {
+      std::uint8_t l;
+      if (std::fabs(plane_dist(k, p)) > band[k] || !in_surface(k, p, l)) continue;
+      add(p, kind_label(occ.surfaces[k].kind), static_cast<float>(k), 0.f);
+      ++sum.measured;
+    }
+  }
+  for (std::size_t k = 0; k < ns; ++k) {
     ctx.check_cancel();
     const SurfaceLabels& s = occ.surfaces[k];
     const auto& g = s.grid;
     const int W = g.width, H = g.height;
     const double nn[3] = {s.normal[0], s.normal[1], s.normal[2]};
-    const double dl = -(nn[0] * g.origin[0] + nn[1] * g.origin[1] + nn[2] * g.origin[2]);
-    auto in_surface = [&](const Vec3d& p, std::uint8_t& lab) {
-      const double q[3] = {p[0] - g.origin[0], p[1] - g.origin[1], p[2] - g.origin[2]};
-      const double su = (q[0] * g.u[0] + q[1] * g.u[1] + q[2] * g.u[2]) / g.cell, sv = (q[0] * g.v[0] + q[1] * g.v[1] + q[2] * g.v[2]) / g.cell;
-      if (su < 0 || sv < 0 || su >= W || sv >= H) return false;
-      lab = s.labels.at(static_cast<int>(su), H - 1 - static_cast<int>(sv));
-      return lab != static_cast<std::uint8_t>(CellLabel::none) && lab != static_cast<std::uint8_t>(CellLabel::opening);
-    };
-    // Spread of the measured surface: 1.4826 x the median absolute distance of the points
-    // within 3 cm of the plane (the depth image keeps only each cell's nearest point, which
-    // would understate it).
-    std::vector<float> ds;
-    const std::size_t step = std::max<std::size_t>(1, full.size() / 2000000);
-    for (std::size_t i = 0; i < full.size(); i += step) {
-      const Vec3d p = full.world(i);
-      const double e = nn[0] * p[0] + nn[1] * p[1] + nn[2] * p[2] + dl;
-      std::uint8_t l;
-      if (std::fabs(e) < 0.03 && in_surface(p, l) && l == static_cast<std::uint8_t>(CellLabel::occupied)) ds.push_back(static_cast<float>(e));
-    }
-    double sigma = 0.003;
-    if (ds.size() > 50) {
-      std::nth_element(ds.begin(), ds.begin() + ds.size() / 2, ds.end());
-      const float med = ds[ds.size() / 2];
-      for (auto& v : ds) v = std::fabs(v - med);
-      std::nth_element(ds.begin(), ds.begin() + ds.size() / 2, ds.end());
-      sigma = std::max(1e-4, 1.4826 * ds[ds.size() / 2]);
-    }
-    sum.sigma.push_back({s.id, sigma});
-    const double band = opt.keep_band > 0 ? opt.keep_band : std::max(0.01, 3 * sigma);
-    // Measured points: near the plane, inside the surface, not in an opening, clutter gone.
-    for (std::size_t i = 0; i < full.size(); ++i) {
-      const Vec3d p = full.world(i);
-      const double e = nn[0] * p[0] + nn[1] * p[1] + nn[2] * p[2] + dl;
-      std::uint8_t l;
-      if (std::fabs(e) > band || !in_surface(p, l)) continue;
-      add(p, kind_label(s.kind), static_cast<float>(k), 0.f);
-      ++sum.measured;
-    }
+    const double band_k = band[k], sigma_k = sigma[k];
     // Inpaint the occluded cells (and measured-but-empty gap cells) from the measured depth.
     // 16-bit depth (0.1 mm steps around 32768): OpenCV 4.6's float inpainting saturates.
     cv::Mat depth(H, W, CV_16U, cv::Scalar(32768)), mask(H, W, CV_8U, cv::Scalar(0));
@@ -128,7 +183,7 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
       for (int c = 0; c < W; ++c) {
         const std::uint8_t l = s.labels.at(c, r);
         const float d = s.depth.at(c, r);
-        const bool measured = l == static_cast<std::uint8_t>(CellLabel::occupied) && !std::isnan(d) && std::fabs(d) <= band;
+        const bool measured = l == static_cast<std::uint8_t>(CellLabel::occupied) && !std::isnan(d) && std::fabs(d) <= band_k;
         if (measured) depth.at<std::uint16_t>(r, c) = static_cast<std::uint16_t>(std::lround(32768 + d * 10000.0));
         if (l == static_cast<std::uint8_t>(CellLabel::occluded) ||
             (l == static_cast<std::uint8_t>(CellLabel::occupied) && !measured))
@@ -146,12 +201,12 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
       mask.setTo(0, open);
     }
     cv::Mat filled = fill_depth(depth, mask, std::max(1.0, opt.radius / g.cell), opt.method);
-    std::normal_distribution<double> noise(0, sigma);
+    std::normal_distribution<double> noise(0, sigma_k);
     for (int r = 0; r < H; ++r)
       for (int c = 0; c < W; ++c) {
         if (!mask.at<std::uint8_t>(r, c)) continue;
         // Only occluded cells are missing surface; a clutter cell (occupied off the plane) is too.
-        const double d = std::clamp((filled.at<std::uint16_t>(r, c) - 32768.0) / 10000.0, -band, band) + noise(rng);
+        const double d = std::clamp((filled.at<std::uint16_t>(r, c) - 32768.0) / 10000.0, -band_k, band_k) + noise(rng);
         const double uu = (c + 0.5) * g.cell, vv = (H - r - 0.5) * g.cell;
         Vec3d p;
         for (int i = 0; i < 3; ++i) p[i] = g.origin[i] + uu * g.u[i] + vv * g.v[i] + d * nn[i];
