@@ -526,10 +526,27 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
       for (int k = 0; k < 3 && strip_empty(f.x1, f.y0, f.x1 + 1, f.y1); ++k) ++f.x1;
       for (int k = 0; k < 3 && f.y0 > 0 && strip_empty(f.x0, f.y0 - 1, f.x1, f.y0); ++k) --f.y0;
       for (int k = 0; k < 3 && strip_empty(f.x0, f.y1, f.x1, f.y1 + 1); ++k) ++f.y1;
+      const double floor_at_grid = room.floor_z - s.grid.origin[2];  // the grid starts at the wall's floor corner
+      // A door seen from scanners above it: the floor on both sides of the wall, seen through
+      // the gap within the occupancy distance of the face, fills the opening's bottom 10-15 cm,
+      // which then looks like a sill. Those points lie off the plane (or only rays' hits past
+      // it mark the cells); a real sill's points lie on it.
+      const int yf = std::max(0, static_cast<int>(std::lround(std::max(0.0, floor_at_grid) / c)));
+      if (f.y0 > yf && (f.y0 - yf) * c <= 2 * opt.door_floor_tolerance + 0.1) {
+        int occupied = 0, off = 0;
+        for (int y = yf; y < f.y0; ++y)
+          for (int x = f.x0; x < f.x1; ++x) {
+            const int row = s.labels.height - 1 - y;
+            if (s.labels.at(x, row) != static_cast<std::uint8_t>(CellLabel::occupied)) continue;
+            ++occupied;
+            const float d = s.depth.at(x, row);
+            off += std::isnan(d) || std::fabs(d) > 0.015f;  // NaN: occupied by a ray's hit past the plane, no point on it
+          }
+        if (occupied > 0 && off >= 0.6 * occupied) f.y0 = yf;
+      }
       Opening o;
       o.u0 = f.x0 * c, o.u1 = f.x1 * c, o.v0 = f.y0 * c, o.v1 = f.y1 * c;
       o.width = o.u1 - o.u0, o.height = o.v1 - o.v0;
-      const double floor_at_grid = room.floor_z - s.grid.origin[2];  // the grid starts at the wall's floor corner
       o.sill = std::max(0.0, o.v0 - std::max(0.0, floor_at_grid));
       o.kind = o.v0 <= opt.door_floor_tolerance ? "door" : "window";
       if (o.kind == "door") o.sill = 0;
