@@ -2,6 +2,7 @@
 
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <stdexcept>
 
 #include "export/exporters.hpp"
@@ -69,6 +70,17 @@ void write_glb(const json& model, const std::string& path) {
   auto align = [&] {
     while (buf.data.size() % 4) buf.data.push_back(0);
   };
+  // A node per room (its surfaces and openings as children), named by the room's id.
+  std::map<std::string, int> room_node;
+  for (const auto& r : model["rooms"]) {
+    tinygltf::Node rn;
+    rn.name = r["id"];
+    json ex = {{"room", r["id"]}, {"floor_z", r.value("floor_z", 0.0)}, {"ceiling_z", r.contains("ceiling_z") ? r["ceiling_z"] : json(nullptr)}};
+    if (r.contains("area")) ex["area"] = r["area"];
+    rn.extras = to_value(ex);
+    room_node[r["id"]] = static_cast<int>(g.nodes.size());
+    g.nodes.push_back(rn);
+  }
   for (const Mesh& m : room_meshes(model)) {
     if (m.indices.empty()) continue;
     align();
@@ -119,13 +131,17 @@ void write_glb(const json& model, const std::string& path) {
     node.mesh = static_cast<int>(g.meshes.size()) - 1;
     node.extras = to_value(m.extras);
     g.nodes.push_back(node);
-    root.children.push_back(static_cast<int>(g.nodes.size()) - 1);
+    const int k = static_cast<int>(g.nodes.size()) - 1;
+    const auto it = m.extras.contains("room") ? room_node.find(m.extras["room"].get<std::string>()) : room_node.end();
+    if (it != room_node.end()) g.nodes[it->second].children.push_back(k);
+    else root.children.push_back(k);
   }
+  for (auto& [id, k] : room_node) root.children.push_back(k);
   align();
   g.buffers.push_back(buf);
   g.nodes.push_back(root);
   tinygltf::Scene scene;
-  scene.name = "room";
+  scene.name = "storey";
   scene.nodes = {static_cast<int>(g.nodes.size()) - 1};
   g.scenes.push_back(scene);
   g.defaultScene = 0;

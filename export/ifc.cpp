@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <ctime>
+#include <map>
 #include <sstream>
 #include <stdexcept>
 
@@ -125,7 +126,85 @@ void write_ifc(const json& model, const std::string& path, const std::string& jo
     return w.add("IFCEXTRUDEDAREASOLID(" + w.ref(prof) + "," + w.ref(w.placement3(0, 0, 0, 0, 0, 1, 1, 0, 0)) + "," + w.ref(w.dir(0, 0, dz)) + "," +
                  num(depth) + ")");
   };
-  std::vector<int> in_storey;
+  // Wall elements: model.json's `walls` (a wall between rooms carries every room's face on
+  // it and is written once); a wall face no element names is a wall of its own.
+  std::map<std::string, const json*> face_of;
+  for (const auto& room : model["rooms"])
+    for (const auto& s : room["surfaces"])
+      if (s["kind"] == "wall") face_of[s["id"]] = &s;
+  struct Element {
+    std::string id;
+    std::vector<std::string> faces;  // the first gives the axis
+    double thickness;
+  };
+  std::vector<Element> elements;
+  std::map<std::string, std::size_t> element_of;
+  for (const auto& e : model.value("walls", json::array())) {
+    std::vector<std::string> faces;
+    for (const auto& f : e["faces"])
+      if (face_of.count(f) && !element_of.count(f)) faces.push_back(f);
+    if (faces.empty()) continue;
+    for (auto& f : faces) element_of[f] = elements.size();
+    const double t = e.contains("thickness") && e["thickness"].is_number() && e["thickness"].get<double>() > 0 ? e["thickness"].get<double>() : opt.wall_thickness;
+    elements.push_back({e.value("id", "WE" + std::to_string(elements.size() + 1)), faces, t});
+  }
+  for (auto& [sid, s] : face_of)
+    if (!element_of.count(sid)) element_of[sid] = elements.size(), elements.push_back({sid, {sid}, opt.wall_thickness});
+  std::vector<int> in_storey, wall_entity(elements.size());
+  for (std::size_t e = 0; e < elements.size(); ++e) {
+    const auto& [eid, faces, t] = elements[e];
+    const json& c = (*face_of[faces[0]])["corners"];
+    const double x0 = c[0][0], y0 = c[0][1];
+    const double ax = c[3][0].get<double>() - x0, ay = c[3][1].get<double>() - y0, L0 = std::hypot(ax, ay);
+    const double dx = ax / L0, dy = ay / L0;
+    // Local x along the first face, y = z × x into its room: the body lies at y in [-t, 0].
+    double u0 = 0, u1 = L0, zb = 1e300, zt = -1e300;
+    for (const auto& f : faces)
+      for (const auto& p : (*face_of[f])["corners"]) {
+        const double u = (p[0].get<double>() - x0) * dx + (p[1].get<double>() - y0) * dy;
+        u0 = std::min(u0, u), u1 = std::max(u1, u), zb = std::min(zb, p[2].get<double>()), zt = std::max(zt, p[2].get<double>());
+      }
+    std::string tag;
+    for (const auto& f : faces) tag += (tag.empty() ? "" : " ") + f;
+    const int pl = w.add("IFCLOCALPLACEMENT(" + w.ref(st_pl) + "," + w.ref(w.placement3(x0 + u0 * dx, y0 + u0 * dy, zb - floor0, 0, 0, 1, dx, dy, 0)) + ")");
+    const int wall = w.add("IFCWALL(" + gid("wall/" + tag) + ",$," + str(eid) + "," + str("faces " + tag) + ",$," + w.ref(pl) + "," +
+                           w.ref(shape(rect_solid((u1 - u0) / 2, -t / 2, u1 - u0, t, zt - zb))) + "," + str(tag) + ",.STANDARD.)");
+    wall_entity[e] = wall;
+    in_storey.push_back(wall);
+    // Openings of every face; a door between two rooms is on both faces and is one opening.
+    std::vector<std::array<double, 3>> holes;  // u0, u1, is door
+    for (const auto& f : faces)
+      for (const auto& o : face_of[f]->value("openings", json::array())) {
+        const std::string oid = o["id"];
+        double ou0 = 1e300, ou1 = -1e300, oz0 = 1e300;
+        for (const auto& p : o["corners"]) {
+          const double u = (p[0].get<double>() - x0) * dx + (p[1].get<double>() - y0) * dy - u0;
+          ou0 = std::min(ou0, u), ou1 = std::max(ou1, u), oz0 = std::min(oz0, p[2].get<double>() - zb);
+        }
+        const bool is_door = o["kind"] == "door";
+        bool seen = false;
+        for (auto& h : holes)
+          seen = seen || ((h[2] > 0.5) == is_door && std::min(h[1], ou1) - std::max(h[0], ou0) > 0.5 * std::min(h[1] - h[0], ou1 - ou0));
+        if (seen) continue;
+        holes.push_back({ou0, ou1, is_door ? 1.0 : 0.0});
+        const double ow = o["width"], oh = o["height"];
+        const int opl = w.add("IFCLOCALPLACEMENT(" + w.ref(pl) + "," + w.ref(w.placement3(ou0, 0, oz0, 0, 0, 1, 1, 0, 0)) + ")");
+        const int opening = w.add("IFCOPENINGELEMENT(" + gid("opening/" + oid) + ",$," + str("Opening " + oid) + ",$,$," + w.ref(opl) + "," +
+                                  w.ref(shape(rect_solid(ow / 2, -t / 2, ow, t + 0.1, oh))) + ",$,.OPENING.)");
+        w.add("IFCRELVOIDSELEMENT(" + gid("voids/" + oid) + ",$,$,$," + w.ref(wall) + "," + w.ref(opening) + ")");
+        const int fpl = w.add("IFCLOCALPLACEMENT(" + w.ref(opl) + "," + w.ref(w.placement3(0, 0, 0, 0, 0, 1, 1, 0, 0)) + ")");
+        const int panel = shape(rect_solid(ow / 2, -t / 2, ow, 0.05, oh));
+        int filler;
+        if (is_door)
+          filler = w.add("IFCDOOR(" + gid(oid) + ",$," + str(oid) + ",$,$," + w.ref(fpl) + "," + w.ref(panel) + "," + str(oid) + "," + num(oh) + "," +
+                         num(ow) + ",.DOOR.,.NOTDEFINED.,$)");
+        else
+          filler = w.add("IFCWINDOW(" + gid(oid) + ",$," + str(oid) + ",$,$," + w.ref(fpl) + "," + w.ref(panel) + "," + str(oid) + "," + num(oh) +
+                         "," + num(ow) + ",.WINDOW.,.NOTDEFINED.,$)");
+        w.add("IFCRELFILLSELEMENT(" + gid("fills/" + oid) + ",$,$,$," + w.ref(opening) + "," + w.ref(filler) + ")");
+        in_storey.push_back(filler);
+      }
+  }
   for (const auto& room : model["rooms"]) {
     const std::string rid = room["id"];
     const double fz = room.value("floor_z", 0.0);
@@ -147,61 +226,24 @@ void write_ifc(const json& model, const std::string& path, const std::string& jo
     const int q2 = w.add("IFCQUANTITYLENGTH('Height',$,$," + num(cz - fz) + ",$)");
     const int qto = w.add("IFCELEMENTQUANTITY(" + gid("qto/" + rid) + ",$,'Qto_SpaceBaseQuantities',$,$," + w.refs({q1, q2}) + ")");
     w.add("IFCRELDEFINESBYPROPERTIES(" + gid("defqto/" + rid) + ",$,$,$,(" + w.ref(space) + ")," + w.ref(qto) + ")");
-    std::vector<int> boundaries, contained;
     for (const auto& s : room["surfaces"]) {
       const std::string sid = s["id"], kind = s["kind"];
       int element = 0;
       if (kind == "wall") {
-        const auto& c = s["corners"];
-        const double ax = c[3][0].get<double>() - c[0][0].get<double>(), ay = c[3][1].get<double>() - c[0][1].get<double>();
-        const double L = std::hypot(ax, ay);
-        const double H = std::max(c[1][2].get<double>() - c[0][2].get<double>(), c[2][2].get<double>() - c[3][2].get<double>());
-        const double dx = ax / L, dy = ay / L;
-        // Local x along the wall, y = z × x into the room: the wall body lies at y in [-t, 0].
-        const int pl = w.add("IFCLOCALPLACEMENT(" + w.ref(st_pl) + "," +
-                             w.ref(w.placement3(c[0][0], c[0][1], c[0][2].get<double>() - floor0, 0, 0, 1, dx, dy, 0)) + ")");
-        element = w.add("IFCWALL(" + gid(sid) + ",$," + str(sid) + ",$,$," + w.ref(pl) + "," +
-                        w.ref(shape(rect_solid(L / 2, -opt.wall_thickness / 2, L, opt.wall_thickness, H))) + "," + str(sid) + ",.STANDARD.)");
-        for (const auto& o : s.value("openings", json::array())) {
-          const std::string oid = o["id"];
-          // The opening's start along the wall and its bottom above the wall's base.
-          const auto& oc = o["corners"];
-          double u0 = 1e300, z0 = 1e300;
-          for (const auto& p : oc) {
-            u0 = std::min(u0, (p[0].get<double>() - c[0][0].get<double>()) * dx + (p[1].get<double>() - c[0][1].get<double>()) * dy);
-            z0 = std::min(z0, p[2].get<double>() - c[0][2].get<double>());
-          }
-          const double ow = o["width"], oh = o["height"];
-          const int opl = w.add("IFCLOCALPLACEMENT(" + w.ref(pl) + "," + w.ref(w.placement3(u0, 0, z0, 0, 0, 1, 1, 0, 0)) + ")");
-          const int opening = w.add("IFCOPENINGELEMENT(" + gid("opening/" + oid) + ",$," + str("Opening " + oid) + ",$,$," + w.ref(opl) + "," +
-                                    w.ref(shape(rect_solid(ow / 2, -opt.wall_thickness / 2, ow, opt.wall_thickness + 0.1, oh))) + ",$,.OPENING.)");
-          w.add("IFCRELVOIDSELEMENT(" + gid("voids/" + oid) + ",$,$,$," + w.ref(element) + "," + w.ref(opening) + ")");
-          const int fpl = w.add("IFCLOCALPLACEMENT(" + w.ref(opl) + "," + w.ref(w.placement3(0, 0, 0, 0, 0, 1, 1, 0, 0)) + ")");
-          const int panel = shape(rect_solid(ow / 2, -opt.wall_thickness / 2, ow, 0.05, oh));
-          int filler;
-          if (o["kind"] == "door")
-            filler = w.add("IFCDOOR(" + gid(oid) + ",$," + str(oid) + ",$,$," + w.ref(fpl) + "," + w.ref(panel) + "," + str(oid) + "," + num(oh) + "," +
-                           num(ow) + ",.DOOR.,.NOTDEFINED.,$)");
-          else
-            filler = w.add("IFCWINDOW(" + gid(oid) + ",$," + str(oid) + ",$,$," + w.ref(fpl) + "," + w.ref(panel) + "," + str(oid) + "," + num(oh) +
-                           "," + num(ow) + ",.WINDOW.,.NOTDEFINED.,$)");
-          w.add("IFCRELFILLSELEMENT(" + gid("fills/" + oid) + ",$,$,$," + w.ref(opening) + "," + w.ref(filler) + ")");
-          contained.push_back(filler);
-        }
+        element = wall_entity[element_of[sid]];  // the room's face of a wall: its boundary, not a new wall
       } else if (kind == "floor") {
         const int pl = w.add("IFCLOCALPLACEMENT(" + w.ref(st_pl) + "," + w.ref(w.placement3(0, 0, fz - floor0, 0, 0, 1, 1, 0, 0)) + ")");
         element = w.add("IFCSLAB(" + gid(sid) + ",$," + str(sid) + ",$,$," + w.ref(pl) + "," + w.ref(shape(poly_solid(poly, -1, opt.slab_thickness))) +
                         "," + str(sid) + ",.FLOOR.)");
+        in_storey.push_back(element);
       } else {
         const int pl = w.add("IFCLOCALPLACEMENT(" + w.ref(st_pl) + "," + w.ref(w.placement3(0, 0, cz - floor0, 0, 0, 1, 1, 0, 0)) + ")");
         element = w.add("IFCCOVERING(" + gid(sid) + ",$," + str(sid) + ",$,$," + w.ref(pl) + "," + w.ref(shape(poly_solid(poly, 1, 0.02))) + "," +
                         str(sid) + ",.CEILING.)");
+        in_storey.push_back(element);
       }
-      contained.push_back(element);
-      boundaries.push_back(w.add("IFCRELSPACEBOUNDARY(" + gid("boundary/" + sid) + ",$,$,$," + w.ref(space) + "," + w.ref(element) +
-                                 ",$,.PHYSICAL.,.INTERNAL.)"));
+      w.add("IFCRELSPACEBOUNDARY(" + gid("boundary/" + sid) + ",$," + str(sid) + ",$," + w.ref(space) + "," + w.ref(element) + ",$,.PHYSICAL.,.INTERNAL.)");
     }
-    for (int e : contained) in_storey.push_back(e);
   }
   if (!in_storey.empty())
     w.add("IFCRELCONTAINEDINSPATIALSTRUCTURE(" + gid("contained/storey") + ",$,$,$," + w.refs(in_storey) + "," + w.ref(storey) + ")");

@@ -144,6 +144,7 @@ Mesh opening_mesh(const json& o, const P3& wall_normal, double inset) {
   quad(m, c[0], c[3], c[2], c[1], n);
   m.extras = {{"id", m.id}, {"kind", m.kind}, {"width", o["width"]}, {"height", o["height"]}, {"sill", o["sill"]},
               {"confidence", o.value("confidence", 1.0)}};
+  if (o.contains("connection")) m.extras["connection"] = o["connection"];
   return m;
 }
 

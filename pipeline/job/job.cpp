@@ -169,12 +169,15 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   OpeningOptions oo = opt.openings;
   if (opt.debug_images && oo.debug_dir.empty()) oo.debug_dir = (fs::path(out_dir) / "debug").string();
   std::vector<DoorSeen> doors;
+  int opening_no = 0;
   stage("openings.svm", [&] {
     for (std::size_t r = 0; r < storey.rooms.size(); ++r) {
       OcclusionResult part;
       const std::size_t b = room_first[r], e = r + 1 < room_first.size() ? room_first[r + 1] : occ.surfaces.size();
       part.surfaces.assign(std::make_move_iterator(occ.surfaces.begin() + b), std::make_move_iterator(occ.surfaces.begin() + e));
       OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx);
+      for (WallOpenings& w : o.walls)  // ids unique over the storey
+        for (Opening& op : w.openings) op.id = "O" + std::to_string(++opening_no);
       for (const WallOpenings& w : o.walls)
         for (const Opening& op : w.openings) {
           if (op.kind != "door") continue;
@@ -216,7 +219,12 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
       js["openings"] = json::array();
       for (auto& w : ops.walls)
         if (w.surface == s.id)
-          for (auto& o : w.openings) js["openings"].push_back(to_json(o));
+          for (auto& o : w.openings) {
+            js["openings"].push_back(to_json(o));
+            // A door between two rooms is found on both faces of its wall: one door, two holes.
+            for (const RoomLink& l : storey.links)
+              if (std::find(l.openings.begin(), l.openings.end(), o.id) != l.openings.end()) js["openings"].back()["connection"] = l.id;
+          }
       res.artifacts.push_back(js["labels_image"]);
       res.artifacts.push_back(js["depth_image"]);
     }

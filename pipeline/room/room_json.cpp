@@ -40,7 +40,7 @@ json walls_json(const Storey& s) {
 json connections_json(const Storey& s) {
   json a = json::array();
   for (auto& l : s.links)
-    a.push_back({{"kind", l.kind}, {"rooms", {l.a, l.b}}, {"at", l.at}, {"width", l.width}, {"openings", l.openings},
+    a.push_back({{"id", l.id}, {"kind", l.kind}, {"rooms", {l.a, l.b}}, {"at", l.at}, {"width", l.width}, {"openings", l.openings},
                  {"found", l.openings.empty() ? "plan" : "openings"}});
   return a;
 }

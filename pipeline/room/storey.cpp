@@ -293,9 +293,11 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       const double c1 = local_ceiling(maps, q, c.n, 1), c2 = local_ceiling(maps, q, c.n, -1);
       if (std::isnan(c1) && std::isnan(c2)) {
         // No ceiling seen by this wall (an RGB-D sweep that missed it): a wall stands from
-        // near the floor to most of the storey's height.
+        // near the floor to near the walls' top (a 2 m shelf under 2.55 m walls is no wall).
         const double H = maps.ceil_default - floor_z;
-        if (zhi[b] >= floor_z + 0.75 * H && (zlo[b] <= floor_z + 0.5 || zhi[b] - zlo[b] >= std::max(opt.min_wall_span, 0.3 * H))) state = wall;
+        if (zhi[b] >= maps.ceil_default - std::max(opt.wall_top_tolerance, 0.15 * H) &&
+            (zlo[b] <= floor_z + 0.5 || zhi[b] - zlo[b] >= std::max(opt.min_wall_span, 0.3 * H)))
+          state = wall;
       }
       for (double top : {c1, c2}) {
         if (std::isnan(top)) continue;
@@ -691,6 +693,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     double area = 0;
     std::vector<P2> poly;
     std::vector<int> edge_cands;  // candidate per polygon edge (polygon[k] → polygon[k+1])
+    double open_length = 0;       // m of outline to the outside with no wall seen
   };
   std::vector<Proto> protos;
   std::vector<int> face_room(nf, -1);
@@ -743,6 +746,13 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       if (a > best) best = a, outline = &l;
     }
     if (!outline) continue;
+    // An open side: outline edges to the outside with no wall seen on them (an unscanned
+    // stretch, a room left through an open front); the room is closed along the plan's lines.
+    for (auto& [v, e] : *outline) {
+      const plan::Edge& ed = cx.edges[e];
+      const int other = ed.left >= 0 && face_room[ed.left] == ri ? ed.right : ed.left;
+      if ((other < 0 || !in[other]) && support[e] < 0.5 && door_share[e] < 0.5) p.open_length += elen[e] * (1 - support[e]);
+    }
     // Consecutive edges on one candidate are one wall; the polygon keeps the corners only.
     std::vector<int> ec;
     for (auto& [v, e] : *outline) ec.push_back(edge_cand[e]);
@@ -785,6 +795,12 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     RoomModel room;
     room.id = "R" + std::to_string(st.rooms.size() + 1);
     room.polygon = p.poly;
+    if (p.open_length > 1.0) {
+      char b[200];
+      std::snprintf(b, sizeof b, "%s: %.1f m of its outline has no wall seen (an unscanned stretch or an open side); closed along the plan's lines there",
+                    room.id.c_str(), p.open_length);
+      room.summary.warnings.push_back(b);
+    }
     // Floor: the storey's floor layers under the polygon; ceiling: the layer with the most points over it.
     std::vector<std::uint32_t> fidx;
     for (int li : lv.floor_layers) layer_fit(lv.layers[li], p.poly, fidx);
@@ -864,47 +880,59 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     fail("no interior found: " + std::to_string(cands.size()) + " wall candidates and a floor at z = " + std::to_string(lv.floor_z) +
          " enclose no room (an open side, or no floor or ceiling between the walls)");
 
-  // Wall elements: two facing walls of two rooms, parallel and a wall's thickness apart, are one.
-  std::vector<bool> used;
+  // Wall elements: facing walls of other rooms, parallel and a wall's thickness behind a face,
+  // are one wall with it. Longest faces first, so a corridor's wall collects every office
+  // face behind it and the wall between them is written once.
   struct WallRef {
     int room, surf;
+    double len;
   };
   std::vector<WallRef> refs;
+  auto seg_of = [&](const RoomSurface& s) { return std::array<Vector2d, 2>{Vector2d(s.corners[0][0], s.corners[0][1]), Vector2d(s.corners[3][0], s.corners[3][1])}; };
   for (int r = 0; r < static_cast<int>(st.rooms.size()); ++r)
     for (int s = 0; s < static_cast<int>(st.rooms[r].surfaces.size()); ++s)
-      if (st.rooms[r].surfaces[s].kind == "wall") refs.push_back({r, s});
-  used.assign(refs.size(), false);
-  auto seg_of = [&](const RoomSurface& s) { return std::array<Vector2d, 2>{Vector2d(s.corners[0][0], s.corners[0][1]), Vector2d(s.corners[3][0], s.corners[3][1])}; };
+      if (const RoomSurface& f = st.rooms[r].surfaces[s]; f.kind == "wall") {
+        auto sg = seg_of(f);
+        refs.push_back({r, s, (sg[1] - sg[0]).norm()});
+      }
+  std::stable_sort(refs.begin(), refs.end(), [](const WallRef& a, const WallRef& b) { return a.len > b.len; });
+  std::vector<bool> used(refs.size(), false);
   for (std::size_t i = 0; i < refs.size(); ++i) {
     if (used[i]) continue;
     const RoomSurface& a = st.rooms[refs[i].room].surfaces[refs[i].surf];
     WallElement el;
     el.id = "WE" + std::to_string(st.walls.size() + 1);
     el.faces.push_back(a.id);
-    auto sa = seg_of(a);
-    el.a = {sa[0].x(), sa[0].y()}, el.b = {sa[1].x(), sa[1].y()};
     used[i] = true;
+    const auto sa = seg_of(a);
     const Vector2d na(a.normal[0], a.normal[1]);
     const Vector2d ta = (sa[1] - sa[0]).normalized();
+    double u0 = 0, u1 = refs[i].len;
+    std::vector<double> gaps;
     for (std::size_t j = i + 1; j < refs.size(); ++j) {
       if (used[j] || refs[j].room == refs[i].room) continue;
       const RoomSurface& b = st.rooms[refs[j].room].surfaces[refs[j].surf];
       const Vector2d nb(b.normal[0], b.normal[1]);
       if (na.dot(nb) > -std::cos(5 * M_PI / 180)) continue;
-      auto sb = seg_of(b);
+      const auto sb = seg_of(b);
       // b's face lies behind a (against a's normal), a wall's thickness away.
       const double gap = -(na.dot(0.5 * (sb[0] + sb[1])) + a.d);
       if (gap < 0.03 || gap > opt.max_wall_thickness) continue;
-      const double a0 = 0, a1 = (sa[1] - sa[0]).norm();
       double b0 = ta.dot(sb[0] - sa[0]), b1 = ta.dot(sb[1] - sa[0]);
       if (b0 > b1) std::swap(b0, b1);
-      const double ov = std::min(a1, b1) - std::max(a0, b0);
-      if (ov < 0.5 * std::min(a1 - a0, b1 - b0)) continue;
+      const double ov = std::min(refs[i].len, b1) - std::max(0.0, b0);
+      if (ov < 0.5 * std::min(refs[i].len, b1 - b0)) continue;
       el.faces.push_back(b.id);
-      el.thickness = gap;
+      gaps.push_back(gap);
+      u0 = std::min(u0, b0), u1 = std::max(u1, b1);
       used[j] = true;
-      break;
     }
+    if (!gaps.empty()) {
+      std::nth_element(gaps.begin(), gaps.begin() + gaps.size() / 2, gaps.end());
+      el.thickness = gaps[gaps.size() / 2];
+    }
+    const Vector2d ea = sa[0] + u0 * ta, eb = sa[0] + u1 * ta;
+    el.a = {ea.x(), ea.y()}, el.b = {eb.x(), eb.y()};
     st.walls.push_back(std::move(el));
   }
   // Door gaps: the rooms on both sides of each candidate's door gap.
@@ -973,6 +1001,7 @@ void link_doors(Storey& st, const std::vector<DoorSeen>& doors, double max_wall_
     for (const RoomLink& l : links) explained = explained || std::hypot(l.at[0] - g.at[0], l.at[1] - g.at[1]) < max_wall_thickness + 0.6;
     if (!explained) links.push_back(g);
   }
+  for (std::size_t k = 0; k < links.size(); ++k) links[k].id = "D" + std::to_string(k + 1);
   st.links = std::move(links);
 }
 

@@ -14,14 +14,15 @@
 
 namespace roomtrace {
 
-struct WallElement {            // one wall of the building: a room face, or two facing faces of two rooms
+struct WallElement {            // one wall of the building: a room face and the faces of other rooms behind it
   std::string id;
-  std::vector<std::string> faces;  // surface ids (R1.W2, R2.W4)
-  double thickness = 0;            // m, between its two faces (0 when only one face is known)
-  std::array<double, 2> a{0, 0}, b{0, 0};  // axis in plan (world xy)
+  std::vector<std::string> faces;  // surface ids, the longest first (R5.W1, R1.W3, R2.W3)
+  double thickness = 0;            // m, between its two sides (0 when only one side is known)
+  std::array<double, 2> a{0, 0}, b{0, 0};  // in plan (world xy): the first face's base line, extended over every face
 };
 
 struct RoomLink {               // a passage in the plan: a door gap between two rooms, or a room to outside
+  std::string id;               // D1, D2, ... (set by link_doors)
   std::string kind;             // door | open
   std::string a, b;             // room ids; b = "outside" for an exterior door
   std::array<double, 2> at{0, 0};  // its centre in plan

@@ -20,7 +20,7 @@ const W = require('web-ifc');
   for (let i = 0; i < voids.size(); ++i) {
     const r = api.GetLine(id, voids.get(i));
     const wall = api.GetLine(id, r.RelatingBuildingElement.value), op = api.GetLine(id, r.RelatedOpeningElement.value);
-    out.voids.push([wall.Name.value, op.Name.value]);
+    out.voids.push([wall.Name.value, op.Name.value, wall.Tag ? wall.Tag.value : '']);
   }
   const fills = api.GetLineIDsWithType(id, W.IFCRELFILLSELEMENT);
   for (let i = 0; i < fills.size(); ++i) {

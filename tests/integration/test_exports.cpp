@@ -179,7 +179,7 @@ TEST(Exports, IfcOpensInWebIfcWithEveryElementAndRelation) {
   std::map<std::string, std::pair<double, double>> size_of;
   for (auto& s : m["rooms"][0]["surfaces"])
     for (auto& o : s["openings"]) wall_of["Opening " + o["id"].get<std::string>()] = s["id"], size_of[o["id"]] = {o["width"], o["height"]};
-  for (auto& v : r["voids"]) EXPECT_EQ(wall_of[v[1]], v[0]) << v.dump();
+  for (auto& v : r["voids"]) EXPECT_NE(v[2].get<std::string>().find(wall_of[v[1]]), std::string::npos) << v.dump();  // Tag: the wall's faces
   for (auto& f : r["fills"]) {
     EXPECT_NEAR(f[2].get<double>(), size_of[f[1]].first, 1e-5);
     EXPECT_NEAR(f[3].get<double>(), size_of[f[1]].second, 1e-5);
@@ -259,5 +259,62 @@ TEST(Exports, GlbOfEveryPresetPassesTheValidator) {
     Assimp::Importer im;
     EXPECT_NE(im.ReadFile(out + "/model.obj", 0), nullptr) << preset;
   }
+  fs::remove_all(dir);
+}
+
+// A storey (four offices and a corridor): every wall between two rooms is one IfcWall with
+// both rooms' boundaries on it, a door found on both faces is one IfcDoor, a GLB node per room.
+TEST(Exports, StoreyWritesEachSharedWallAndDoorOnceAndANodePerRoom) {
+  const std::string tools = std::string(ROOMTRACE_TEST_DATA) + "/../../tools/node_modules", bin = ROOMTRACE_BIN;
+  char tmpl[] = "/tmp/roomtrace-storey-XXXXXX";
+  const std::string dir = mkdtemp(tmpl), out = dir + "/out";
+  ASSERT_EQ(std::system((bin + " synth --preset corridor --rooms 2 --seed 204 --step 0.3 -o " + dir + " > /dev/null 2>&1").c_str()), 0);
+  ASSERT_EQ(std::system((bin + " reconstruct --manifest " + dir + "/scans.json -o " + out + " > /dev/null 2>&1").c_str()), 0);
+  std::ifstream f(out + "/model.json");
+  const json m = json::parse(f);
+  ASSERT_EQ(m["rooms"].size(), 5u);
+  int faces = 0, surfaces = 0, windows = 0, door_holes = 0;
+  std::map<std::string, int> holes_of;  // connection -> door openings on it
+  for (auto& r : m["rooms"])
+    for (auto& s : r["surfaces"]) {
+      ++surfaces;
+      faces += s["kind"] == "wall";
+      for (auto& o : s["openings"]) {
+        if (o["kind"] == "window") ++windows;
+        else if (o.contains("connection")) holes_of[o["connection"]] += 1;
+        else ++door_holes;
+      }
+    }
+  int listed = 0, shared = 0;
+  for (auto& w : m["walls"]) listed += w["faces"].size(), shared += w["faces"].size() >= 2;
+  EXPECT_EQ(listed, faces);  // every face in exactly one wall
+  EXPECT_GE(shared, 4);      // the corridor's two long walls, the two partitions
+  int two_sided = 0;
+  for (auto& [c, n] : holes_of) two_sided += n == 2, door_holes += 1;
+  EXPECT_GE(two_sided, 4) << "each office door found from both rooms";
+  const json r = json::parse(run("NODE_PATH=" + tools + " node " + std::string(ROOMTRACE_TEST_DATA) + "/../integration/ifc_check.cjs " + out + "/model.ifc"),
+                             nullptr, false);
+  ASSERT_FALSE(r.is_discarded());
+  EXPECT_EQ(r["IfcSpace"], 5);
+  EXPECT_EQ(r["IfcWall"], m["walls"].size());
+  EXPECT_EQ(r["IfcDoor"], door_holes);
+  EXPECT_EQ(r["IfcWindow"], windows);
+  EXPECT_EQ(r["IfcRelSpaceBoundary"], surfaces);
+  const json v = json::parse(run("NODE_PATH=" + tools + " node " + std::string(ROOMTRACE_TEST_DATA) + "/../integration/gltf_validate.cjs " + out + "/model.glb"),
+                             nullptr, false);
+  ASSERT_FALSE(v.is_discarded());
+  EXPECT_EQ(v["errors"], 0) << v.dump(1);
+  Assimp::Importer ig;
+  const aiScene* g = ig.ReadFile(out + "/model.glb", 0);
+  ASSERT_NE(g, nullptr);
+  const aiNode* top = g->mRootNode->mNumChildren == 1 ? g->mRootNode->mChildren[0] : g->mRootNode;
+  std::set<std::string> rooms;
+  for (unsigned k = 0; k < top->mNumChildren; ++k) {
+    rooms.insert(top->mChildren[k]->mName.C_Str());
+    EXPECT_GE(top->mChildren[k]->mNumChildren, 6u) << top->mChildren[k]->mName.C_Str();  // 4+ walls, floor, ceiling
+  }
+  std::set<std::string> want;
+  for (auto& rm : m["rooms"]) want.insert(rm["id"].get<std::string>());
+  EXPECT_EQ(rooms, want);
   fs::remove_all(dir);
 }

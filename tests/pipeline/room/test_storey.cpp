@@ -60,10 +60,11 @@ TEST(Storey, CorridorEveryRoomItsWallsAndItsDoor) {
   EXPECT_EQ(r.report["surfaces"]["wall"]["missed"], 0);
   EXPECT_EQ(r.report["surfaces"]["wall"]["spurious"], 0);
   EXPECT_LE(r.report["surfaces"]["max_offset_cm"].get<double>(), 2.0);
-  // Each office shares a 12 cm wall with the corridor: one element, two faces.
+  // Each office shares a 12 cm wall with the corridor: one element with the corridor's face
+  // and the offices' faces behind it.
   int shared = 0;
   for (auto& w : r.storey.walls)
-    if (w.faces.size() == 2) {
+    if (w.faces.size() >= 2) {
       ++shared;
       EXPECT_NEAR(w.thickness, 0.12, 0.03) << w.id;
     }
