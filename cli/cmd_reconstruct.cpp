@@ -22,8 +22,9 @@ Run add_reconstruct(CLI::App& app) {
   sub->add_option("-o,--out", a->out, "output folder")->required();
   sub->add_option("--config", a->config,
                   "JSON options: {\"profile\", \"method\", \"seed\", \"voxel\": {...}, \"rht\": {...}, \"ransac\": {...}, \"room\": {...}, \"occlusion\": {...}}");
-  sub->add_option("--profile", a->profile, "sensor profile: laser (default) or rgbd (RGB-D reconstructions such as ScanNet)")
-      ->check(CLI::IsMember({"laser", "rgbd"}));
+  sub->add_option("--profile", a->profile, "sensor profile: auto (default: picked from the measured point spacing and noise), laser, rgbd (RGB-D "
+                  "reconstructions such as ScanNet) or sparse (merged clouds resampled to 5-7 cm)")
+      ->check(CLI::IsMember({"auto", "laser", "rgbd", "sparse"}));
   sub->add_option("--method", a->method, "plane detection: rht or ransac (default rht)")->check(CLI::IsMember({"rht", "ransac"}));
   sub->add_option("--seed", a->seed, "random seed of every randomized stage (default 1)");
   sub->add_flag("--debug-images", a->debug, "write gray, edge, line and candidate images per wall into OUT/debug/");

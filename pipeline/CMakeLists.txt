@@ -1,6 +1,7 @@
 add_subdirectory(core)
 add_subdirectory(io)
 add_subdirectory(preprocess)
+add_subdirectory(ingest)
 add_subdirectory(geometry2d)
 add_subdirectory(planes)
 add_subdirectory(room)

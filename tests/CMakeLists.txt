@@ -40,6 +40,12 @@ target_link_libraries(roomtrace_cli_tests PRIVATE roomtrace_core nlohmann_json::
 add_dependencies(roomtrace_cli_tests roomtrace)
 gtest_discover_tests(roomtrace_cli_tests DISCOVERY_TIMEOUT 60)
 
+# Ingest (measures, frame, profile) and the default command on the real scans.
+add_executable(roomtrace_ingest_tests pipeline/ingest/test_ingest.cpp pipeline/ingest/test_real_default.cpp)
+target_compile_definitions(roomtrace_ingest_tests PRIVATE ${RT_TEST_DEFS})
+target_link_libraries(roomtrace_ingest_tests PRIVATE roomtrace_ingest roomtrace_job Eigen3::Eigen nlohmann_json::nlohmann_json GTest::gtest_main)
+gtest_discover_tests(roomtrace_ingest_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
 # E57 reader/writer (its own binary: quick to rebuild, links only io and job).
 add_executable(roomtrace_e57_tests pipeline/io/test_e57.cpp pipeline/io/test_e57_multiscan.cpp)
 target_compile_definitions(roomtrace_e57_tests PRIVATE ${RT_TEST_DEFS})

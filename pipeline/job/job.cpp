@@ -22,6 +22,9 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 void JobOptions::check() const {
+  if (profile != "auto" && profile != "laser" && profile != "rgbd" && profile != "sparse")
+    throw OptionError("profile = \"" + profile + "\": must be auto, laser, rgbd or sparse");
+  ingest.check();
   if (method != "rht" && method != "ransac") throw OptionError("method = \"" + method + "\": must be rht or ransac");
   voxel.check();
   method == "rht" ? rht.check() : ransac.check();
@@ -33,9 +36,12 @@ void JobOptions::check() const {
   if (!(slab_thickness > 0)) throw OptionError("ifc.slab_thickness = " + std::to_string(slab_thickness) + ": must be positive");
 }
 
-void apply_profile(const std::string& name, JobOptions& o) {
-  if (name == "laser") return;  // the defaults
-  if (name != "rgbd") throw OptionError("profile = \"" + name + "\": must be laser or rgbd");
+namespace {
+// auto's thresholds (measured: see README "Sensor profiles").
+constexpr double kSparseSpacing = 0.035;  // m
+constexpr double kRgbdNoise = 0.0045;     // m
+
+void apply_rgbd(JobOptions& o) {
   // RGB-D reconstructions (ScanNet-like meshes' vertices): sparser and noisier than a laser
   // scan, walls drifting a few degrees from vertical. Measured on ScanNet scene0451_01: its
   // walls lean 1-4 degrees and have an RMS of 0.5-1.1 cm; furniture slices mixed into one
@@ -50,6 +56,59 @@ void apply_profile(const std::string& name, JobOptions& o) {
   // the ceiling seen beside them.
   o.room.wall_top_tolerance = 0.6;
 }
+}  // namespace
+
+void apply_profile(const std::string& name, JobOptions& o) {
+  if (name != "auto" && name != "laser" && name != "rgbd" && name != "sparse")
+    throw OptionError("profile = \"" + name + "\": must be auto, laser, rgbd or sparse");
+  o.profile = name;
+  if (name == "rgbd" || name == "sparse") apply_rgbd(o);
+  if (name == "sparse") scale_to_spacing(0.06, o);  // the resampling merged clouds come with (5-7 cm)
+}
+
+std::string pick_profile(const CloudMeasures& m, std::string& reason) {
+  auto cm = [](double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.2f cm", v * 100);
+    return std::string(b);
+  };
+  const std::string seen = "point spacing " + cm(m.spacing) + ", noise " + cm(m.noise) + " (median plane-fit RMS over " + cm(m.neighbourhood) + " neighbourhoods)";
+  if (m.spacing >= kSparseSpacing) return reason = seen + ": spacing at least " + cm(kSparseSpacing) + ", a resampled merged cloud", "sparse";
+  if (m.noise >= kRgbdNoise) return reason = seen + ": noise at least " + cm(kRgbdNoise) + ", an RGB-D reconstruction", "rgbd";
+  reason = seen + ": a laser scan";
+  return "laser";
+}
+
+std::vector<std::string> scale_to_spacing(double s, JobOptions& o) {
+  std::vector<std::string> set;
+  auto raise = [&](const char* name, double& v, double want) {
+    want = std::round(want * 1000) / 1000;
+    if (want > v) {
+      v = want;
+      char b[64];
+      std::snprintf(b, sizeof b, "%s=%g", name, v);
+      set.push_back(b);
+    }
+  };
+  // A cell holds a point or two of a seen wall; the rays' voxels are closed over a wall.
+  raise("occlusion.cell", o.occlusion.cell, 1.2 * s);
+  raise("occlusion.voxel", o.occlusion.voxel, 1.5 * s);
+  raise("occlusion.gap_fill", o.occlusion.gap_fill, 3 * s);
+  raise("rht.fit.patch_cell", o.rht.fit.patch_cell, 3 * s);
+  o.ransac.fit.patch_cell = o.rht.fit.patch_cell;
+  // The same patch area holds fewer points.
+  const int mi = std::max(30, static_cast<int>(o.rht.fit.min_inliers * std::min(1.0, std::pow(0.02 / s, 2))));
+  if (mi < o.rht.fit.min_inliers) o.rht.fit.min_inliers = o.ransac.fit.min_inliers = mi, set.push_back("rht.fit.min_inliers=" + std::to_string(mi));
+  return set;
+}
+
+std::vector<std::string> scale_to_extent(const std::array<double, 3>& ext, JobOptions& o) {
+  // A storey of many rooms has many more planes than one room: about one per 10 m² of footprint.
+  const int want = std::clamp(static_cast<int>(ext[0] * ext[1] / 10), 60, 400);
+  if (want <= o.rht.fit.max_planes) return {};
+  o.rht.fit.max_planes = o.ransac.fit.max_planes = want;
+  return {"rht.fit.max_planes=" + std::to_string(want)};
+}
 
 void read_job_options(const json& j, const std::string& where, JobOptions& o) {
   JsonFields root(j, where);
@@ -62,7 +121,14 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
       throw OptionError(where + ": " + e.what());
     }
   }
+  for (auto& [k, v] : j.items())
+    if (k != "profile") o.overrides[k] = v;
   root.get("method", o.method).get("seed", o.seed);
+  root.object("ingest", [&](JsonFields& s) {
+    s.get("samples", o.ingest.samples).get("level_min_deg", o.ingest.level_min_deg).get("level", o.ingest.level)
+        .get("min_extent", o.ingest.min_extent).get("min_height", o.ingest.min_height).get("max_extent", o.ingest.max_extent)
+        .get("max_spacing", o.ingest.max_spacing);
+  });
   root.object("ifc", [&](JsonFields& s) { s.get("wall_thickness", o.wall_thickness).get("slab_thickness", o.slab_thickness); });
   o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = o.inpaint.random_seed = o.seed;
   root.object("voxel", [&](JsonFields& s) { s.get("voxel_size", o.voxel.voxel_size).get("random_seed", o.voxel.random_seed); })
@@ -109,8 +175,9 @@ PointCloud merge_scans(const std::vector<io::Scan>& scans) {
   return all;
 }
 
-JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string& out_dir, const Context& ctx) {
-  opt.check();  // the whole job is validated before heavy work
+JobResult run_job(const JobInputs& in, const JobOptions& given, const std::string& out_dir, const Context& ctx) {
+  given.check();
+  JobOptions opt = given;  // the whole job is validated before heavy work
   fs::create_directories(out_dir);
   json timings = json::object();
   auto stage = [&](const char* name, auto&& fn) {
@@ -124,19 +191,53 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   };
   auto scans = stage("io", [&] { return load_inputs(in); });
   std::vector<std::string> warnings;
-  std::vector<Vec3d> origins;
   std::vector<std::optional<Vec3d>> scan_origins;
   for (auto& s : scans) {
     for (auto& w : s.warnings) warnings.push_back(w);
     scan_origins.push_back(s.cloud.origin);
-    if (s.cloud.origin) origins.push_back(*s.cloud.origin);
-    else warnings.push_back(s.file + ": no scanner origin known");
+    if (!s.cloud.origin) warnings.push_back(s.file + ": no scanner origin known");
   }
   PointCloud all = merge_scans(scans);
   const std::size_t n_scans = scans.size();
+  const std::string name = n_scans == 1 ? scans[0].file : !in.manifest.empty() ? in.manifest : std::to_string(n_scans) + " scans";
   scans.clear();
   scans.shrink_to_fit();
   const std::size_t n_in = all.size();
+  // Measure the cloud, level it when it is not z-up, and pick the profile it needs.
+  IngestResult ing = stage("ingest", [&] { return ingest_cloud(all, scan_origins, name, opt.ingest); });
+  for (auto& w : ing.warnings) warnings.push_back(w);
+  json jprofile = {{"requested", given.profile}};
+  {
+    std::string reason;
+    const std::string picked = pick_profile(ing.measures, reason);
+    jprofile["measured_suggests"] = picked;
+    jprofile["reason"] = reason;
+    if (given.profile == "auto") {
+      // The profile, then the grids the spacing needs, then the user's own keys (they win).
+      JobOptions a;
+      apply_profile(picked, a);
+      std::vector<std::string> set = scale_to_spacing(ing.measures.spacing, a);
+      for (auto& x : scale_to_extent(ing.measures.extent, a)) set.push_back(x);
+      read_job_options(given.overrides, "options", a);
+      a.profile = "auto", a.method = given.method, a.seed = given.seed, a.debug_images = given.debug_images, a.job_id = given.job_id;
+      a.voxel.random_seed = given.voxel.random_seed, a.rht.random_seed = given.rht.random_seed, a.ransac.random_seed = given.ransac.random_seed;
+      a.inpaint.random_seed = given.inpaint.random_seed;
+      a.check();
+      opt = a;
+      jprofile["picked"] = picked;
+      jprofile["spacing_scaled"] = set;
+      if (picked != "laser" || !set.empty()) {
+        std::string w = "profile auto: " + picked + " (" + reason + ")";
+        if (!set.empty()) {
+          w += "; grids follow the spacing and extent:";
+          for (auto& x : set) w += " " + x;
+        }
+        warnings.push_back(w);
+      }
+    } else {
+      jprofile["picked"] = given.profile;
+    }
+  }
   PointCloud cloud = stage("preprocess.voxel", [&] { return voxel_reduce(all, opt.voxel); });
   const bool rht = opt.method == "rht";
   PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
@@ -232,10 +333,18 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
   json sig = json::object();
   for (auto& [id, v] : isum.sigma) sig[id] = v;
   const auto& off = all.offset();
+  const FrameEstimate& fr = ing.frame;
+  json frame_json = {{"leveled", fr.leveled}, {"up_found", fr.found}, {"up_in_input", fr.up}, {"tilt_deg", fr.tilt_deg},
+                     {"floor_ceiling_m", fr.separation}, {"rotation", fr.rotation}, {"center", {off[0], off[1], off[2]}},
+                     {"note", fr.leveled ? "coordinates are in the leveled frame: p = center + rotation · (p_input − center)" : "coordinates are in the input's frame"}};
+  const CloudMeasures& me = ing.measures;
   res.model = {{"schema", "roomtrace.model/1"}, {"units", "m"}, {"origin_offset", {off[0], off[1], off[2]}},
+               {"frame", frame_json}, {"profile", jprofile},
                {"rooms", jrooms}, {"walls", walls_json(storey)}, {"connections", connections_json(storey)}, {"scanners", storey.scanners}, {"warnings", warnings},
                {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans},
                           {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()},
+                          {"ingest", {{"spacing_m", me.spacing}, {"noise_m", me.noise}, {"neighbourhood_m", me.neighbourhood}, {"extent_m", me.extent},
+                                      {"samples", me.samples}, {"seconds", ing.seconds}}},
                           {"planes", to_json(pr.summary)}, {"room", to_json(storey.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)},
                           {"inpaint", {{"measured_points", isum.measured}, {"filled_points", isum.filled}, {"surface_sigma_m", sig}, {"seconds", isum.seconds}}}}}};
   // The exports are made from model.json's content alone (the daemon can make them too).

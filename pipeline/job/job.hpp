@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "pipeline/core/context.hpp"
+#include "pipeline/ingest/ingest.hpp"
 #include "pipeline/io/manifest.hpp"
 #include "pipeline/occlusion/occlusion.hpp"
 #include "pipeline/openings/openings.hpp"
@@ -25,6 +26,9 @@ struct JobInputs {
 };
 
 struct JobOptions {
+  std::string profile = "auto";  // auto (picked from the measured spacing and noise) | laser | rgbd | sparse
+  nlohmann::json overrides = nlohmann::json::object();  // the options read from JSON, applied again over the profile auto picks
+  IngestOptions ingest;
   std::string method = "rht";  // plane detection: rht | ransac
   std::uint64_t seed = 1;      // seed of every randomized stage (overrides the stages' own)
   VoxelOptions voxel;
@@ -41,11 +45,21 @@ struct JobOptions {
   void check() const;
 };
 
-// Sensor profiles: "laser" (the defaults) or "rgbd" (RGB-D reconstructions: plane and room
-// tolerances for sparse, noisy, slightly leaning walls). OptionError for another name.
+// Sensor profiles: "laser" (the defaults), "rgbd" (RGB-D reconstructions: plane and room
+// tolerances for sparse, noisy, slightly leaning walls), "sparse" (merged clouds resampled to
+// a few cm: rgbd's tolerances, grids following the spacing) or "auto" (the default: one of
+// them picked by run_job from the cloud's measures). OptionError for another name.
 void apply_profile(const std::string& name, JobOptions& o);
 
-// Reads {"profile" (applied first), "method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
+// What `auto` picks for a cloud with these measures, and why (one line).
+std::string pick_profile(const CloudMeasures& m, std::string& reason);
+// Surface grids, occupancy voxels and plane patches no finer than the point spacing allows
+// (a wall sampled every 6 cm on a 2 cm grid is a sieve); returns "field=value" of each change.
+std::vector<std::string> scale_to_spacing(double spacing, JobOptions& o);
+// Plane budget (max_planes) following the footprint (extent in m): a storey has more planes than a room.
+std::vector<std::string> scale_to_extent(const std::array<double, 3>& extent, JobOptions& o);
+
+// Reads {"profile" (applied first), "ingest": {...}, "method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
 // "occlusion": {...}, "openings": {...}, "inpaint": {...}} over the defaults; OptionError naming `where` and the field.
 void read_job_options(const nlohmann::json& j, const std::string& where, JobOptions& o);
 

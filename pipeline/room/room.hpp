@@ -60,6 +60,7 @@ struct RoomModel {
   std::string id = "R1";
   double floor_z = 0;
   std::optional<double> ceiling_z;
+  bool ceiling_inferred = false;               // no ceiling seen: ceiling_z is where the walls' points end
   std::vector<std::array<double, 2>> polygon;  // counter-clockwise, world xy
   std::vector<RoomSurface> surfaces;           // walls in polygon order, then floor, ceiling
   RoomSummary summary;

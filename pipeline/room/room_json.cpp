@@ -11,7 +11,7 @@ json to_json(const RoomModel& r) {
     surfaces.push_back({{"id", s.id}, {"kind", s.kind}, {"plane", {{"normal", s.normal}, {"d", s.d}}}, {"corners", s.corners},
                         {"rms", s.rms}, {"inliers", s.inliers}, {"from_planes", planes}, {"openings", json::array()}});
   }
-  return {{"id", r.id}, {"floor_z", r.floor_z}, {"ceiling_z", r.ceiling_z ? json(*r.ceiling_z) : json(nullptr)},
+  return {{"id", r.id}, {"floor_z", r.floor_z}, {"ceiling_z", r.ceiling_z ? json(*r.ceiling_z) : json(nullptr)}, {"ceiling_inferred", r.ceiling_inferred},
           {"polygon", r.polygon}, {"surfaces", surfaces}};
 }
 

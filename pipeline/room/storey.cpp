@@ -570,7 +570,8 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       for (auto i : planes[k].inliers) zs.push_back(pt(cloud, i).z());
     std::nth_element(zs.begin(), zs.begin() + zs.size() * 98 / 100, zs.end());
     maps.ceil_default = zs[zs.size() * 98 / 100];
-    sum.warnings.push_back("no ceiling found (no large horizontal plane 1.8-6 m over the floor): walls end at z = " + std::to_string(maps.ceil_default));
+    sum.warnings.push_back("no ceiling found (no large horizontal plane 1.8-6 m over the floor): ceiling inferred from the wall tops at z = " +
+                           std::to_string(maps.ceil_default));
   }
   if (maps.ceil_default - lv.floor_z < 1.0) fail("floor and ceiling only " + std::to_string(maps.ceil_default - lv.floor_z) + " m apart");
 
@@ -813,7 +814,9 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       cn = cf->n, cd = cf->d;
       room.ceiling_z = lv.layers[best_c].z;
     } else {
-      room.summary.warnings.push_back(room.id + ": no ceiling seen over the room: walls end at z = " + std::to_string(maps.ceil_default));
+      room.ceiling_z = maps.ceil_default, room.ceiling_inferred = true;
+      room.summary.warnings.push_back(room.id + ": no ceiling seen over the room: ceiling inferred at z = " + std::to_string(maps.ceil_default) +
+                                      " from the wall tops (ceiling_inferred: true), no ceiling surface");
     }
     auto at_floor = [&](const P2& v) { return Vector3d(v[0], v[1], -(ff.n.x() * v[0] + ff.n.y() * v[1] + ff.d) / ff.n.z()); };
     auto at_ceil = [&](const P2& v) {

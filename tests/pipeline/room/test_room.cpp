@@ -200,7 +200,8 @@ TEST(RealData, ScanNetRoomFloorAndWallsFound) {
   EXPECT_GE(good, 8) << report;
 }
 
-// A scan with no ceiling: the room has floor and walls and no invented ceiling, and says so;
+// A scan with no ceiling: the room has floor and walls, its ceiling height inferred from the
+// wall tops (flagged) but no ceiling surface, and says so;
 // with allow_missing_ceiling off it is refused.
 TEST(RealData, ScanNetWithoutItsTopHasNoCeilingAndSaysSo) {
   RT_REQUIRE_SHARED_DATA();
@@ -211,7 +212,12 @@ TEST(RealData, ScanNetWithoutItsTopHasNoCeilingAndSaysSo) {
   PointCloud cut = s.cloud.subset(keep);
   PlanesResult pr = detect_planes_rht(cut, rgbd().rht);
   RoomModel room = build_room(cut, pr, {}, rgbd().room);
-  EXPECT_FALSE(room.ceiling_z.has_value()) << "a ceiling was invented";
+  // No ceiling surface; its height inferred from the wall tops (under the 2.3 m cut) and flagged.
+  ASSERT_TRUE(room.ceiling_z.has_value());
+  EXPECT_TRUE(room.ceiling_inferred);
+  EXPECT_GT(*room.ceiling_z, 1.8);
+  EXPECT_LE(*room.ceiling_z, 2.3);
+  for (auto& f : room.surfaces) EXPECT_NE(f.kind, "ceiling") << "a ceiling surface was invented";
   EXPECT_GE(room.summary.walls, 4);
   bool warned = false;
   for (auto& w : room.summary.warnings) warned = warned || w.find("no ceiling found") != std::string::npos;
@@ -244,7 +250,10 @@ TEST(Room, MissingCeilingAllowedGivesAnOpenRoomAndAWarning) {
   strict.allow_missing_ceiling = false;
   EXPECT_THROW(build_room(cut, pr, {*s.cloud.origin}, strict), RoomError);
   RoomModel room = build_room(cut, pr, {*s.cloud.origin}, RoomOptions{});
-  EXPECT_FALSE(room.ceiling_z.has_value());
+  ASSERT_TRUE(room.ceiling_z.has_value());
+  EXPECT_TRUE(room.ceiling_inferred);
+  EXPECT_LT(*room.ceiling_z, 2.6);  // where the walls' points end, under the cut
+  EXPECT_GT(*room.ceiling_z, 2.3);
   EXPECT_EQ(room.summary.walls, 4);
   ASSERT_FALSE(room.summary.warnings.empty());
   EXPECT_NE(room.summary.warnings[0].find("no ceiling found"), std::string::npos);
