@@ -59,7 +59,11 @@ def one(preset, seed, step, rooms, keep, extra):
         rooms_ok = rooms_rep["matched"] == rooms_rep["truth"] == rooms_rep["model"] and rooms_rep["min_iou"] >= 0.9
         walls_ok = walls["missed"] == 0 and walls["spurious"] == 0 and max_off <= 2.0
         o = rep["openings"]
-        return {"preset": preset, "seed": seed, "ok": rooms_ok and walls_ok, "rooms_ok": rooms_ok, "walls_ok": walls_ok,
+        with open(d + "/out/model.json") as f:
+            mj = json.load(f)
+        prof = mj.get("profile", {}).get("picked", "")
+        tilt = mj.get("frame", {}).get("tilt_deg", 0)
+        return {"preset": preset, "seed": seed, "ok": rooms_ok and walls_ok, "profile": prof, "tilt_deg": tilt, "rooms_ok": rooms_ok, "walls_ok": walls_ok,
                 "rooms": f'{rooms_rep["matched"]}/{rooms_rep["truth"]} (model {rooms_rep["model"]})', "min_iou": rooms_rep["min_iou"],
                 "walls": f'{walls["matched"]}/{walls["truth"]} sp {walls["spurious"]}', "max_off_cm": max_off,
                 "op_tp": o.get("matched", 0), "op_truth": o.get("truth", 0), "op_model": o.get("model", 0),

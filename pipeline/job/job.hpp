@@ -49,7 +49,9 @@ struct JobOptions {
 // tolerances for sparse, noisy, slightly leaning walls), "sparse" (merged clouds resampled to
 // a few cm: rgbd's tolerances, grids following the spacing) or "auto" (the default: one of
 // them picked by run_job from the cloud's measures). OptionError for another name.
-void apply_profile(const std::string& name, JobOptions& o);
+// `spacing` (m): the grids of the sparse profile (explicit --profile sparse: 6 cm, the
+// resampling merged clouds come with; auto: the measured spacing).
+void apply_profile(const std::string& name, JobOptions& o, double spacing = 0.06);
 
 // What `auto` picks for a cloud with these measures, and why (one line).
 std::string pick_profile(const CloudMeasures& m, std::string& reason);

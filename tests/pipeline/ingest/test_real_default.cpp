@@ -84,3 +84,24 @@ TEST(RealData, PclOfficeCameraFrameLeveled) {
   EXPECT_GT((*o[0])[2] - floor, 0.8);
   EXPECT_LT((*o[0])[2] - floor, 2.0);
 }
+
+// ScanNet scene0000_00 has no ceiling: the default command (auto: sparse, 3.7 cm spacing)
+// gives the floor and the walls, the ceiling height inferred from the wall tops and flagged.
+TEST(RealData, ScanNet0000NoCeilingInferred) {
+  RT_REQUIRE_SHARED_DATA();
+  rt_test::TempDir d;
+  json m = run_default("scannet_scene0000_00/scene0000_00_xyzrgb.txt", d);
+  EXPECT_EQ(m["profile"]["picked"], "sparse") << m["profile"].dump();
+  ASSERT_EQ(m["rooms"].size(), 1u);
+  const json& r = m["rooms"][0];
+  EXPECT_EQ(count_kind(r, "floor"), 1);
+  EXPECT_EQ(count_kind(r, "ceiling"), 0);
+  EXPECT_GE(count_kind(r, "wall"), 6);
+  EXPECT_TRUE(r["ceiling_inferred"].get<bool>());
+  const double h = r["ceiling_z"].get<double>() - r["floor_z"].get<double>();
+  EXPECT_GT(h, 2.3);
+  EXPECT_LT(h, 3.0);
+  bool warned = false;
+  for (auto& w : m["warnings"]) warned = warned || w.get<std::string>().find("ceiling inferred") != std::string::npos;
+  EXPECT_TRUE(warned);
+}
