@@ -34,7 +34,7 @@ function uploadPanel(onCreated) {
     h('span', { id: 'drop-help', class: 'muted' },
       'PLY, XYZ/TXT/PTS, PCD, LAS, 3DTK .3d, E57 — plus an optional scans.json manifest; or one .tar/.zip bundle holding scans.json and the scans.'));
   const list = h('ul', { class: 'staged', 'aria-label': 'Files to upload' });
-  const profile = h('select', { id: 'profile' }, h('option', { value: '' }, 'default (laser)'), h('option', { value: 'laser' }, 'laser'), h('option', { value: 'rgbd' }, 'rgbd'));
+  const profile = h('select', { id: 'profile' }, h('option', { value: '' }, 'auto (measured)'), h('option', { value: 'laser' }, 'laser'), h('option', { value: 'rgbd' }, 'rgbd'), h('option', { value: 'sparse' }, 'sparse'));
   const startBtn = h('button', { type: 'button', id: 'start', disabled: true }, 'Upload and start job');
   const clearBtn = h('button', { type: 'button', class: 'secondary', disabled: true }, 'Clear');
   const msg = h('p', { class: 'msg', role: 'status', 'aria-live': 'polite' });

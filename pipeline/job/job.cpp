@@ -58,17 +58,20 @@ void apply_rgbd(JobOptions& o) {
 }
 }  // namespace
 
-void apply_profile(const std::string& name, JobOptions& o, double spacing) {
+std::vector<std::string> apply_profile(const std::string& name, JobOptions& o, double spacing) {
   if (name != "auto" && name != "laser" && name != "rgbd" && name != "sparse")
     throw OptionError("profile = \"" + name + "\": must be auto, laser, rgbd or sparse");
   o.profile = name;
+  std::vector<std::string> set;
   if (name == "rgbd" || name == "sparse") apply_rgbd(o);
   if (name == "sparse") {
-    scale_to_spacing(spacing, o);
+    set = scale_to_spacing(spacing, o);
     // Sparse clouds leave wall stretches unseen: a cut along an unseen line costs less, so a
     // room with a gap in its walls still closes (ScanNet scene0000_00: no room at 1.0).
     o.room.smoothness = 0.3;
+    set.push_back("room.smoothness=0.3");
   }
+  return set;
 }
 
 std::string pick_profile(const CloudMeasures& m, std::string& reason) {
@@ -220,8 +223,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     if (given.profile == "auto") {
       // The profile, then the grids the spacing needs, then the user's own keys (they win).
       JobOptions a;
-      apply_profile(picked, a, std::max(0.02, ing.measures.spacing));
-      std::vector<std::string> set = scale_to_spacing(ing.measures.spacing, a);
+      std::vector<std::string> set = apply_profile(picked, a, std::max(0.02, ing.measures.spacing));
+      for (auto& x : scale_to_spacing(ing.measures.spacing, a)) set.push_back(x);
       for (auto& x : scale_to_extent(ing.measures.extent, a)) set.push_back(x);
       read_job_options(given.overrides, "options", a);
       a.profile = "auto", a.method = given.method, a.seed = given.seed, a.debug_images = given.debug_images, a.job_id = given.job_id;

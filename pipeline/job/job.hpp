@@ -50,8 +50,9 @@ struct JobOptions {
 // a few cm: rgbd's tolerances, grids following the spacing) or "auto" (the default: one of
 // them picked by run_job from the cloud's measures). OptionError for another name.
 // `spacing` (m): the grids of the sparse profile (explicit --profile sparse: 6 cm, the
-// resampling merged clouds come with; auto: the measured spacing).
-void apply_profile(const std::string& name, JobOptions& o, double spacing = 0.06);
+// resampling merged clouds come with; auto: the measured spacing). Returns "field=value" of
+// each option set beyond the profile's fixed tolerances.
+std::vector<std::string> apply_profile(const std::string& name, JobOptions& o, double spacing = 0.06);
 
 // What `auto` picks for a cloud with these measures, and why (one line).
 std::string pick_profile(const CloudMeasures& m, std::string& reason);

@@ -195,7 +195,7 @@ TEST(Cli, ReconstructWritesAModelThatEvalScores) {
   std::ofstream(dir + "/sonar.json") << R"({"profile": "sonar"})";
   r = run("reconstruct --manifest " + dir + "/scans.json --config " + dir + "/sonar.json -o " + dir + "/bad", true);
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.out.find("profile = \"sonar\": must be laser or rgbd"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("profile = \"sonar\": must be auto, laser, rgbd or sparse"), std::string::npos) << r.out;
   r = run("reconstruct --manifest " + dir + "/scans.json --profile sonar -o " + dir + "/bad", true);
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find("--profile"), std::string::npos) << r.out;
