@@ -1,6 +1,6 @@
 // roomtrace run-job DIR: one daemon job in its own process (started by the server's
 // workers). Reads DIR/job.json ({"options": {...}}) and DIR/input/scans.json, writes into
-// DIR/work; reports on stdout, one line each: "progress STAGE PERCENT", then
+// DIR/WORK (--work, default "work"; the daemon names each attempt's folder); reports on stdout, one line each: "progress STAGE PERCENT", then
 // "artifacts [names]" or "error MESSAGE". Exit 0 ok, 1 bad input, 2 bad options, 3 cancelled.
 #include <csignal>
 #include <filesystem>
@@ -21,10 +21,12 @@ extern "C" void on_term(int) { g_cancel = true; }
 
 Run add_run_job(CLI::App& app) {
   auto dir = std::make_shared<std::string>();
+  auto work = std::make_shared<std::string>("work");
   CLI::App* sub = app.add_subcommand("run-job", "Run one daemon job folder (used by `roomtrace serve`)");
   sub->group("");  // internal
   sub->add_option("dir", *dir, "job folder")->required();
-  return [dir]() {
+  sub->add_option("--work", *work, "output folder inside DIR");
+  return [dir, work]() {
     std::signal(SIGTERM, on_term);
     namespace fs = std::filesystem;
     auto say = [](const std::string& line) { std::cout << line << "\n" << std::flush; };
@@ -50,7 +52,7 @@ Run add_run_job(CLI::App& app) {
       };
       JobInputs in;
       in.manifest = (d / "input" / "scans.json").string();
-      JobResult r = run_job(in, o, (d / "work").string(), ctx);
+      JobResult r = run_job(in, o, (d / *work).string(), ctx);
       say("artifacts " + nlohmann::json(r.artifacts).dump());
       return 0;
     } catch (const Cancelled&) {

@@ -4,6 +4,8 @@ find_package(OpenSSL REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(LibArchive REQUIRED)
 find_package(ZLIB REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)  # libpq-dev: the PostgreSQL job store
 
 # The dashboard: web/ plus three.js from web/node_modules (npm ci, pinned by
 # web/package-lock.json), embedded into the binary by roomtrace_ui_embed.
@@ -57,6 +59,6 @@ add_custom_command(OUTPUT ${RT_UI_CPP}
 add_library(roomtrace_ui_assets STATIC ${RT_UI_CPP})
 target_include_directories(roomtrace_ui_assets PRIVATE ${PROJECT_SOURCE_DIR})
 
-add_library(roomtrace_server STATIC config.cpp store.cpp metrics.cpp runner.cpp bundle.cpp http_server.cpp ui.cpp)
+add_library(roomtrace_server STATIC config.cpp store.cpp store_pg.cpp metrics.cpp runner.cpp bundle.cpp http_server.cpp ui.cpp)
 target_link_libraries(roomtrace_server PUBLIC roomtrace_core PRIVATE roomtrace_job roomtrace_schemas roomtrace_ui_assets Boost::system prometheus-cpp::core
-  OpenSSL::Crypto SQLite::SQLite3 LibArchive::LibArchive Threads::Threads)
+  OpenSSL::Crypto SQLite::SQLite3 PkgConfig::LIBPQ LibArchive::LibArchive Threads::Threads)

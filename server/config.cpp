@@ -9,6 +9,7 @@
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/json_fields.hpp"
 #include "pipeline/job/job.hpp"
+#include "server/store.hpp"
 
 namespace roomtrace::server {
 
@@ -47,6 +48,10 @@ void ServerConfig::check() const {
   if (tokens.empty() && !addr.is_loopback())
     bad("listen", "\"" + listen + "\"", "without tokens the daemon listens on loopback only; add tokens to the config or listen on 127.0.0.1");
   if (data_dir.empty()) bad("data_dir", "\"\"", "must not be empty");
+  if (!store.empty() && store.rfind("sqlite:", 0) != 0 && store.rfind("postgresql://", 0) != 0 && store.rfind("postgres://", 0) != 0)
+    bad("store", "\"" + redact_conninfo(store) + "\"", "must be postgresql://USER@HOST:PORT/DB, sqlite:PATH or empty (SQLite in data_dir)");
+  if (!(lease_s >= 1 && lease_s <= 3600)) bad("lease_s", std::to_string(lease_s), "must be 1-3600 s");
+  if (status_cache_ms < 0 || status_cache_ms > 60000) bad("status_cache_ms", std::to_string(status_cache_ms), "must be 0-60000 ms");
   if (workers < 0) bad("workers", std::to_string(workers), "must be >= 0 (0 = one per 2 cores)");
   if (io_threads < 1) bad("io_threads", std::to_string(io_threads), "must be >= 1");
   if (max_upload_mb < 1) bad("max_upload_mb", std::to_string(max_upload_mb), "must be >= 1");
@@ -76,7 +81,8 @@ ServerConfig load_config(const std::string& path) {
       .get("max_upload_mb", c.max_upload_mb).get("max_json_kb", c.max_json_kb).get("header_limit_kb", c.header_limit_kb)
       .get("max_queue", c.max_queue).get("job_timeout_s", c.job_timeout_s).get("job_memory_mb", c.job_memory_mb)
       .get("read_timeout_s", c.read_timeout_s).get("idle_timeout_s", c.idle_timeout_s)
-      .get("bundle_max_entries", c.bundle_max_entries).get("binary", c.binary);
+      .get("bundle_max_entries", c.bundle_max_entries).get("binary", c.binary).get("store", c.store).get("lease_s", c.lease_s)
+      .get("status_cache_ms", c.status_cache_ms);
   f.known("tokens").finish();
   if (j.contains("tokens")) {
     if (!j["tokens"].is_array()) throw OptionError(where + ".tokens: expected an array");
@@ -103,6 +109,7 @@ ServerConfig load_config(const std::string& path) {
   };
   if (const char* e = env("ROOMTRACE_LISTEN")) c.listen = e;
   if (const char* e = env("ROOMTRACE_DATA_DIR")) c.data_dir = e;
+  if (const char* e = env("ROOMTRACE_STORE")) c.store = e;
   num("ROOMTRACE_WORKERS", c.workers);
   num("ROOMTRACE_IO_THREADS", c.io_threads);
   num("ROOMTRACE_MAX_UPLOAD_MB", c.max_upload_mb);

@@ -14,7 +14,10 @@ struct Token {
 
 struct ServerConfig {
   std::string listen = "127.0.0.1:8080";  // ADDR:PORT; port 0 picks a free one (logged)
-  std::string data_dir = "roomtrace-data";  // uploads/, jobs/, roomtrace.db
+  std::string data_dir = "roomtrace-data";  // uploads/, jobs/, roomtrace.db; shared by every daemon of one queue
+  std::string store;               // job store: "" = SQLite data_dir/roomtrace.db, "sqlite:PATH", "postgresql://..."
+  double lease_s = 30;             // s, a running job's lease; its daemon renews it every lease_s / 4
+  int status_cache_ms = 1000;      // ms, the longest a cached job status may lag another daemon's change
   int workers = 0;                 // pipeline processes at once; 0 = one per 2 cores
   int io_threads = 2;              // HTTP I/O threads
   std::uint64_t max_upload_mb = 4096;   // MiB, one upload or bundle body

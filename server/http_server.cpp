@@ -1,6 +1,7 @@
 #include "server/http_server.hpp"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <openssl/crypto.h>
 #include <openssl/evp.h>
 #include <unistd.h>
@@ -62,7 +63,7 @@ double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock:
 // Everything the sessions share.
 struct App {
   ServerConfig cfg;
-  fs::path data;
+  fs::path data, tmp;  // tmp: this daemon's own folder for bodies in flight
   std::unique_ptr<Store> store;
   Metrics metrics;
   std::unique_ptr<Runner> runner;
@@ -84,6 +85,13 @@ Reply problem(http::status s, const std::string& type, const std::string& title,
   r.status = s;
   r.content_type = "application/problem+json";
   r.body = json{{"type", "/problems/" + type}, {"title", title}, {"status", static_cast<int>(s)}, {"detail", detail}}.dump() + "\n";
+  return r;
+}
+
+// The database is away: the client retries; nothing it sent was accepted.
+Reply unavailable(const std::string& why) {
+  Reply r = problem(http::status::service_unavailable, "store-unavailable", "The job store is unavailable", why);
+  r.headers.push_back({"Retry-After", "5"});
   return r;
 }
 
@@ -156,6 +164,53 @@ std::string_view sv(beast::string_view s) { return {s.data(), s.size()}; }
 
 bool is_api_path(const std::string& path) { return path.rfind("/v1/", 0) == 0; }
 
+// The methods a known path answers ("" for an unknown path): a wrong method is a 405 with
+// this as Allow, not a 404.
+std::string allowed_methods(const std::string& path) {
+  if (path == "/v1/uploads") return "POST";
+  if (path == "/v1/jobs") return "GET, POST";
+  const std::string pre = "/v1/jobs/";
+  if (path.rfind(pre, 0) == 0) {
+    const std::string rest = path.substr(pre.size());
+    const auto slash = rest.find('/');
+    if (slash == std::string::npos) return rest.empty() ? "" : "GET, DELETE";
+    const std::string sub = rest.substr(slash + 1);
+    if (sub == "results") return "GET";
+    if (sub == "retry") return "POST";
+    if (sub.rfind("artifacts/", 0) == 0 && sub.size() > 10) return "GET";
+    return "";
+  }
+  if (path == "/healthz" || path == "/readyz" || path == "/metrics" || path == "/openapi.json" || path == "/" || path.rfind("/ui/", 0) == 0 ||
+      path.rfind("/schemas/", 0) == 0)
+    return "GET";
+  return "";
+}
+
+// Bodies POST /v1/jobs takes besides JSON (libarchive reads each).
+bool is_bundle_type(const std::string& ctype) {
+  const std::string t = ctype.substr(0, ctype.find(';'));
+  for (const char* k : {"application/x-tar", "application/tar", "application/zip", "application/x-zip-compressed", "application/gzip",
+                        "application/x-gzip", "application/x-gtar"})
+    if (beast::iequals(t, k)) return true;
+  return false;
+}
+bool is_json_type(const std::string& ctype) { return beast::iequals(ctype.substr(0, ctype.find(';')), "application/json"); }
+
+Reply unsupported_type(const std::string& path, const std::string& ctype, const std::string& want) {
+  Reply r = problem(http::status::unsupported_media_type, "unsupported-media-type", "Unsupported Content-Type",
+                    "POST " + path + " takes " + want + ", not " + (ctype.empty() ? "a body without Content-Type" : "'" + ctype + "'"));
+  r.headers.push_back({"Accept-Post", want});
+  return r;
+}
+
+// Option checks name fields from the options' root ("occlusion.cell", "VoxelOptions.voxel_size");
+// the client sent them under "options".
+std::string request_path_of(std::string msg) {
+  if (msg.rfind("options", 0) == 0) return msg;
+  if (msg.rfind("VoxelOptions.", 0) == 0) msg = "voxel." + msg.substr(13);
+  return "options." + msg;
+}
+
 bool is_loopback_only(const App& a) { return a.cfg.tokens.empty(); }
 
 // Bearer token -> tenant; nullopt when missing or unknown.
@@ -202,10 +257,15 @@ Reply create_job(App& a, const std::string& tenant, const std::string& idem, con
   JobOptions jo;
   try {
     read_job_options(options, "options", jo);
-    jo.check();
   } catch (const std::exception& e) {
     discard();
     return problem(http::status::bad_request, "invalid-options", "Invalid job options", e.what());
+  }
+  try {
+    jo.check();
+  } catch (const std::exception& e) {
+    discard();
+    return problem(http::status::bad_request, "invalid-options", "Invalid job options", request_path_of(e.what()));
   }
   write_text_atomic((dir / "job.json").string(), json{{"options", options}}.dump(1) + "\n");
   Job j;
@@ -391,8 +451,14 @@ class Session : public std::enable_shared_from_this<Session> {
       }
     }
     const auto ctype = std::string(req[http::field::content_type]);
-    const bool streamed = req.method() == http::verb::post &&
-                          (path == "/v1/uploads" || (path == "/v1/jobs" && ctype.rfind("application/json", 0) != 0));
+    if (req.method() == http::verb::post) {
+      route_ = path;
+      if (path == "/v1/uploads" && !beast::iequals(ctype.substr(0, ctype.find(';')), "application/octet-stream"))
+        return send(unsupported_type(path, ctype, "application/octet-stream"), false);
+      if (path == "/v1/jobs" && !is_json_type(ctype) && !is_bundle_type(ctype))
+        return send(unsupported_type(path, ctype, "application/json, application/x-tar, application/zip"), false);
+    }
+    const bool streamed = req.method() == http::verb::post && (path == "/v1/uploads" || (path == "/v1/jobs" && is_bundle_type(ctype)));
     if (streamed) return start_stream(path, *tenant);
     sp_.emplace(std::move(*hp_));
     sp_->body_limit(app_.cfg.max_json_kb * 1024);
@@ -407,6 +473,8 @@ class Session : public std::enable_shared_from_this<Session> {
                        if (ec) return;
                        try {
                          self->handle(path, query, tenant.value_or(""));
+                       } catch (const StoreUnavailable& e) {
+                         self->send(unavailable(e.what()), false);
                        } catch (const std::exception& e) {  // never let a request take an I/O thread down
                          self->send(problem(http::status::internal_server_error, "internal", "Internal error", e.what()), false);
                        }
@@ -429,7 +497,7 @@ class Session : public std::enable_shared_from_this<Session> {
       r.headers.push_back({"Retry-After", "30"});
       return send(r, false);
     }
-    tmp_ = (app_.data / "tmp" / random_id("body_")).string();
+    tmp_ = (app_.tmp / random_id("body_")).string();
     fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (fd_ < 0) return send(problem(http::status::internal_server_error, "storage", "Cannot store the body", std::strerror(errno)), false);
     sha_ = EVP_MD_CTX_new();
@@ -493,6 +561,9 @@ class Session : public std::enable_shared_from_this<Session> {
     if (remaining_ == 0) {
       try {
         finish_stream();
+      } catch (const StoreUnavailable& e) {
+        drop_stream();
+        send(unavailable(e.what()), false);
       } catch (const std::exception& e) {
         drop_stream();
         send(problem(http::status::internal_server_error, "internal", "Internal error", e.what()), false);
@@ -535,6 +606,9 @@ class Session : public std::enable_shared_from_this<Session> {
     if (!bp_->is_done()) return read_chunk();
     try {
       finish_stream();
+    } catch (const StoreUnavailable& e) {
+      drop_stream();
+      send(unavailable(e.what()), false);
     } catch (const std::exception& e) {
       drop_stream();
       send(problem(http::status::internal_server_error, "internal", "Internal error", e.what()), false);
@@ -574,6 +648,8 @@ class Session : public std::enable_shared_from_this<Session> {
             if (!fs::is_regular_file(input / "scans.json")) throw InputError("bundle: no scans.json at the top level");
           },
           true);
+    } catch (const StoreUnavailable& e) {
+      r = unavailable(e.what());
     } catch (const std::exception& e) {
       r = problem(http::status::internal_server_error, "internal", "Internal error", e.what());
     }
@@ -587,9 +663,16 @@ class Session : public std::enable_shared_from_this<Session> {
     const auto verb = req.method();
     const bool keep = req.keep_alive();
     route_ = path;
+    const std::string allow = allowed_methods(path);
+    if (!allow.empty() && allow.find(std::string(req.method_string())) == std::string::npos) {
+      route_ = "unknown";
+      Reply r = problem(http::status::method_not_allowed, "method-not-allowed", "Method not allowed", method_ + " " + path + ": allowed " + allow);
+      r.headers.push_back({"Allow", allow});
+      return send(r, keep);
+    }
     if (path == "/healthz" && verb == http::verb::get) return send(json_reply(http::status::ok, {{"status", "ok"}}), keep);
     if (path == "/readyz" && verb == http::verb::get) {
-      const bool ok = !app_.stopping && app_.store->healthy() && ::access((app_.data / "tmp").c_str(), W_OK) == 0;
+      const bool ok = !app_.stopping && app_.store->healthy() && ::access(app_.tmp.c_str(), W_OK) == 0;
       return send(ok ? json_reply(http::status::ok, {{"status", "ready"}})
                      : problem(http::status::service_unavailable, "not-ready", "Not ready", app_.stopping ? "shutting down" : "database or data folder unusable"),
                   keep);
@@ -703,7 +786,7 @@ class Session : public std::enable_shared_from_this<Session> {
       for (auto& a : j.artifacts)
         if (a["name"] == name) art = &a;
     if (!art) return send(problem(http::status::not_found, "not-found", "No such artifact", "job " + j.id + " has no artifact '" + name + "'"), keep);
-    const std::string path = (fs::path(app_.runner->job_dir(j.id)) / "out" / name).string();
+    const std::string path = (fs::path(app_.runner->job_dir(j.id)) / art->value("dir", "out") / name).string();
     const std::string etag = "\"" + (*art)["sha256"].get<std::string>() + "\"";
     const std::string ctype = (*art)["content_type"];
     if (std::string(req[http::field::if_none_match]) == etag) {
@@ -771,12 +854,32 @@ int serve(const ServerConfig& cfg_in) {
   App app;
   app.cfg = cfg;
   app.data = fs::absolute(cfg.data_dir);
-  for (const char* d : {"uploads", "jobs", "tmp"}) fs::create_directories(app.data / d);
-  for (auto& e : fs::directory_iterator(app.data / "tmp")) fs::remove_all(e.path());  // bodies cut off by a crash
-  app.store = std::make_unique<Store>((app.data / "roomtrace.db").string());
-  const int requeued = app.store->requeue_running();
+  for (const char* d : {"uploads", "jobs", "tmp", "nodes"}) fs::create_directories(app.data / d);
+  // Several daemons may share the data folder: each holds a slot (a locked file) while it
+  // lives. A slot's owner name is reused by the next daemon that takes it, so jobs still
+  // leased to it are a dead predecessor's and go back to the queue at once; another live
+  // daemon's jobs keep their leases.
+  int slot = 0, slot_fd = -1;
+  for (;; ++slot) {
+    const std::string f = (app.data / "nodes" / ("slot-" + std::to_string(slot) + ".lock")).string();
+    slot_fd = ::open(f.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (slot_fd < 0) throw std::runtime_error(f + ": " + std::strerror(errno));
+    if (::flock(slot_fd, LOCK_EX | LOCK_NB) == 0) break;
+    ::close(slot_fd);
+    if (slot > 1000) throw std::runtime_error("more than 1000 daemons on " + app.data.string() + "?");
+  }
+  char host[256] = "localhost";
+  ::gethostname(host, sizeof host - 1);
+  const std::string owner = std::string(host) + "/" + std::to_string(slot);
+  app.tmp = app.data / "tmp" / std::to_string(slot);
+  fs::create_directories(app.tmp);
+  for (auto& e : fs::directory_iterator(app.tmp)) fs::remove_all(e.path());  // bodies cut off by a crash of this slot's daemon
+  app.store = open_store(cfg.store, (app.data / "roomtrace.db").string());
+  app.store->set_cache_ttl_ms(cfg.status_cache_ms);
+  const int requeued = app.store->requeue_owner(owner);
   std::string binary = cfg.binary.empty() ? fs::read_symlink("/proc/self/exe").string() : cfg.binary;
-  app.runner = std::make_unique<Runner>(*app.store, app.metrics, cfg, binary);
+  app.runner = std::make_unique<Runner>(*app.store, app.metrics, cfg, binary, owner);
+  app.store->listen([&app] { app.runner->notify(); });
 
   asio::io_context ioc(cfg.io_threads);
   tcp::acceptor acceptor(ioc);
@@ -786,7 +889,8 @@ int serve(const ServerConfig& cfg_in) {
   acceptor.bind(ep);
   acceptor.listen(asio::socket_base::max_listen_connections);
   const auto bound = acceptor.local_endpoint();
-  std::cerr << "roomtrace serve: data " << app.data.string() << ", " << requeued << " interrupted job(s) requeued\n";
+  std::cerr << "roomtrace serve: data " << app.data.string() << ", store " << app.store->kind() << ", node " << owner << ", " << requeued
+            << " interrupted job(s) requeued\n";
   std::cerr << "roomtrace serve: listening on http://" << bound.address().to_string() << ":" << bound.port() << "\n" << std::flush;
   app.runner->start();
 
@@ -821,6 +925,8 @@ int serve(const ServerConfig& cfg_in) {
   for (auto& t : io) t.join();
   if (stopper.joinable()) stopper.join();
   app.runner->stop();
+  app.store.reset();  // its listener thread calls into the runner: gone before the runner is
+  ::close(slot_fd);
   std::cerr << "roomtrace serve: stopped\n";
   return 0;
 }

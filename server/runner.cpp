@@ -9,7 +9,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <iostream>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -50,8 +52,8 @@ std::string content_type_of(const std::string& name) {
   return "application/octet-stream";
 }
 
-Runner::Runner(Store& store, Metrics& metrics, const ServerConfig& cfg, std::string binary)
-    : store_(store), metrics_(metrics), cfg_(cfg), binary_(std::move(binary)) {}
+Runner::Runner(Store& store, Metrics& metrics, const ServerConfig& cfg, std::string binary, std::string owner)
+    : store_(store), metrics_(metrics), cfg_(cfg), binary_(std::move(binary)), owner_(std::move(owner)) {}
 
 Runner::~Runner() { stop(); }
 
@@ -60,16 +62,69 @@ std::string Runner::job_dir(const std::string& id) const { return (fs::path(cfg_
 void Runner::start() {
   int n = cfg_.workers > 0 ? cfg_.workers : std::max(1u, std::thread::hardware_concurrency() / 2);
   for (int k = 0; k < n; ++k) threads_.emplace_back([this] { loop(); });
+  threads_.emplace_back([this] { heartbeat(); });
 }
 
-void Runner::notify() { cv_.notify_one(); }
+void Runner::notify() {
+  {
+    std::lock_guard<std::mutex> l(m_);
+    wake_ = true;
+  }
+  cv_.notify_all();
+}
 
 void Runner::cancel(const std::string& id) {
   std::lock_guard<std::mutex> l(m_);
   auto it = running_.find(id);
-  if (it == running_.end()) return;
-  cancels_[id] = true;
-  ::kill(it->second, SIGTERM);
+  if (it == running_.end() || it->second.pid <= 0) return;
+  it->second.cancel = true;
+  ::kill(it->second.pid, SIGTERM);
+}
+
+void Runner::heartbeat() {
+  const auto every = std::chrono::duration<double>(std::clamp(cfg_.lease_s / 4, 0.25, 5.0));
+  for (;;) {
+    {
+      std::unique_lock<std::mutex> l(m_);
+      if (cv_.wait_for(l, every, [&] { return stopping_; })) return;
+    }
+    std::vector<std::pair<std::string, std::int64_t>> mine;
+    {
+      std::lock_guard<std::mutex> l(m_);
+      for (auto& [id, r] : running_) mine.emplace_back(id, r.token);
+    }
+    for (auto& [id, token] : mine) {
+      bool held = true, dismissed = false;
+      try {
+        held = store_.renew(id, token, cfg_.lease_s);
+        if (!held) {
+          auto j = store_.job_by_id(id);
+          dismissed = j && j->status == "dismissed";  // DELETE reached another daemon
+        }
+      } catch (const std::exception&) {
+        continue;  // the database is away: keep running; a lease it lets run out is lost then
+      }
+      if (held) continue;
+      std::lock_guard<std::mutex> l(m_);
+      auto it = running_.find(id);
+      if (it == running_.end() || it->second.token != token) continue;
+      if (dismissed) {
+        it->second.cancel = true;
+        if (it->second.pid > 0) ::kill(it->second.pid, SIGTERM);
+      } else {
+        it->second.lost = true;
+        if (it->second.pid > 0) ::kill(it->second.pid, SIGKILL);
+      }
+    }
+    try {
+      const int n = store_.requeue_expired();
+      if (n > 0) {
+        std::cerr << "roomtrace serve: " << n << " job(s) whose daemon stopped renewing the lease requeued\n" << std::flush;
+        notify();
+      }
+    } catch (const std::exception&) {
+    }
+  }
 }
 
 void Runner::stop() {
@@ -77,7 +132,8 @@ void Runner::stop() {
     std::lock_guard<std::mutex> l(m_);
     if (stopping_ && threads_.empty()) return;
     stopping_ = true;
-    for (auto& [id, pid] : running_) ::kill(pid, SIGTERM);
+    for (auto& [id, r] : running_)
+      if (r.pid > 0) ::kill(r.pid, SIGTERM);
   }
   cv_.notify_all();
   for (auto& t : threads_) t.join();
@@ -92,20 +148,31 @@ void Runner::loop() {
     }
     std::optional<Job> j;
     try {
-      j = store_.claim();
+      j = store_.claim(owner_, cfg_.lease_s);
     } catch (const std::exception&) {
     }
     if (!j) {
+      // PostgreSQL wakes the workers by NOTIFY (the long wait is a safety net); with
+      // SQLite another daemon's job is found by this poll.
       std::unique_lock<std::mutex> l(m_);
-      cv_.wait_for(l, std::chrono::seconds(1), [&] { return stopping_; });
+      cv_.wait_for(l, std::chrono::seconds(store_.notifies() ? 10 : 1), [&] { return stopping_ || wake_; });
+      wake_ = false;
       continue;
+    }
+    {
+      std::lock_guard<std::mutex> l(m_);
+      running_[j->id] = Running{0, j->lease_token};
     }
     try {
       run(*j);
     } catch (const std::exception& e) {
-      store_.finish(j->id, "failed", std::string("internal error: ") + e.what(), json::array());
-      metrics_.job_finished("failed");
+      try {
+        if (store_.finish(j->id, j->lease_token, "failed", std::string("internal error: ") + e.what(), json::array())) metrics_.job_finished("failed");
+      } catch (const std::exception&) {
+      }
     }
+    std::lock_guard<std::mutex> l(m_);
+    running_.erase(j->id);
   }
 }
 
@@ -123,9 +190,10 @@ void fsync_dir(const fs::path& p) {
 }  // namespace
 
 void Runner::run(const Job& j) {
-  const fs::path dir = job_dir(j.id), work = dir / "work", out = dir / "out";
+  const std::string tok = std::to_string(j.lease_token), work_name = "work-" + tok, out_name = "out-" + tok;
+  const fs::path dir = job_dir(j.id), work = dir / work_name, out = dir / out_name;
   std::error_code ec;
-  fs::remove_all(work, ec);  // an attempt cut off by a crash or a shutdown starts over
+  fs::remove_all(work, ec);
   fs::create_directories(work);
   int pipefd[2];
   if (::pipe2(pipefd, O_CLOEXEC) != 0) throw std::runtime_error("pipe: " + std::string(std::strerror(errno)));
@@ -157,7 +225,7 @@ void Runner::run(const Job& j) {
     if (::getppid() != parent) ::_exit(127);
     ::dup2(pipefd[1], 1);
     if (logfd >= 0) ::dup2(logfd, 2);
-    const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), nullptr};
+    const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), "--work", work_name.c_str(), nullptr};
     ::execv(binary_.c_str(), const_cast<char* const*>(argv));
     ::_exit(127);
   }
@@ -165,7 +233,10 @@ void Runner::run(const Job& j) {
   if (logfd >= 0) ::close(logfd);
   {
     std::lock_guard<std::mutex> l(m_);
-    running_[j.id] = pid;
+    Running& r = running_[j.id];
+    r.pid = pid;
+    if (r.lost) ::kill(pid, SIGKILL);
+    else if (stopping_ || r.cancel) ::kill(pid, SIGTERM);
   }
   std::string buf, last_error, artifacts_line, stage;
   double last_pct = -100;
@@ -188,7 +259,10 @@ void Runner::run(const Job& j) {
           double pct = 0;
           ss >> st >> pct;
           if (st != stage || pct - last_pct >= 5 || pct >= 100) {
-            store_.progress(j.id, st, pct);
+            try {
+              store_.progress(j.id, j.lease_token, st, pct);  // a stale token writes nothing; the heartbeat stops the run
+            } catch (const std::exception&) {
+            }
             stage = st, last_pct = pct;
           }
         } else if (line.rfind("error ", 0) == 0) {
@@ -215,37 +289,57 @@ void Runner::run(const Job& j) {
     }
     {
       std::lock_guard<std::mutex> l(m_);
-      if ((stopping_ || cancels_.count(j.id)) && !term_sent) term_sent = true, term_at = t;
+      const Running& r = running_[j.id];
+      if ((stopping_ || r.cancel || r.lost) && !term_sent) term_sent = true, term_at = t;
     }
   }
   ::close(pipefd[0]);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
-  bool cancelled, stopping;
+  bool cancelled, stopping, lost;
   {
     std::lock_guard<std::mutex> l(m_);
-    running_.erase(j.id);
-    cancelled = cancels_.erase(j.id) > 0;
-    stopping = stopping_;
+    const Running& r = running_[j.id];
+    cancelled = r.cancel, lost = r.lost, stopping = stopping_;
   }
   const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+  const auto finish = [&](const std::string& st, const std::string& error, const json& arts) {
+    // The database may be away for a while: keep trying until it answers (or we stop;
+    // then the lease runs out and the job runs again elsewhere).
+    for (;;) {
+      try {
+        return store_.finish(j.id, j.lease_token, st, error, arts);
+      } catch (const StoreUnavailable&) {
+        std::unique_lock<std::mutex> l(m_);
+        if (cv_.wait_for(l, std::chrono::seconds(1), [&] { return stopping_; })) return false;
+      }
+    }
+  };
+  if (lost) {
+    fs::remove_all(work, ec);
+    std::cerr << "roomtrace serve: job " << j.id << " lost its lease (token " << tok << "); this run is dropped\n" << std::flush;
+    return;
+  }
   if (cancelled) {
     fs::remove_all(work, ec);
     metrics_.job_finished("dismissed");
     return;  // the store already says dismissed
   }
   if (stopping && !ok) {
-    store_.requeue(j.id);  // shut down mid-run: the next start runs it again
+    try {
+      store_.requeue(j.id, j.lease_token);  // shut down mid-run: the next start (or another daemon) runs it again
+    } catch (const std::exception&) {
+    }
     return;
   }
   if (timed_out) {
-    store_.finish(j.id, "failed", "timed out after " + std::to_string(cfg_.job_timeout_s) + " s (server config job_timeout_s)", json::array());
+    finish("failed", "timed out after " + std::to_string(cfg_.job_timeout_s) + " s (server config job_timeout_s)", json::array());
     metrics_.job_finished("failed");
     return;
   }
   if (over_memory) {
-    store_.finish(j.id, "failed", "exceeded the memory limit of " + std::to_string(cfg_.job_memory_mb) + " MiB (server config job_memory_mb)", json::array());
+    finish("failed", "exceeded the memory limit of " + std::to_string(cfg_.job_memory_mb) + " MiB (server config job_memory_mb)", json::array());
     metrics_.job_finished("failed");
     return;
   }
@@ -255,11 +349,12 @@ void Runner::run(const Job& j) {
       if (WIFSIGNALED(status)) why = "the pipeline process crashed (signal " + std::to_string(WTERMSIG(status)) + ")";
       else why = "the pipeline process exited with code " + std::to_string(WEXITSTATUS(status)) + " (see job.log)";
     }
-    store_.finish(j.id, "failed", why, json::array());
+    finish("failed", why, json::array());
     metrics_.job_finished("failed");
     return;
   }
-  // Publish: the whole attempt folder becomes out/ in one rename.
+  // Publish: the attempt's folder becomes out-TOKEN in one rename; the status points at it
+  // only if the store still accepts this token.
   fs::remove_all(out, ec);
   fs::rename(work, out);
   fsync_dir(dir);
@@ -270,7 +365,8 @@ void Runner::run(const Job& j) {
     const std::string name = n.get<std::string>();
     const fs::path f = out / name;
     if (!fs::is_regular_file(f)) continue;
-    arts.push_back({{"name", name}, {"bytes", fs::file_size(f)}, {"sha256", sha256_file(f.string())}, {"content_type", content_type_of(name)}});
+    arts.push_back({{"name", name}, {"bytes", fs::file_size(f)}, {"sha256", sha256_file(f.string())}, {"content_type", content_type_of(name)},
+                    {"dir", out_name}});
   }
   try {
     std::ifstream mf(out / "model.json");
@@ -278,7 +374,22 @@ void Runner::run(const Job& j) {
     for (auto& [st, s] : m["stats"]["timings_s"].items()) metrics_.stage(st, s.get<double>());
   } catch (const std::exception&) {
   }
-  if (store_.finish(j.id, "successful", "", arts)) metrics_.job_finished("successful");
+  if (!finish("successful", "", arts)) {
+    fs::remove_all(out, ec);
+    std::cerr << "roomtrace serve: job " << j.id << ": the store refused the result of token " << tok << " (the lease went to another run)\n" << std::flush;
+    return;
+  }
+  metrics_.job_finished("successful");
+  // Earlier attempts' folders (a crashed or fenced-off run) are of no use now.
+  for (auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string n = e.path().filename().string();
+    if ((n.rfind("work-", 0) == 0 || n.rfind("out-", 0) == 0 || n == "out" || n == "work") && n != out_name) {
+      const auto dash = n.find('-');
+      std::int64_t t = 0;
+      if (dash != std::string::npos) t = std::atoll(n.c_str() + dash + 1);
+      if (t < j.lease_token) fs::remove_all(e.path(), ec);
+    }
+  }
 }
 
 }  // namespace roomtrace::server

@@ -3,6 +3,11 @@
 // a runaway allocation or a hang in the pipeline ends that job, never the daemon. The
 // child reports progress on a pipe; the worker enforces the timeout and memory limit,
 // cancels on DELETE (SIGTERM: the pipeline's cancel flag) and requeues on shutdown.
+// A heartbeat renews the lease of every job this daemon runs and puts back in the queue
+// any job whose daemon stopped renewing; a run that lost its lease (or was dismissed by
+// another daemon) is stopped and writes nothing. Each attempt writes its own folder
+// (work-TOKEN, then out-TOKEN), and only the run whose token the store accepts is
+// published, so a late writer cannot touch the winner's artifacts.
 #include <atomic>
 #include <condition_variable>
 #include <map>
@@ -19,7 +24,7 @@ namespace roomtrace::server {
 
 class Runner {
  public:
-  Runner(Store& store, Metrics& metrics, const ServerConfig& cfg, std::string binary);
+  Runner(Store& store, Metrics& metrics, const ServerConfig& cfg, std::string binary, std::string owner);
   ~Runner();
   void start();
   void notify();                          // a job was accepted
@@ -29,17 +34,23 @@ class Runner {
 
  private:
   void loop();
+  void heartbeat();
   void run(const Job& j);
+  struct Running {
+    int pid = 0;
+    std::int64_t token = 0;
+    bool cancel = false, lost = false;
+  };
   Store& store_;
   Metrics& metrics_;
   ServerConfig cfg_;
-  std::string binary_;
+  std::string binary_, owner_;
   std::vector<std::thread> threads_;
   std::mutex m_;
   std::condition_variable cv_;
   bool stopping_ = false;
-  std::map<std::string, int> running_;   // job id -> child pid
-  std::map<std::string, bool> cancels_;  // job id -> cancel requested
+  std::map<std::string, Running> running_;  // job id -> its child
+  bool wake_ = false;
 };
 
 std::string sha256_file(const std::string& path);

@@ -34,24 +34,11 @@ namespace asio = boost::asio;
 using tcp = asio::ip::tcp;
 using nlohmann::json;
 
+#include "tests/integration/daemon.hpp"
+
+using namespace rt_daemon;
+
 namespace {
-
-std::string sha256(const std::string& data) {
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int n = 0;
-  EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr);
-  std::string out;
-  static const char* hex = "0123456789abcdef";
-  for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
-  return out;
-}
-
-std::string slurp(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
-}
-
-int sh(const std::string& cmd) { return std::system(cmd.c_str()); }
 
 // One scan of a generated office (small) and a larger one that takes a while to reconstruct.
 struct Scenes {
@@ -73,142 +60,6 @@ Scenes& scenes() {
   static Scenes s;
   return s;
 }
-
-struct Response {
-  int status = 0;
-  std::map<std::string, std::string> headers;
-  std::string body;
-  json js() const { return json::parse(body, nullptr, false); }
-};
-
-class Daemon {
- public:
-  explicit Daemon(json config = json::object(), std::string data = "") {
-    if (data.empty()) {
-      char tmpl[] = "/tmp/roomtrace-server-XXXXXX";
-      data_ = mkdtemp(tmpl);
-      owns_ = true;
-    } else {
-      data_ = data;
-    }
-    config_ = config;
-    start();
-  }
-  ~Daemon() {
-    stop(SIGKILL);
-    if (owns_) fs::remove_all(data_);
-  }
-  void start() {
-    const std::string cfg = data_ + ".config.json";
-    std::ofstream(cfg) << config_.dump();
-    log_ = data_ + ".log." + std::to_string(++starts_);
-    pid_ = fork();
-    if (pid_ == 0) {
-      freopen(log_.c_str(), "w", stderr);
-      execl(ROOMTRACE_BIN, ROOMTRACE_BIN, "serve", "--config", cfg.c_str(), "--listen", "127.0.0.1:0", "--data", (data_ + "/d").c_str(), nullptr);
-      _exit(127);
-    }
-    for (int i = 0; i < 400 && port_ == 0; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(25));
-      const std::string l = slurp(log_);
-      const auto at = l.find("listening on http://127.0.0.1:");
-      if (at != std::string::npos) port_ = std::stoi(l.substr(at + 30));
-    }
-    ASSERT_NE(port_, 0) << slurp(log_);
-  }
-  // Sends sig and waits; returns the exit code (or 128 + signal).
-  int stop(int sig) {
-    if (pid_ <= 0) return -1;
-    kill(pid_, sig);
-    int st = 0;
-    waitpid(pid_, &st, 0);
-    pid_ = -1, port_ = 0;
-    return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-  }
-  int port() const { return port_; }
-  const std::string& data() const { return data_; }
-  std::string log() const { return slurp(log_); }
-
-  Response request(http::verb method, const std::string& target, const std::string& body = "",
-                   const std::map<std::string, std::string>& headers = {}) const {
-    asio::io_context ioc;
-    beast::tcp_stream s(ioc);
-    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port_)));
-    http::request<http::string_body> req(method, target, 11);
-    req.set(http::field::host, "127.0.0.1");
-    for (auto& [k, v] : headers) req.set(k, v);
-    if (!body.empty() || method == http::verb::post) {
-      req.body() = body;
-      req.prepare_payload();
-    }
-    beast::flat_buffer buf;
-    beast::error_code ec;
-    http::request_serializer<http::string_body> sr(req);
-    auto parser = std::make_unique<http::response_parser<http::string_body>>();
-    parser->body_limit(1ull << 32);
-    if (headers.count("Expect")) {
-      // Like curl: the header alone, then the body only after "100 Continue".
-      http::write_header(s, sr, ec);
-      http::read(s, buf, *parser, ec);
-      if (!ec && parser->get().result() == http::status::continue_) {
-        parser = std::make_unique<http::response_parser<http::string_body>>();
-        parser->body_limit(1ull << 32);
-        http::write(s, sr, ec);
-        http::read(s, buf, *parser, ec);
-      }
-    } else {
-      http::write(s, sr, ec);  // a server may answer (413, 401) before the whole body went out
-      ec = {};
-      http::read(s, buf, *parser, ec);
-    }
-    auto& p = *parser;
-    Response r;
-    if (ec) return r;
-    r.status = static_cast<int>(p.get().result_int());
-    for (auto& f : p.get()) r.headers[std::string(f.name_string())] = std::string(f.value());
-    r.body = p.get().body();
-    return r;
-  }
-  Response get(const std::string& t, const std::map<std::string, std::string>& h = {}) const { return request(http::verb::get, t, "", h); }
-  Response post(const std::string& t, const std::string& body, const std::map<std::string, std::string>& h) const {
-    return request(http::verb::post, t, body, h);
-  }
-  std::string upload(const std::string& file, const std::map<std::string, std::string>& h = {}) const {
-    auto hh = h;
-    hh["Content-Type"] = "application/octet-stream";
-    Response r = post("/v1/uploads", slurp(file), hh);
-    EXPECT_EQ(r.status, 201) << r.body;
-    return r.js().value("id", "");
-  }
-  std::string job(const std::string& upload, const json& origin, const std::map<std::string, std::string>& h = {}, json options = json::object()) const {
-    auto hh = h;
-    hh["Content-Type"] = "application/json";
-    json req = {{"scans", {{{"upload", upload}, {"origin", origin}}}}};
-    if (!options.empty()) req["options"] = options;
-    Response r = post("/v1/jobs", req.dump(), hh);
-    EXPECT_EQ(r.status, 201) << r.body;
-    return r.js().value("id", "");
-  }
-  json wait(const std::string& id, const std::set<std::string>& until, const std::map<std::string, std::string>& h = {}, int seconds = 600) const {
-    json j;
-    for (int i = 0; i < seconds * 50; ++i) {
-      Response r = get("/v1/jobs/" + id, h);
-      j = r.js();
-      if (r.status == 200 && until.count(j["status"])) return j;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    ADD_FAILURE() << "job " << id << " never reached the state; last: " << j.dump();
-    return j;
-  }
-
- private:
-  std::string data_, log_;
-  json config_;
-  bool owns_ = false;
-  int starts_ = 0;
-  pid_t pid_ = -1;
-  int port_ = 0;
-};
 
 std::string make_archive(const std::string& path, const std::vector<std::pair<std::string, std::string>>& files, const std::string& symlink = "",
                          bool zip = false) {
@@ -533,6 +384,13 @@ TEST(Server, BadRequestsGetClearProblems) {
   r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"room", {{"no_such_option", 1}}}}}});
   EXPECT_EQ(r.status, 400);
   EXPECT_NE(r.js()["detail"].get<std::string>().find("options.room.no_such_option"), std::string::npos) << r.body;
+  // A check's message names the field by the request's path.
+  r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"voxel", {{"voxel_size", -1}}}}}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_EQ(r.js()["detail"].get<std::string>().rfind("options.voxel.voxel_size = -1", 0), 0u) << r.body;
+  r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"occlusion", {{"cell", 0}}}}}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_EQ(r.js()["detail"].get<std::string>().rfind("options.occlusion.cell", 0), 0u) << r.body;
   EXPECT_EQ(d.get("/v1/jobs/j_nope").status, 404);
   EXPECT_EQ(d.get("/v1/nothing").status, 404);
 
@@ -594,7 +452,7 @@ TEST(Server, OversizedUploadsAre413AndLeaveNothing) {
   EXPECT_NE(reply.substr(0, n).find("413"), std::string::npos) << reply.substr(0, n);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   EXPECT_TRUE(fs::is_empty(d.data() + "/d/uploads"));
-  EXPECT_TRUE(fs::is_empty(d.data() + "/d/tmp"));
+  EXPECT_TRUE(fs::is_empty(d.data() + "/d/tmp/0"));  // this daemon's slot
   EXPECT_EQ(d.get("/healthz").status, 200);
 }
 
@@ -685,7 +543,61 @@ TEST(Server, KillNineMidJobThenRestartFinishesIt) {
   Response res = d->get("/v1/jobs/" + jid + "/results");
   EXPECT_EQ(roomtrace::validate_json(roomtrace::builtin_schema("model"), res.js()), "");
   for (auto& a : j["links"]["artifacts"]) EXPECT_EQ(sha256(d->get(a["href"]).body), a["sha256"]);
-  EXPECT_FALSE(fs::exists(data + "/d/jobs/" + jid + "/work"));
+  // One published attempt (the second claim's), no attempt folder left behind.
+  std::vector<std::string> left;
+  for (auto& e : fs::directory_iterator(data + "/d/jobs/" + jid))
+    if (e.is_directory() && e.path().filename() != "input") left.push_back(e.path().filename().string());
+  EXPECT_EQ(left, std::vector<std::string>{"out-2"});
+}
+
+// The multi-daemon bug: two daemons on one data folder, one killed and restarted; the
+// restarted one must put back only its own (dead) run, never the live daemon's.
+TEST(Server, TwoDaemonsOnOneFolderRestartRequeuesOnlyTheDeadOnesJob) {
+  char tmpl[] = "/tmp/roomtrace-server-two-XXXXXX";
+  const std::string data = mkdtemp(tmpl);
+  {
+    const json cfg = {{"workers", 1}, {"lease_s", 30}};
+    auto a = std::make_unique<Daemon>(cfg, data, ".a");
+    auto b = std::make_unique<Daemon>(cfg, data, ".b");
+    ASSERT_NE(a->node(), b->node());
+    const std::string uid = a->upload(scenes().big);
+    const std::string j1 = a->job(uid, scenes().big_origin), j2 = b->job(uid, scenes().big_origin);
+    ASSERT_EQ(a->wait(j1, {"running", "successful", "failed"})["status"], "running");
+    ASSERT_EQ(a->wait(j2, {"running", "successful", "failed"})["status"], "running");  // each daemon runs one
+    b->stop(SIGKILL);
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    b->start();
+    EXPECT_NE(b->log().find("1 interrupted job(s) requeued"), std::string::npos) << b->log();
+    std::multiset<int> attempts;
+    for (const auto& id : {j1, j2}) {
+      json j = b->wait(id, {"successful", "failed"});
+      EXPECT_EQ(j["status"], "successful") << j.dump();
+      attempts.insert(j["attempts"].get<int>());
+    }
+    EXPECT_EQ(attempts, (std::multiset<int>{1, 2}));  // the live daemon's job ran once
+  }
+  fs::remove_all(data);
+}
+
+TEST(Server, WrongMethodIs405WithAllowAndWrongContentTypeIs415) {
+  Daemon d;
+  Response r = d.request(http::verb::put, "/v1/jobs");
+  EXPECT_EQ(r.status, 405);
+  EXPECT_EQ(r.headers["Allow"], "GET, POST");
+  r = d.request(http::verb::post, "/v1/jobs/j_x", "{}", {{"Content-Type", "application/json"}});
+  EXPECT_EQ(r.status, 405);
+  EXPECT_EQ(r.headers["Allow"], "GET, DELETE");
+  r = d.request(http::verb::delete_, "/healthz");
+  EXPECT_EQ(r.status, 405);
+  EXPECT_EQ(r.headers["Allow"], "GET");
+  EXPECT_EQ(d.request(http::verb::put, "/v1/nothing").status, 404);
+  r = d.post("/v1/jobs", R"({"scans": []})", {{"Content-Type", "text/plain"}});
+  EXPECT_EQ(r.status, 415) << r.body;
+  EXPECT_EQ(r.headers["Content-Type"], "application/problem+json");
+  EXPECT_NE(r.js()["detail"].get<std::string>().find("'text/plain'"), std::string::npos) << r.body;
+  EXPECT_EQ(d.post("/v1/uploads", "x", {{"Content-Type", "application/json"}}).status, 415);
+  EXPECT_EQ(d.post("/v1/jobs", "{}", {{"Content-Type", "application/json; charset=utf-8"}}).status, 400);  // JSON, read as such
+  EXPECT_EQ(d.get("/v1/jobs").js()["items"].size(), 0u);
 }
 
 TEST(Server, SigtermRequeuesTheRunningJobAndExitsZero) {
