@@ -20,6 +20,8 @@ PKGS=(
   libassimp-dev
   libtinygltf-dev
   libsqlite3-dev
+  libpq-dev                          # the PostgreSQL job store (libpq)
+  postgresql-15                      # its integration tests start a private cluster (initdb, pg_ctl)
   libspdlog-dev libfmt-dev
   libcli11-dev
   libgtest-dev libgmock-dev

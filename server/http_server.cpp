@@ -876,7 +876,17 @@ int serve(const ServerConfig& cfg_in) {
   for (auto& e : fs::directory_iterator(app.tmp)) fs::remove_all(e.path());  // bodies cut off by a crash of this slot's daemon
   app.store = open_store(cfg.store, (app.data / "roomtrace.db").string());
   app.store->set_cache_ttl_ms(cfg.status_cache_ms);
-  const int requeued = app.store->requeue_owner(owner);
+  int requeued = app.store->requeue_owner(owner);
+  // Other free slots on this host: their daemons are gone too (held while we requeue, so no
+  // daemon can start on one meanwhile).
+  for (auto& e : fs::directory_iterator(app.data / "nodes")) {
+    const std::string n = e.path().filename().string();
+    if (n.rfind("slot-", 0) != 0 || n == "slot-" + std::to_string(slot) + ".lock") continue;
+    const int fd = ::open(e.path().c_str(), O_RDWR | O_CLOEXEC);
+    if (fd < 0) continue;
+    if (::flock(fd, LOCK_EX | LOCK_NB) == 0) requeued += app.store->requeue_owner(std::string(host) + "/" + n.substr(5, n.size() - 10));
+    ::close(fd);
+  }
   std::string binary = cfg.binary.empty() ? fs::read_symlink("/proc/self/exe").string() : cfg.binary;
   app.runner = std::make_unique<Runner>(*app.store, app.metrics, cfg, binary, owner);
   app.store->listen([&app] { app.runner->notify(); });

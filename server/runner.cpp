@@ -168,6 +168,9 @@ void Runner::loop() {
     } catch (const std::exception& e) {
       try {
         if (store_.finish(j->id, j->lease_token, "failed", std::string("internal error: ") + e.what(), json::array())) metrics_.job_finished("failed");
+        else
+          std::cerr << "roomtrace serve: job " << j->id << ": the store refused the result (failed: " << e.what() << ") of token " << j->lease_token
+                    << " (the lease went to another run, or the job was dismissed)\n" << std::flush;
       } catch (const std::exception&) {
       }
     }
@@ -309,7 +312,10 @@ void Runner::run(const Job& j) {
     // then the lease runs out and the job runs again elsewhere).
     for (;;) {
       try {
-        return store_.finish(j.id, j.lease_token, st, error, arts);
+        if (store_.finish(j.id, j.lease_token, st, error, arts)) return true;
+        std::cerr << "roomtrace serve: job " << j.id << ": the store refused the result (" << st << ") of token " << tok
+                  << " (the lease went to another run, or the job was dismissed)\n" << std::flush;
+        return false;
       } catch (const StoreUnavailable&) {
         std::unique_lock<std::mutex> l(m_);
         if (cv_.wait_for(l, std::chrono::seconds(1), [&] { return stopping_; })) return false;
@@ -356,7 +362,12 @@ void Runner::run(const Job& j) {
   // Publish: the attempt's folder becomes out-TOKEN in one rename; the status points at it
   // only if the store still accepts this token.
   fs::remove_all(out, ec);
-  fs::rename(work, out);
+  fs::rename(work, out, ec);
+  if (ec) {
+    // A newer run cleared this attempt's folder: it has the lease, this run is over.
+    finish("failed", "cannot publish the artifacts: " + ec.message(), json::array());
+    return;
+  }
   fsync_dir(dir);
   json names = artifacts_line.empty() ? json::array() : json::parse(artifacts_line, nullptr, false);
   if (names.is_discarded()) names = json::array();
@@ -376,7 +387,6 @@ void Runner::run(const Job& j) {
   }
   if (!finish("successful", "", arts)) {
     fs::remove_all(out, ec);
-    std::cerr << "roomtrace serve: job " << j.id << ": the store refused the result of token " << tok << " (the lease went to another run)\n" << std::flush;
     return;
   }
   metrics_.job_finished("successful");

@@ -82,7 +82,9 @@ PGconn* connect(const std::string& conninfo) {
   // connect_timeout first: the user's string may override it.
   const char* keys[] = {"connect_timeout", "application_name", "dbname", nullptr};
   const char* vals[] = {"5", "roomtrace", conninfo.c_str(), nullptr};
-  return PQconnectdbParams(keys, vals, 1);
+  PGconn* c = PQconnectdbParams(keys, vals, 1);
+  PQsetNoticeProcessor(c, [](void*, const char*) {}, nullptr);  // "already exists, skipping" is no news
+  return c;
 }
 
 class PgStore final : public Store {

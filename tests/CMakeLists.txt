@@ -56,6 +56,17 @@ target_link_libraries(roomtrace_server_tests PRIVATE roomtrace_server roomtrace_
 add_dependencies(roomtrace_server_tests roomtrace)
 gtest_discover_tests(roomtrace_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 
+# Several daemons on one PostgreSQL queue (each test starts its own cluster; skipped with a
+# message when the PostgreSQL server binaries are absent).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
+add_executable(roomtrace_server_pg_tests integration/test_server_pg.cpp)
+target_compile_definitions(roomtrace_server_pg_tests PRIVATE ${RT_TEST_DEFS})
+target_link_libraries(roomtrace_server_pg_tests PRIVATE roomtrace_server roomtrace_core PkgConfig::LIBPQ OpenSSL::Crypto Boost::system Threads::Threads
+  GTest::gtest_main)
+add_dependencies(roomtrace_server_pg_tests roomtrace)
+gtest_discover_tests(roomtrace_server_pg_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
 find_package(assimp REQUIRED)
 add_executable(roomtrace_export_tests integration/test_exports.cpp)
 target_compile_definitions(roomtrace_export_tests PRIVATE ${RT_TEST_DEFS})
