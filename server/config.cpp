@@ -27,6 +27,13 @@ std::string sha256_hex(const std::string& data) {
   return hex_digest(md, n);
 }
 
+std::string ServerConfig::callback_secret_of(const std::string& tenant) const {
+  if (tokens.empty()) return tenant == "default" ? callback_secret : "";
+  for (const auto& t : tokens)
+    if (t.tenant == tenant && !t.callback_secret.empty()) return t.callback_secret;
+  return "";
+}
+
 std::string ServerConfig::host() const { return listen.substr(0, listen.rfind(':')); }
 unsigned short ServerConfig::port() const { return static_cast<unsigned short>(std::stoi(listen.substr(listen.rfind(':') + 1))); }
 
@@ -51,6 +58,9 @@ void ServerConfig::check() const {
   if (!store.empty() && store.rfind("sqlite:", 0) != 0 && store.rfind("postgresql://", 0) != 0 && store.rfind("postgres://", 0) != 0)
     bad("store", "\"" + redact_conninfo(store) + "\"", "must be postgresql://USER@HOST:PORT/DB, sqlite:PATH or empty (SQLite in data_dir)");
   if (!(lease_s >= 1 && lease_s <= 3600)) bad("lease_s", std::to_string(lease_s), "must be 1-3600 s");
+  if (!(callback_backoff_s > 0 && callback_backoff_s <= 600)) bad("callback_backoff_s", std::to_string(callback_backoff_s), "must be in (0, 600] s");
+  if (callback_max_attempts < 1) bad("callback_max_attempts", std::to_string(callback_max_attempts), "must be >= 1");
+  if (callback_timeout_s < 1) bad("callback_timeout_s", std::to_string(callback_timeout_s), "must be >= 1");
   if (status_cache_ms < 0 || status_cache_ms > 60000) bad("status_cache_ms", std::to_string(status_cache_ms), "must be 0-60000 ms");
   if (workers < 0) bad("workers", std::to_string(workers), "must be >= 0 (0 = one per 2 cores)");
   if (io_threads < 1) bad("io_threads", std::to_string(io_threads), "must be >= 1");
@@ -82,14 +92,15 @@ ServerConfig load_config(const std::string& path) {
       .get("max_queue", c.max_queue).get("job_timeout_s", c.job_timeout_s).get("job_memory_mb", c.job_memory_mb)
       .get("read_timeout_s", c.read_timeout_s).get("idle_timeout_s", c.idle_timeout_s)
       .get("bundle_max_entries", c.bundle_max_entries).get("binary", c.binary).get("store", c.store).get("lease_s", c.lease_s)
-      .get("status_cache_ms", c.status_cache_ms);
+      .get("status_cache_ms", c.status_cache_ms).get("callback_secret", c.callback_secret).get("callbacks_allow_private", c.callbacks_allow_private)
+      .get("callback_backoff_s", c.callback_backoff_s).get("callback_max_attempts", c.callback_max_attempts).get("callback_timeout_s", c.callback_timeout_s);
   f.known("tokens").finish();
   if (j.contains("tokens")) {
     if (!j["tokens"].is_array()) throw OptionError(where + ".tokens: expected an array");
     for (std::size_t k = 0; k < j["tokens"].size(); ++k) {
       Token t;
       JsonFields tf(j["tokens"][k], where + ".tokens[" + std::to_string(k) + "]");
-      tf.get("tenant", t.tenant).get("sha256", t.sha256).finish();
+      tf.get("tenant", t.tenant).get("sha256", t.sha256).get("callback_secret", t.callback_secret).finish();
       c.tokens.push_back(t);
     }
   }
@@ -110,6 +121,7 @@ ServerConfig load_config(const std::string& path) {
   if (const char* e = env("ROOMTRACE_LISTEN")) c.listen = e;
   if (const char* e = env("ROOMTRACE_DATA_DIR")) c.data_dir = e;
   if (const char* e = env("ROOMTRACE_STORE")) c.store = e;
+  if (const char* e = env("ROOMTRACE_CALLBACK_SECRET")) c.callback_secret = e;
   num("ROOMTRACE_WORKERS", c.workers);
   num("ROOMTRACE_IO_THREADS", c.io_threads);
   num("ROOMTRACE_MAX_UPLOAD_MB", c.max_upload_mb);
@@ -118,6 +130,7 @@ ServerConfig load_config(const std::string& path) {
   num("ROOMTRACE_JOB_MEMORY_MB", c.job_memory_mb);
   num("ROOMTRACE_READ_TIMEOUT_S", c.read_timeout_s);
   num("ROOMTRACE_IDLE_TIMEOUT_S", c.idle_timeout_s);
+  num("ROOMTRACE_LEASE_S", c.lease_s);
   return c;
 }
 

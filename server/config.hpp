@@ -10,6 +10,7 @@ namespace roomtrace::server {
 struct Token {
   std::string tenant;
   std::string sha256;  // hex SHA-256 of the bearer token (the token itself is never stored)
+  std::string callback_secret;  // HMAC-SHA256 key of the tenant's callbacks ("" = the tenant cannot subscribe)
 };
 
 struct ServerConfig {
@@ -31,6 +32,12 @@ struct ServerConfig {
   std::uint64_t bundle_max_entries = 10000;  // files in a .tar/.zip bundle
   std::vector<Token> tokens;       // none: loopback only, every request is tenant "default"
   std::string binary;              // the roomtrace binary that runs jobs (default: this one)
+  std::string callback_secret;     // the callbacks' HMAC key of tenant "default" (no tokens)
+  bool callbacks_allow_private = false;  // callbacks to loopback / link-local / private addresses (tests, one-machine setups)
+  double callback_backoff_s = 2;   // s, first retry delay of a callback; doubles up to 600 s
+  int callback_max_attempts = 8;   // deliveries tried before a callback is given up
+  int callback_timeout_s = 10;     // s, connect + answer of one delivery
+  std::string callback_secret_of(const std::string& tenant) const;
 
   void check() const;  // throws OptionError naming the field
   std::string host() const;

@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <random>
@@ -29,6 +30,13 @@ std::string random_id(const char* prefix) {
   std::snprintf(buf, sizeof buf, "%s%016llx%08llx", prefix, static_cast<unsigned long long>(rng()),
                 static_cast<unsigned long long>(rng() & 0xffffffffu));
   return buf;
+}
+
+std::string subscriber_uri(const json& request, const std::string& status) {
+  if (!request.is_object() || !request.contains("subscriber") || !request["subscriber"].is_object()) return "";
+  const char* key = status == "running" ? "inProgressUri" : status == "successful" ? "successUri" : status == "failed" ? "failedUri" : nullptr;
+  if (!key) return "";
+  return request["subscriber"].value(key, "");
 }
 
 // ----- the status cache (both stores) -----
@@ -167,6 +175,11 @@ const std::vector<std::vector<const char*>> kSqliteMigrations = {
     // Leases: several daemons on one data folder (one machine) share the file.
     {"ALTER TABLE jobs ADD COLUMN lease_owner TEXT", "ALTER TABLE jobs ADD COLUMN lease_expires INTEGER",
      "ALTER TABLE jobs ADD COLUMN lease_token INTEGER NOT NULL DEFAULT 0"},
+    // The callback outbox.
+    {"CREATE TABLE callbacks(seq INTEGER PRIMARY KEY AUTOINCREMENT, job_id TEXT NOT NULL, tenant TEXT NOT NULL, event TEXT NOT NULL, "
+     "uri TEXT NOT NULL, body TEXT NOT NULL, state TEXT NOT NULL DEFAULT 'pending', attempts INTEGER NOT NULL DEFAULT 0, next_at INTEGER NOT NULL, "
+     "last_status INTEGER, last_error TEXT, delivered TEXT)",
+     "CREATE INDEX callbacks_due ON callbacks(state, next_at)", "CREATE INDEX callbacks_job ON callbacks(job_id, seq)"},
 };
 
 class SqliteStore final : public Store {
@@ -234,7 +247,48 @@ class SqliteStore final : public Store {
 
   std::optional<Job> job_by_id(const std::string& id) override {
     std::lock_guard<std::mutex> l(m_);
-    return one("id = ?", {id});
+    auto j = one("id = ?", {id});
+    if (!j) return j;
+    Stmt q(db_, "SELECT event, uri, state, attempts, last_status, last_error, delivered FROM callbacks WHERE job_id = ? ORDER BY seq");
+    q.bind(1, id);
+    while (q.step()) {
+      json c = {{"event", q.text(0)}, {"uri", q.text(1)}, {"state", q.text(2)}, {"attempts", q.i64(3)}};
+      if (sqlite3_column_type(q.s, 4) != SQLITE_NULL) c["last_status"] = q.i64(4);
+      if (!q.text(5).empty()) c["last_error"] = q.text(5);
+      if (!q.text(6).empty()) c["delivered"] = q.text(6);
+      j->callbacks.push_back(c);
+    }
+    return j;
+  }
+
+  std::vector<Callback> due_callbacks(int limit, double hold_s) override {
+    std::lock_guard<std::mutex> l(m_);
+    exec("BEGIN IMMEDIATE");
+    try {
+      std::vector<Callback> out;
+      Stmt q(db_, "SELECT seq, job_id, tenant, event, uri, body, attempts FROM callbacks WHERE state = 'pending' AND next_at <= ? ORDER BY seq LIMIT ?");
+      q.bind(1, now_ms()).bind(2, static_cast<std::int64_t>(limit));
+      while (q.step()) out.push_back({q.i64(0), q.text(1), q.text(2), q.text(3), q.text(4), q.text(5), static_cast<int>(q.i64(6))});
+      for (auto& c : out) {
+        Stmt u(db_, "UPDATE callbacks SET next_at = ? WHERE seq = ?");
+        u.bind(1, now_ms() + static_cast<std::int64_t>(hold_s * 1000)).bind(2, c.seq).step();
+      }
+      exec("COMMIT");
+      return out;
+    } catch (...) {
+      exec("ROLLBACK");
+      throw;
+    }
+  }
+
+  void callback_done(const Callback& c, bool delivered, int http_status, const std::string& error, double retry_in_s) override {
+    std::lock_guard<std::mutex> l(m_);
+    Stmt u(db_, "UPDATE callbacks SET attempts = attempts + 1, last_status = ?, last_error = ?, state = ?, next_at = ?, delivered = ? WHERE seq = ?");
+    if (http_status > 0) u.bind(1, static_cast<std::int64_t>(http_status));
+    else sqlite3_bind_null(u.s, 1);
+    u.bind_null_or(2, error).bind(3, std::string(delivered ? "delivered" : retry_in_s < 0 ? "failed" : "pending"))
+        .bind(4, now_ms() + static_cast<std::int64_t>(std::max(0.0, retry_in_s) * 1000)).bind_null_or(5, delivered ? now_iso8601() : "").bind(6, c.seq).step();
+    forget(c.job_id);
   }
 
   std::optional<Job> job_by_idempotency_key(const std::string& tenant, const std::string& key) override {
@@ -266,6 +320,7 @@ class SqliteStore final : public Store {
                   "lease_expires = ? WHERE id = ?");
       u.bind(1, j->started).bind(2, static_cast<std::int64_t>(j->attempts)).bind(3, owner).bind(4, j->lease_token)
           .bind(5, now_ms() + static_cast<std::int64_t>(lease_s * 1000)).bind(6, j->id).step();
+      enqueue(*j);
       exec("COMMIT");
       forget(j->id);
       return j;
@@ -293,12 +348,21 @@ class SqliteStore final : public Store {
 
   bool finish(const std::string& id, std::int64_t token, const std::string& status, const std::string& error, const json& artifacts) override {
     std::lock_guard<std::mutex> l(m_);
-    Stmt q(db_, "UPDATE jobs SET status = ?, error = ?, artifacts = ?, finished = ?, lease_owner = NULL, lease_expires = NULL, "
-                "percent = CASE WHEN ? = 'successful' THEN 100 ELSE percent END WHERE id = ? AND lease_token = ? AND status = 'running'");
-    q.bind(1, status).bind_null_or(2, error).bind(3, artifacts.dump()).bind(4, now_iso8601()).bind(5, status).bind(6, id).bind(7, token).step();
-    const bool ok = sqlite3_changes(db_) > 0;
-    forget(id);
-    return ok;
+    exec("BEGIN IMMEDIATE");  // the state and its callback together
+    try {
+      Stmt q(db_, "UPDATE jobs SET status = ?, error = ?, artifacts = ?, finished = ?, lease_owner = NULL, lease_expires = NULL, "
+                  "percent = CASE WHEN ? = 'successful' THEN 100 ELSE percent END WHERE id = ? AND lease_token = ? AND status = 'running'");
+      q.bind(1, status).bind_null_or(2, error).bind(3, artifacts.dump()).bind(4, now_iso8601()).bind(5, status).bind(6, id).bind(7, token).step();
+      const bool ok = sqlite3_changes(db_) > 0;
+      if (ok)
+        if (auto j = one("id = ?", {id})) enqueue(*j);
+      exec("COMMIT");
+      forget(id);
+      return ok;
+    } catch (...) {
+      exec("ROLLBACK");
+      throw;
+    }
   }
 
   std::optional<std::string> dismiss(const std::string& tenant, const std::string& id) override {
@@ -367,6 +431,14 @@ class SqliteStore final : public Store {
       sqlite3_free(err);
       throw std::runtime_error("sqlite: " + msg + " in: " + sql);
     }
+  }
+  // The callback of the job's new state, if it subscribed; inside the caller's transaction.
+  void enqueue(const Job& j) {
+    const std::string uri = subscriber_uri(j.request, j.status);
+    if (uri.empty()) return;
+    Stmt q(db_, "INSERT INTO callbacks(job_id, tenant, event, uri, body, next_at) VALUES(?,?,?,?,?,?)");
+    q.bind(1, j.id).bind(2, j.tenant).bind(3, j.status).bind(4, uri).bind(5, render_status ? render_status(j) : json{{"id", j.id}, {"status", j.status}}.dump())
+        .bind(6, now_ms()).step();
   }
   // One job row by a WHERE clause over text parameters; the caller holds m_.
   std::optional<Job> one(const std::string& where, const std::vector<std::string>& args) {

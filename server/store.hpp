@@ -33,8 +33,21 @@ struct Job {
   std::int64_t seq = 0;
   std::string lease_owner;   // the daemon running it (running only)
   std::int64_t lease_token = 0;  // fencing token of the current (or last) claim
+  nlohmann::json callbacks = nlohmann::json::array();  // deliveries: [{event, uri, state, attempts, last_status, last_error, delivered}]
   std::uint64_t version = 0;  // changes whenever the cached row is refreshed
 };
+
+// One notification in the outbox: written in the same transaction as the state change it
+// reports (so a crash loses none), delivered by any daemon, retried with backoff.
+struct Callback {
+  std::int64_t seq = 0;
+  std::string job_id, tenant, event, uri, body;
+  int attempts = 0;
+};
+
+// The subscriber URI of a state ("running" -> inProgressUri, "successful" -> successUri,
+// "failed" -> failedUri); "" when the request has none.
+std::string subscriber_uri(const nlohmann::json& request, const std::string& status);
 
 // The database cannot be reached (now): the request gets 503 + Retry-After.
 struct StoreUnavailable : std::runtime_error {
@@ -81,6 +94,12 @@ class Store {
   virtual int requeue_owner(const std::string& owner) = 0;
   virtual int requeue_expired() = 0;
   virtual int count(const std::string& status) = 0;
+  // Pending callbacks that are due, held for hold_s (no other daemon takes them meanwhile).
+  virtual std::vector<Callback> due_callbacks(int limit, double hold_s) = 0;
+  // The outcome of one delivery; retry_in_s < 0: given up (or delivered).
+  virtual void callback_done(const Callback& c, bool delivered, int http_status, const std::string& error, double retry_in_s) = 0;
+  // The body of a callback: the job's status as GET /v1/jobs/{id} shows it.
+  std::function<std::string(const Job&)> render_status;
   virtual bool healthy() = 0;
 
   // Starts listening for other daemons' changes (PostgreSQL: cache invalidation, and

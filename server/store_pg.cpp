@@ -5,7 +5,9 @@
 #include <libpq-fe.h>
 #include <poll.h>
 
+#include <algorithm>
 #include <condition_variable>
+#include <type_traits>
 #include <thread>
 
 #include "server/store.hpp"
@@ -73,6 +75,14 @@ BEGIN
   RETURN NULL;
 END $$;
 CREATE TRIGGER jobs_notify AFTER INSERT OR UPDATE ON jobs FOR EACH ROW EXECUTE FUNCTION roomtrace_notify();
+)SQL",
+    // The callback outbox.
+    R"SQL(
+CREATE TABLE callbacks(seq bigserial PRIMARY KEY, job_id text NOT NULL, tenant text NOT NULL, event text NOT NULL, uri text NOT NULL,
+  body text NOT NULL, state text NOT NULL DEFAULT 'pending', attempts integer NOT NULL DEFAULT 0, next_at timestamptz NOT NULL DEFAULT now(),
+  last_status integer, last_error text, delivered text);
+CREATE INDEX callbacks_due ON callbacks(state, next_at);
+CREATE INDEX callbacks_job ON callbacks(job_id, seq);
 )SQL",
 };
 
@@ -143,7 +153,40 @@ class PgStore final : public Store {
     return out;
   }
 
-  std::optional<Job> job_by_id(const std::string& id) override { return one("id = $1", {id}); }
+  std::optional<Job> job_by_id(const std::string& id) override {
+    auto j = one("id = $1", {id});
+    if (!j) return j;
+    auto r = exec("SELECT event, uri, state, attempts, last_status, COALESCE(last_error, ''), COALESCE(delivered, ''), last_status IS NULL FROM callbacks "
+                  "WHERE job_id = $1 ORDER BY seq", {id});
+    for (int k = 0; k < r->rows(); ++k) {
+      json c = {{"event", r->text(k, 0)}, {"uri", r->text(k, 1)}, {"state", r->text(k, 2)}, {"attempts", r->i64(k, 3)}};
+      if (r->text(k, 7) == "f") c["last_status"] = r->i64(k, 4);
+      if (!r->text(k, 5).empty()) c["last_error"] = r->text(k, 5);
+      if (!r->text(k, 6).empty()) c["delivered"] = r->text(k, 6);
+      j->callbacks.push_back(c);
+    }
+    return j;
+  }
+
+  std::vector<Callback> due_callbacks(int limit, double hold_s) override {
+    auto r = exec("UPDATE callbacks SET next_at = now() + make_interval(secs => $2::double precision) WHERE seq IN (SELECT seq FROM callbacks "
+                  "WHERE state = 'pending' AND next_at <= now() ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT $1) "
+                  "RETURNING seq, job_id, tenant, event, uri, body, attempts",
+                  {std::to_string(limit), std::to_string(hold_s)});
+    std::vector<Callback> out;
+    for (int k = 0; k < r->rows(); ++k)
+      out.push_back({r->i64(k, 0), r->text(k, 1), r->text(k, 2), r->text(k, 3), r->text(k, 4), r->text(k, 5), static_cast<int>(r->i64(k, 6))});
+    return out;
+  }
+
+  void callback_done(const Callback& c, bool delivered, int http_status, const std::string& error, double retry_in_s) override {
+    exec("UPDATE callbacks SET attempts = attempts + 1, last_status = $2, last_error = $3, state = $4, "
+         "next_at = now() + make_interval(secs => $5::double precision), delivered = $6 WHERE seq = $1",
+         {std::to_string(c.seq), http_status > 0 ? Param{std::to_string(http_status)} : Param{}, error.empty() ? Param{} : Param{error},
+          std::string(delivered ? "delivered" : retry_in_s < 0 ? "failed" : "pending"), std::to_string(std::max(0.0, retry_in_s)),
+          delivered ? Param{now_iso8601()} : Param{}});
+    forget(c.job_id);
+  }
   std::optional<Job> job_by_idempotency_key(const std::string& tenant, const std::string& key) override {
     return one("tenant = $1 AND idem_key = $2", {tenant, key});
   }
@@ -156,13 +199,17 @@ class PgStore final : public Store {
   }
 
   std::optional<Job> claim(const std::string& owner, double lease_s) override {
-    auto r = exec(std::string("UPDATE jobs SET status = 'running', started = $1, attempts = attempts + 1, stage = '', percent = 0, "
-                              "lease_owner = $2, lease_token = lease_token + 1, lease_expires = now() + make_interval(secs => $3::double precision) "
-                              "WHERE seq = (SELECT seq FROM jobs WHERE status = 'accepted' ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) RETURNING ") + kCols,
-                  {now_iso8601(), owner, std::to_string(lease_s)});
-    if (r->rows() == 0) return std::nullopt;
-    Job j = read_job(*r, 0);
-    forget(j.id);
+    auto j = tx([&](PGconn* c) -> std::optional<Job> {
+      auto r = exec_on(c, std::string("UPDATE jobs SET status = 'running', started = $1, attempts = attempts + 1, stage = '', percent = 0, "
+                                      "lease_owner = $2, lease_token = lease_token + 1, lease_expires = now() + make_interval(secs => $3::double precision) "
+                                      "WHERE seq = (SELECT seq FROM jobs WHERE status = 'accepted' ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) RETURNING ") + kCols,
+                       {now_iso8601(), owner, std::to_string(lease_s)});
+      if (r->rows() == 0) return std::nullopt;
+      Job got = read_job(*r, 0);
+      enqueue(c, got);
+      return got;
+    });
+    if (j) forget(j->id);
     return j;
   }
 
@@ -180,11 +227,17 @@ class PgStore final : public Store {
   }
 
   bool finish(const std::string& id, std::int64_t token, const std::string& status, const std::string& error, const json& artifacts) override {
-    auto r = exec("UPDATE jobs SET status = $3, error = $4, artifacts = $5, finished = $6, lease_owner = NULL, lease_expires = NULL, "
-                  "percent = CASE WHEN $3 = 'successful' THEN 100 ELSE percent END WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-                  {id, std::to_string(token), status, error.empty() ? Param{} : Param{error}, artifacts.dump(), now_iso8601()});
+    const bool ok = tx([&](PGconn* c) {
+      auto r = exec_on(c, std::string("UPDATE jobs SET status = $3, error = $4, artifacts = $5, finished = $6, lease_owner = NULL, lease_expires = NULL, "
+                                      "percent = CASE WHEN $3 = 'successful' THEN 100 ELSE percent END WHERE id = $1 AND lease_token = $2 AND status = 'running' "
+                                      "RETURNING ") + kCols,
+                       {id, std::to_string(token), status, error.empty() ? Param{} : Param{error}, artifacts.dump(), now_iso8601()});
+      if (r->rows() == 0) return false;
+      enqueue(c, read_job(*r, 0));  // the state and its callback in one commit
+      return true;
+    });
     forget(id);
-    return r->affected() > 0;
+    return ok;
   }
 
   std::optional<std::string> dismiss(const std::string& tenant, const std::string& id) override {
@@ -269,16 +322,46 @@ class PgStore final : public Store {
   // A pooled connection for one statement; a broken one is reset first.
   std::unique_ptr<Res> exec(const std::string& sql, const std::vector<Param>& params) {
     PGconn* c = acquire();
+    try {
+      auto r = exec_on(c, sql, params);
+      release(c);
+      return r;
+    } catch (...) {
+      release(c);
+      throw;
+    }
+  }
+  static std::unique_ptr<Res> exec_on(PGconn* c, const std::string& sql, const std::vector<Param>& params) {
     std::vector<const char*> vals;
     for (auto& p : params) vals.push_back(p ? p->c_str() : nullptr);
     auto r = std::make_unique<Res>(PQexecParams(c, sql.c_str(), static_cast<int>(vals.size()), nullptr, vals.data(), nullptr, nullptr, 0));
     const auto st = PQresultStatus(r->r);
-    const bool bad = PQstatus(c) != CONNECTION_OK;
     const std::string msg = (st == PGRES_COMMAND_OK || st == PGRES_TUPLES_OK) ? "" : one_line(PQresultErrorMessage(r->r));
-    release(c);
-    if (bad) throw StoreUnavailable("the database is unreachable: " + msg);
+    if (PQstatus(c) != CONNECTION_OK) throw StoreUnavailable("the database is unreachable: " + msg);
     if (!msg.empty()) throw std::runtime_error("postgresql: " + msg);
     return r;
+  }
+  // fn(conn) inside BEGIN ... COMMIT on one pooled connection.
+  template <class F>
+  std::invoke_result_t<F, PGconn*> tx(F&& fn) {
+    PGconn* c = acquire();
+    try {
+      exec_on(c, "BEGIN", {});
+      auto out = fn(c);
+      exec_on(c, "COMMIT", {});
+      release(c);
+      return out;
+    } catch (...) {
+      PQclear(PQexec(c, "ROLLBACK"));
+      release(c);
+      throw;
+    }
+  }
+  void enqueue(PGconn* c, const Job& j) {
+    const std::string uri = subscriber_uri(j.request, j.status);
+    if (uri.empty()) return;
+    exec_on(c, "INSERT INTO callbacks(job_id, tenant, event, uri, body) VALUES($1,$2,$3,$4,$5)",
+            {j.id, j.tenant, j.status, uri, render_status ? render_status(j) : json{{"id", j.id}, {"status", j.status}}.dump()});
   }
   std::optional<Job> one(const std::string& where, const std::vector<Param>& params) {
     auto r = exec(std::string("SELECT ") + kCols + " FROM jobs WHERE " + where, params);

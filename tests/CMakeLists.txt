@@ -49,7 +49,7 @@ gtest_discover_tests(roomtrace_e57_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT
 find_package(LibArchive REQUIRED)
 find_package(Boost 1.74 REQUIRED COMPONENTS system)
 find_package(OpenSSL REQUIRED)
-add_executable(roomtrace_server_tests integration/test_server.cpp)
+add_executable(roomtrace_server_tests integration/test_server.cpp server/test_router.cpp)
 target_compile_definitions(roomtrace_server_tests PRIVATE ${RT_TEST_DEFS})
 target_link_libraries(roomtrace_server_tests PRIVATE roomtrace_server roomtrace_core LibArchive::LibArchive OpenSSL::Crypto
   Boost::system Threads::Threads GTest::gtest_main)
