@@ -59,6 +59,6 @@ add_custom_command(OUTPUT ${RT_UI_CPP}
 add_library(roomtrace_ui_assets STATIC ${RT_UI_CPP})
 target_include_directories(roomtrace_ui_assets PRIVATE ${PROJECT_SOURCE_DIR})
 
-add_library(roomtrace_server STATIC config.cpp store.cpp store_pg.cpp metrics.cpp runner.cpp bundle.cpp router.cpp http_server.cpp ui.cpp)
+add_library(roomtrace_server STATIC config.cpp store.cpp store_pg.cpp metrics.cpp runner.cpp bundle.cpp router.cpp callbacks.cpp http_server.cpp ui.cpp)
 target_link_libraries(roomtrace_server PUBLIC roomtrace_core PRIVATE roomtrace_job roomtrace_schemas roomtrace_ui_assets Boost::system prometheus-cpp::core
-  OpenSSL::Crypto SQLite::SQLite3 PkgConfig::LIBPQ LibArchive::LibArchive Threads::Threads)
+  OpenSSL::SSL OpenSSL::Crypto SQLite::SQLite3 PkgConfig::LIBPQ LibArchive::LibArchive Threads::Threads)

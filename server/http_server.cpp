@@ -396,6 +396,7 @@ int serve(const ServerConfig& cfg_in) {
   for (auto& e : fs::directory_iterator(app.tmp)) fs::remove_all(e.path());  // bodies cut off by a crash of this slot's daemon
   app.store = open_store(cfg.store, (app.data / "roomtrace.db").string());
   app.store->set_cache_ttl_ms(cfg.status_cache_ms);
+  app.store->render_status = status_body;
   int requeued = app.store->requeue_owner(owner);
   // Other free slots on this host: their daemons are gone too (held while we requeue, so no
   // daemon can start on one meanwhile).
@@ -423,6 +424,8 @@ int serve(const ServerConfig& cfg_in) {
             << " interrupted job(s) requeued\n";
   std::cerr << "roomtrace serve: listening on http://" << bound.address().to_string() << ":" << bound.port() << "\n" << std::flush;
   app.runner->start();
+  app.notifier = std::make_unique<Notifier>(*app.store, cfg);
+  app.notifier->start();
 
   std::function<void()> do_accept = [&] {
     acceptor.async_accept(asio::make_strand(ioc), [&](beast::error_code ec, tcp::socket s) {
@@ -455,6 +458,7 @@ int serve(const ServerConfig& cfg_in) {
   for (auto& t : io) t.join();
   if (stopper.joinable()) stopper.join();
   app.runner->stop();
+  app.notifier->stop();
   app.store.reset();  // its listener thread calls into the runner: gone before the runner is
   ::close(slot_fd);
   std::cerr << "roomtrace serve: stopped\n";

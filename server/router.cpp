@@ -14,6 +14,7 @@
 #include "pipeline/io/manifest.hpp"
 #include "pipeline/job/job.hpp"
 #include "server/bundle.hpp"
+#include "server/callbacks.hpp"
 #include "server/ui.hpp"
 
 namespace roomtrace::server {
@@ -67,6 +68,7 @@ json job_json(const Job& j) {
               {"attempts", j.attempts},
               {"links", links}};
   if (!j.error.empty()) out["error"] = j.error;
+  if (!j.callbacks.empty()) out["callbacks"] = j.callbacks;
   return out;
 }
 
@@ -158,7 +160,8 @@ std::optional<std::string> authenticate(const App& a, const std::string& header)
 // Creates the job's folder (input/ with the scans and scans.json, job.json) and its row.
 // Bundles bring their options as input/options.json.
 Reply create_job(App& a, const std::string& tenant, const std::string& idem, const std::string& id, json options,
-                 const std::function<void(const fs::path& input)>& fill_input, bool options_from_input = false) {
+                 const std::function<void(const fs::path& input)>& fill_input, bool options_from_input = false,
+                 const json& subscriber = json()) {
   if (!idem.empty())
     if (auto prior = a.store->job_by_idempotency_key(tenant, idem)) {  // a replay must not redo the work
       Reply r = json_reply(200, job_json(*prior));
@@ -202,6 +205,7 @@ Reply create_job(App& a, const std::string& tenant, const std::string& idem, con
   Job j;
   j.id = id, j.tenant = tenant, j.created = now_iso8601(), j.idempotency_key = idem;
   j.request = {{"options", options}};
+  if (subscriber.is_object()) j.request["subscriber"] = subscriber;
   bool created = false;
   Job stored = a.store->add_job(j, created);
   if (!created) discard();
@@ -223,6 +227,16 @@ Reply create_job_from_json(App& a, const std::string& tenant, const std::string&
     if (!u) return problem(400, "unknown-upload", "Unknown upload", "scans[" + std::to_string(k) + "].upload: no upload '" + uid + "'");
     ups.push_back(*u);
   }
+  json subscriber;
+  if (req.contains("subscriber")) {
+    if (a.cfg.callback_secret_of(tenant).empty())
+      return problem(400, "invalid-subscriber", "Callbacks are not set up", "subscriber: tenant '" + tenant + "' has no callback_secret in the server config");
+    for (auto& [k, v] : req["subscriber"].items()) {
+      const std::string why = check_callback_uri(v.get<std::string>(), a.cfg.callbacks_allow_private);
+      if (!why.empty()) return problem(400, "invalid-subscriber", "Refused callback URI", "subscriber." + k + " = \"" + v.get<std::string>() + "\": " + why);
+    }
+    subscriber = req["subscriber"];
+  }
   const std::string id = random_id("j_");
   return create_job(a, tenant, idem, id, req.value("options", json::object()), [&](const fs::path& input) {
     json manifest = {{"units", req.value("units", "m")}, {"scans", json::array()}};
@@ -239,7 +253,7 @@ Reply create_job_from_json(App& a, const std::string& tenant, const std::string&
       manifest["scans"].push_back(e);
     }
     write_text_atomic((input / "scans.json").string(), manifest.dump(1) + "\n");
-  });
+  }, false, subscriber);
 }
 
 // A failed or dismissed job runs again as a new job over the same input (its scans are
@@ -436,6 +450,8 @@ Reply job_routes(App& a, const Request& req) {
 }  // namespace
 
 // ----- the router -----
+
+std::string status_body(const Job& j) { return job_json(j).dump(); }
 
 std::optional<Reply> check_header(const App& a, Request& req) {
   if (is_api_path(req.path)) {

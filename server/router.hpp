@@ -19,6 +19,7 @@
 #include "server/config.hpp"
 #include "server/metrics.hpp"
 #include "server/runner.hpp"
+#include "server/callbacks.hpp"
 #include "server/store.hpp"
 
 namespace roomtrace::server {
@@ -30,6 +31,7 @@ struct App {
   std::unique_ptr<Store> store;
   Metrics metrics;
   std::unique_ptr<Runner> runner;
+  std::unique_ptr<Notifier> notifier;
   std::atomic<bool> stopping{false};
   // Status bodies rendered once per job version (the polling hot path).
   std::shared_mutex render_m;
@@ -72,5 +74,7 @@ Reply bundle_received(App& a, const std::string& tenant, const std::string& idem
 // Problem answers the session gives itself (limits, storage, a database away).
 Reply problem(int status, const std::string& type, const std::string& title, const std::string& detail);
 Reply unavailable(const std::string& why);
+// GET /v1/jobs/{id}'s body (also what a callback POSTs).
+std::string status_body(const Job& j);
 
 }  // namespace roomtrace::server

@@ -4,6 +4,7 @@
 #include <archive_entry.h>
 #include <gtest/gtest.h>
 #include <openssl/evp.h>
+#include <openssl/hmac.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -654,4 +655,191 @@ TEST(ServerConfig, ExampleConfigLoadsAndEnvironmentOverrides) {
   } catch (const std::exception& e) {
     EXPECT_NE(std::string(e.what()).find("tokens[0].sha256"), std::string::npos) << e.what();
   }
+}
+
+namespace {
+
+// A loopback HTTP receiver of callbacks: records every request; /flaky answers 500 twice.
+class Receiver {
+ public:
+  struct Got {
+    std::string target, body;
+    std::map<std::string, std::string> headers;
+  };
+  explicit Receiver(unsigned short port = 0) : acc_(ioc_) {
+    const tcp::endpoint ep(asio::ip::make_address("127.0.0.1"), port);
+    acc_.open(ep.protocol());
+    acc_.set_option(asio::socket_base::reuse_address(true));
+    acc_.bind(ep);
+    acc_.listen();
+    port_ = acc_.local_endpoint().port();
+    th_ = std::thread([this] { loop(); });
+  }
+  ~Receiver() {
+    stop_ = true;
+    beast::error_code ec;
+    asio::io_context c;
+    tcp::socket s(c);
+    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_), ec);  // wakes accept()
+    th_.join();
+  }
+  unsigned short port() const { return port_; }
+  std::string url(const std::string& path) const { return "http://127.0.0.1:" + std::to_string(port_) + path; }
+  std::vector<Got> got() {
+    std::lock_guard<std::mutex> l(m_);
+    return got_;
+  }
+
+ private:
+  void loop() {
+    while (!stop_) {
+      tcp::socket s(ioc_);
+      beast::error_code ec;
+      acc_.accept(s, ec);
+      if (stop_ || ec) continue;
+      beast::flat_buffer b;
+      http::request<http::string_body> req;
+      http::read(s, b, req, ec);
+      if (ec) continue;
+      Got g{std::string(req.target()), req.body(), {}};
+      for (auto& f : req) g.headers[std::string(f.name_string())] = std::string(f.value());
+      int status = 200;
+      {
+        std::lock_guard<std::mutex> l(m_);
+        if (g.target == "/flaky" && flaky_++ < 2) status = 500;
+        got_.push_back(g);
+      }
+      http::response<http::string_body> res(static_cast<http::status>(status), 11);
+      res.body() = "ok";
+      res.prepare_payload();
+      http::write(s, res, ec);
+    }
+  }
+  asio::io_context ioc_;
+  tcp::acceptor acc_;
+  unsigned short port_ = 0;
+  std::thread th_;
+  std::atomic<bool> stop_{false};
+  std::mutex m_;
+  std::vector<Got> got_;
+  int flaky_ = 0;
+};
+
+std::string hmac_hex(const std::string& key, const std::string& data) {
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  HMAC(EVP_sha256(), key.data(), static_cast<int>(key.size()), reinterpret_cast<const unsigned char*>(data.data()), data.size(), md, &n);
+  std::string out;
+  static const char* hex = "0123456789abcdef";
+  for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
+  return out;
+}
+
+// Every notification of a job, signed; waits until `n` arrived at `path`.
+std::vector<Receiver::Got> wait_for(Receiver& r, const std::string& path, std::size_t n, int seconds = 60) {
+  std::vector<Receiver::Got> at;
+  for (int t = 0; t <= seconds * 20; ++t) {  // at least one look
+    at.clear();
+    for (auto& g : r.got())
+      if (g.target == path) at.push_back(g);
+    if (at.size() >= n) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return at;
+}
+
+void expect_signed(const Receiver::Got& g, const std::string& secret) {
+  const std::string ts = g.headers.count("X-Roomtrace-Timestamp") ? g.headers.at("X-Roomtrace-Timestamp") : "";
+  ASSERT_FALSE(ts.empty());
+  const long long now = std::chrono::duration_cast<std::chrono::seconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  EXPECT_LT(std::llabs(now - std::stoll(ts)), 120);
+  EXPECT_EQ(g.headers.at("X-Roomtrace-Signature"), "sha256=" + hmac_hex(secret, ts + "." + g.body));
+  EXPECT_NE(g.headers.at("X-Roomtrace-Signature"), "sha256=" + hmac_hex("wrong", ts + "." + g.body));
+}
+
+}  // namespace
+
+TEST(Server, CallbacksAreSignedRetriedAndRefusedForLoopbackUnlessAllowed) {
+  const std::string secret = "s3cret";
+  {
+    Daemon strict(json{{"callback_secret", secret}});
+    const std::string uid = strict.upload(scenes().small);
+    Response r = strict.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}, {"subscriber", {{"successUri", "http://127.0.0.1:9/x"}}}}.dump(),
+                             {{"Content-Type", "application/json"}});
+    EXPECT_EQ(r.status, 400);
+    EXPECT_NE(r.js()["detail"].get<std::string>().find("subscriber.successUri"), std::string::npos) << r.body;
+    EXPECT_NE(r.js()["detail"].get<std::string>().find("loopback"), std::string::npos) << r.body;
+    r = strict.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}, {"subscriber", {{"failedUri", "ftp://example.org/x"}}}}.dump(),
+                    {{"Content-Type", "application/json"}});
+    EXPECT_NE(r.js()["detail"].get<std::string>().find("only http and https"), std::string::npos) << r.body;
+    r = strict.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}, {"subscriber", {{"failedUri", "http://169.254.169.254/latest"}}}}.dump(),
+                    {{"Content-Type", "application/json"}});
+    EXPECT_EQ(r.status, 400) << r.body;
+  }
+  Receiver rx;
+  const json cfg = {{"callback_secret", secret}, {"callbacks_allow_private", true}, {"callback_backoff_s", 0.2}, {"workers", 1}};
+  Daemon d(cfg);
+  const std::string uid = d.upload(scenes().small);
+  const json sub = {{"inProgressUri", rx.url("/progress")}, {"successUri", rx.url("/flaky")}, {"failedUri", rx.url("/failed")}};
+  Response r = d.post("/v1/jobs", json{{"scans", {{{"upload", uid}, {"origin", scenes().small_origin}}}}, {"subscriber", sub}}.dump(),
+                      {{"Content-Type", "application/json"}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string jid = r.js()["id"];
+  EXPECT_EQ(d.wait(jid, {"successful", "failed"})["status"], "successful");
+  auto flaky = wait_for(rx, "/flaky", 3);
+  ASSERT_EQ(flaky.size(), 3u);  // 500, 500, then 200
+  for (auto& g : flaky) {
+    expect_signed(g, secret);
+    EXPECT_EQ(json::parse(g.body)["status"], "successful");
+    EXPECT_EQ(json::parse(g.body)["id"], jid);
+    EXPECT_EQ(g.headers.at("X-Roomtrace-Delivery"), flaky[0].headers.at("X-Roomtrace-Delivery"));  // one notification, retried
+  }
+  auto progress = wait_for(rx, "/progress", 1);
+  ASSERT_EQ(progress.size(), 1u);
+  expect_signed(progress[0], secret);
+  EXPECT_EQ(json::parse(progress[0].body)["status"], "running");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_EQ(wait_for(rx, "/flaky", 4, 0).size(), 3u);  // nothing after the 200
+  EXPECT_EQ(wait_for(rx, "/failed", 1, 0).size(), 0u);
+  json st = d.get("/v1/jobs/" + jid).js();
+  ASSERT_EQ(st["callbacks"].size(), 2u) << st.dump();
+  EXPECT_EQ(st["callbacks"][1]["event"], "successful");
+  EXPECT_EQ(st["callbacks"][1]["state"], "delivered");
+  EXPECT_EQ(st["callbacks"][1]["attempts"], 3);
+  EXPECT_EQ(st["callbacks"][1]["last_status"], 200);
+}
+
+// The state change is committed with its notification: a daemon that dies before the POST
+// got through leaves it in the outbox, and the next start delivers it, once.
+TEST(Server, CallbackSurvivesACrashBeforeDelivery) {
+  const std::string secret = "k";
+  unsigned short port;
+  {
+    Receiver probe;
+    port = probe.port();
+  }  // closed: deliveries fail for now
+  const json cfg = {{"callback_secret", secret}, {"callbacks_allow_private", true}, {"callback_backoff_s", 0.5}};
+  auto d = std::make_unique<Daemon>(cfg);
+  const std::string uid = d->upload(scenes().small);
+  const json sub = {{"successUri", "http://127.0.0.1:" + std::to_string(port) + "/done"}};
+  Response r = d->post("/v1/jobs", json{{"scans", {{{"upload", uid}, {"origin", scenes().small_origin}}}}, {"subscriber", sub}}.dump(),
+                       {{"Content-Type", "application/json"}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string jid = r.js()["id"];
+  json st = d->wait(jid, {"successful", "failed"});
+  ASSERT_EQ(st["status"], "successful");
+  for (int t = 0; t < 100 && d->get("/v1/jobs/" + jid).js()["callbacks"][0]["attempts"] < 1; ++t) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  st = d->get("/v1/jobs/" + jid).js();
+  EXPECT_EQ(st["callbacks"][0]["state"], "pending");
+  EXPECT_NE(st["callbacks"][0].value("last_error", "").find("connect"), std::string::npos) << st.dump();
+  d->stop(SIGKILL);
+  Receiver rx(port);
+  d->start();
+  auto got = wait_for(rx, "/done", 1, 30);
+  ASSERT_EQ(got.size(), 1u);
+  expect_signed(got[0], secret);
+  EXPECT_EQ(json::parse(got[0].body)["status"], "successful");
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  EXPECT_EQ(wait_for(rx, "/done", 2, 0).size(), 1u);
+  EXPECT_EQ(d->get("/v1/jobs/" + jid).js()["callbacks"][0]["state"], "delivered");
 }

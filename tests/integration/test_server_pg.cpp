@@ -156,6 +156,7 @@ TEST(PgStore, LeasesFenceStaleWritersAndNotifyOtherDaemons) {
   a->listen([] {});
   rs::Job j;
   j.id = "j_1", j.tenant = "t", j.created = rs::now_iso8601(), j.idempotency_key = "k";
+  j.request = {{"subscriber", {{"inProgressUri", "http://fm.example/p"}, {"successUri", "http://fm.example/s"}}}};
   bool created = false;
   a->add_job(j, created);
   EXPECT_TRUE(created);
@@ -193,6 +194,27 @@ TEST(PgStore, LeasesFenceStaleWritersAndNotifyOtherDaemons) {
   }
   EXPECT_EQ(seen->status, "successful");
   EXPECT_EQ(seen->artifacts[0]["dir"], "out-2");
+  // The outbox: each state change once, in order, written with it; a held one is not
+  // handed to another daemon.
+  auto due = b->due_callbacks(10, 30);
+  ASSERT_EQ(due.size(), 3u);
+  EXPECT_EQ(due[0].event, "running");
+  EXPECT_EQ(due[1].event, "running");  // the second claim
+  EXPECT_EQ(due[2].event, "successful");
+  EXPECT_EQ(due[2].uri, "http://fm.example/s");
+  EXPECT_TRUE(a->due_callbacks(10, 30).empty());
+  b->callback_done(due[2], false, 500, "HTTP 500", 0);
+  b->callback_done(due[0], true, 204, "", -1);
+  auto retry = a->due_callbacks(10, 30);
+  ASSERT_EQ(retry.size(), 1u);
+  EXPECT_EQ(retry[0].seq, due[2].seq);
+  EXPECT_EQ(retry[0].attempts, 1);
+  auto rec = b->job_by_id("j_1")->callbacks;
+  ASSERT_EQ(rec.size(), 3u);
+  EXPECT_EQ(rec[0]["state"], "delivered");
+  EXPECT_EQ(rec[0]["last_status"], 204);
+  EXPECT_EQ(rec[2]["state"], "pending");
+  EXPECT_EQ(rec[2]["last_error"], "HTTP 500");
   EXPECT_EQ(b->dismiss("t", "j_1"), std::optional<std::string>("successful"));
   EXPECT_EQ(a->dismiss("other", "j_1"), std::nullopt);  // another tenant's job is not there
 }
