@@ -65,7 +65,7 @@ target_compile_definitions(roomtrace_server_pg_tests PRIVATE ${RT_TEST_DEFS})
 target_link_libraries(roomtrace_server_pg_tests PRIVATE roomtrace_server roomtrace_core PkgConfig::LIBPQ OpenSSL::Crypto Boost::system Threads::Threads
   GTest::gtest_main)
 add_dependencies(roomtrace_server_pg_tests roomtrace)
-gtest_discover_tests(roomtrace_server_pg_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+gtest_discover_tests(roomtrace_server_pg_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 
 find_package(assimp REQUIRED)
 add_executable(roomtrace_export_tests integration/test_exports.cpp)

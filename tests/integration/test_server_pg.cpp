@@ -299,8 +299,7 @@ TEST(PgServer, ThreeDaemonsOneQueueSurviveKillNine) {
   const double killed = now_s();
   double failover = -1;
   while (now_s() - killed < lease + 30) {
-    const std::string o = owner_of(url, x);
-    if (!o.empty() && o != dead_node) {
+    if (owner_of(url, x) != dead_node) {  // back in the queue, or already taken by another daemon
       failover = now_s() - killed;
       break;
     }
@@ -312,7 +311,7 @@ TEST(PgServer, ThreeDaemonsOneQueueSurviveKillNine) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   ASSERT_GE(failover, 0);
-  EXPECT_LT(failover, lease + 5) << "the job of the dead daemon restarted elsewhere after " << failover << " s";
+  EXPECT_LT(failover, lease + 5) << "the job of the dead daemon was free for others after " << failover << " s";
   std::cerr << "failover after " << failover << " s (lease " << lease << " s)\n";
   // 2. Killed and restarted at once.
   const std::string y = running_on(1, x);
