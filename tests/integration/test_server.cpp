@@ -4,6 +4,7 @@
 #include <archive_entry.h>
 #include <gtest/gtest.h>
 #include <openssl/evp.h>
+#include <openssl/hmac.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -34,24 +35,11 @@ namespace asio = boost::asio;
 using tcp = asio::ip::tcp;
 using nlohmann::json;
 
+#include "tests/integration/daemon.hpp"
+
+using namespace rt_daemon;
+
 namespace {
-
-std::string sha256(const std::string& data) {
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int n = 0;
-  EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr);
-  std::string out;
-  static const char* hex = "0123456789abcdef";
-  for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
-  return out;
-}
-
-std::string slurp(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
-}
-
-int sh(const std::string& cmd) { return std::system(cmd.c_str()); }
 
 // One scan of a generated office (small) and a larger one that takes a while to reconstruct.
 struct Scenes {
@@ -73,142 +61,6 @@ Scenes& scenes() {
   static Scenes s;
   return s;
 }
-
-struct Response {
-  int status = 0;
-  std::map<std::string, std::string> headers;
-  std::string body;
-  json js() const { return json::parse(body, nullptr, false); }
-};
-
-class Daemon {
- public:
-  explicit Daemon(json config = json::object(), std::string data = "") {
-    if (data.empty()) {
-      char tmpl[] = "/tmp/roomtrace-server-XXXXXX";
-      data_ = mkdtemp(tmpl);
-      owns_ = true;
-    } else {
-      data_ = data;
-    }
-    config_ = config;
-    start();
-  }
-  ~Daemon() {
-    stop(SIGKILL);
-    if (owns_) fs::remove_all(data_);
-  }
-  void start() {
-    const std::string cfg = data_ + ".config.json";
-    std::ofstream(cfg) << config_.dump();
-    log_ = data_ + ".log." + std::to_string(++starts_);
-    pid_ = fork();
-    if (pid_ == 0) {
-      freopen(log_.c_str(), "w", stderr);
-      execl(ROOMTRACE_BIN, ROOMTRACE_BIN, "serve", "--config", cfg.c_str(), "--listen", "127.0.0.1:0", "--data", (data_ + "/d").c_str(), nullptr);
-      _exit(127);
-    }
-    for (int i = 0; i < 400 && port_ == 0; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(25));
-      const std::string l = slurp(log_);
-      const auto at = l.find("listening on http://127.0.0.1:");
-      if (at != std::string::npos) port_ = std::stoi(l.substr(at + 30));
-    }
-    ASSERT_NE(port_, 0) << slurp(log_);
-  }
-  // Sends sig and waits; returns the exit code (or 128 + signal).
-  int stop(int sig) {
-    if (pid_ <= 0) return -1;
-    kill(pid_, sig);
-    int st = 0;
-    waitpid(pid_, &st, 0);
-    pid_ = -1, port_ = 0;
-    return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-  }
-  int port() const { return port_; }
-  const std::string& data() const { return data_; }
-  std::string log() const { return slurp(log_); }
-
-  Response request(http::verb method, const std::string& target, const std::string& body = "",
-                   const std::map<std::string, std::string>& headers = {}) const {
-    asio::io_context ioc;
-    beast::tcp_stream s(ioc);
-    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port_)));
-    http::request<http::string_body> req(method, target, 11);
-    req.set(http::field::host, "127.0.0.1");
-    for (auto& [k, v] : headers) req.set(k, v);
-    if (!body.empty() || method == http::verb::post) {
-      req.body() = body;
-      req.prepare_payload();
-    }
-    beast::flat_buffer buf;
-    beast::error_code ec;
-    http::request_serializer<http::string_body> sr(req);
-    auto parser = std::make_unique<http::response_parser<http::string_body>>();
-    parser->body_limit(1ull << 32);
-    if (headers.count("Expect")) {
-      // Like curl: the header alone, then the body only after "100 Continue".
-      http::write_header(s, sr, ec);
-      http::read(s, buf, *parser, ec);
-      if (!ec && parser->get().result() == http::status::continue_) {
-        parser = std::make_unique<http::response_parser<http::string_body>>();
-        parser->body_limit(1ull << 32);
-        http::write(s, sr, ec);
-        http::read(s, buf, *parser, ec);
-      }
-    } else {
-      http::write(s, sr, ec);  // a server may answer (413, 401) before the whole body went out
-      ec = {};
-      http::read(s, buf, *parser, ec);
-    }
-    auto& p = *parser;
-    Response r;
-    if (ec) return r;
-    r.status = static_cast<int>(p.get().result_int());
-    for (auto& f : p.get()) r.headers[std::string(f.name_string())] = std::string(f.value());
-    r.body = p.get().body();
-    return r;
-  }
-  Response get(const std::string& t, const std::map<std::string, std::string>& h = {}) const { return request(http::verb::get, t, "", h); }
-  Response post(const std::string& t, const std::string& body, const std::map<std::string, std::string>& h) const {
-    return request(http::verb::post, t, body, h);
-  }
-  std::string upload(const std::string& file, const std::map<std::string, std::string>& h = {}) const {
-    auto hh = h;
-    hh["Content-Type"] = "application/octet-stream";
-    Response r = post("/v1/uploads", slurp(file), hh);
-    EXPECT_EQ(r.status, 201) << r.body;
-    return r.js().value("id", "");
-  }
-  std::string job(const std::string& upload, const json& origin, const std::map<std::string, std::string>& h = {}, json options = json::object()) const {
-    auto hh = h;
-    hh["Content-Type"] = "application/json";
-    json req = {{"scans", {{{"upload", upload}, {"origin", origin}}}}};
-    if (!options.empty()) req["options"] = options;
-    Response r = post("/v1/jobs", req.dump(), hh);
-    EXPECT_EQ(r.status, 201) << r.body;
-    return r.js().value("id", "");
-  }
-  json wait(const std::string& id, const std::set<std::string>& until, const std::map<std::string, std::string>& h = {}, int seconds = 600) const {
-    json j;
-    for (int i = 0; i < seconds * 50; ++i) {
-      Response r = get("/v1/jobs/" + id, h);
-      j = r.js();
-      if (r.status == 200 && until.count(j["status"])) return j;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    ADD_FAILURE() << "job " << id << " never reached the state; last: " << j.dump();
-    return j;
-  }
-
- private:
-  std::string data_, log_;
-  json config_;
-  bool owns_ = false;
-  int starts_ = 0;
-  pid_t pid_ = -1;
-  int port_ = 0;
-};
 
 std::string make_archive(const std::string& path, const std::vector<std::pair<std::string, std::string>>& files, const std::string& symlink = "",
                          bool zip = false) {
@@ -533,6 +385,13 @@ TEST(Server, BadRequestsGetClearProblems) {
   r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"room", {{"no_such_option", 1}}}}}});
   EXPECT_EQ(r.status, 400);
   EXPECT_NE(r.js()["detail"].get<std::string>().find("options.room.no_such_option"), std::string::npos) << r.body;
+  // A check's message names the field by the request's path.
+  r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"voxel", {{"voxel_size", -1}}}}}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_EQ(r.js()["detail"].get<std::string>().rfind("options.voxel.voxel_size = -1", 0), 0u) << r.body;
+  r = post_json({{"scans", {{{"upload", uid}}}}, {"options", {{"occlusion", {{"cell", 0}}}}}});
+  EXPECT_EQ(r.status, 400);
+  EXPECT_EQ(r.js()["detail"].get<std::string>().rfind("options.occlusion.cell", 0), 0u) << r.body;
   EXPECT_EQ(d.get("/v1/jobs/j_nope").status, 404);
   EXPECT_EQ(d.get("/v1/nothing").status, 404);
 
@@ -594,7 +453,7 @@ TEST(Server, OversizedUploadsAre413AndLeaveNothing) {
   EXPECT_NE(reply.substr(0, n).find("413"), std::string::npos) << reply.substr(0, n);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   EXPECT_TRUE(fs::is_empty(d.data() + "/d/uploads"));
-  EXPECT_TRUE(fs::is_empty(d.data() + "/d/tmp"));
+  EXPECT_TRUE(fs::is_empty(d.data() + "/d/tmp/0"));  // this daemon's slot
   EXPECT_EQ(d.get("/healthz").status, 200);
 }
 
@@ -685,7 +544,61 @@ TEST(Server, KillNineMidJobThenRestartFinishesIt) {
   Response res = d->get("/v1/jobs/" + jid + "/results");
   EXPECT_EQ(roomtrace::validate_json(roomtrace::builtin_schema("model"), res.js()), "");
   for (auto& a : j["links"]["artifacts"]) EXPECT_EQ(sha256(d->get(a["href"]).body), a["sha256"]);
-  EXPECT_FALSE(fs::exists(data + "/d/jobs/" + jid + "/work"));
+  // One published attempt (the second claim's), no attempt folder left behind.
+  std::vector<std::string> left;
+  for (auto& e : fs::directory_iterator(data + "/d/jobs/" + jid))
+    if (e.is_directory() && e.path().filename() != "input") left.push_back(e.path().filename().string());
+  EXPECT_EQ(left, std::vector<std::string>{"out-2"});
+}
+
+// The multi-daemon bug: two daemons on one data folder, one killed and restarted; the
+// restarted one must put back only its own (dead) run, never the live daemon's.
+TEST(Server, TwoDaemonsOnOneFolderRestartRequeuesOnlyTheDeadOnesJob) {
+  char tmpl[] = "/tmp/roomtrace-server-two-XXXXXX";
+  const std::string data = mkdtemp(tmpl);
+  {
+    const json cfg = {{"workers", 1}, {"lease_s", 30}};
+    auto a = std::make_unique<Daemon>(cfg, data, ".a");
+    auto b = std::make_unique<Daemon>(cfg, data, ".b");
+    ASSERT_NE(a->node(), b->node());
+    const std::string uid = a->upload(scenes().big);
+    const std::string j1 = a->job(uid, scenes().big_origin), j2 = b->job(uid, scenes().big_origin);
+    ASSERT_EQ(a->wait(j1, {"running", "successful", "failed"})["status"], "running");
+    ASSERT_EQ(a->wait(j2, {"running", "successful", "failed"})["status"], "running");  // each daemon runs one
+    b->stop(SIGKILL);
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    b->start();
+    EXPECT_NE(b->log().find("1 interrupted job(s) requeued"), std::string::npos) << b->log();
+    std::multiset<int> attempts;
+    for (const auto& id : {j1, j2}) {
+      json j = b->wait(id, {"successful", "failed"});
+      EXPECT_EQ(j["status"], "successful") << j.dump();
+      attempts.insert(j["attempts"].get<int>());
+    }
+    EXPECT_EQ(attempts, (std::multiset<int>{1, 2}));  // the live daemon's job ran once
+  }
+  fs::remove_all(data);
+}
+
+TEST(Server, WrongMethodIs405WithAllowAndWrongContentTypeIs415) {
+  Daemon d;
+  Response r = d.request(http::verb::put, "/v1/jobs");
+  EXPECT_EQ(r.status, 405);
+  EXPECT_EQ(r.headers["Allow"], "GET, POST");
+  r = d.request(http::verb::post, "/v1/jobs/j_x", "{}", {{"Content-Type", "application/json"}});
+  EXPECT_EQ(r.status, 405);
+  EXPECT_EQ(r.headers["Allow"], "GET, DELETE");
+  r = d.request(http::verb::delete_, "/healthz");
+  EXPECT_EQ(r.status, 405);
+  EXPECT_EQ(r.headers["Allow"], "GET");
+  EXPECT_EQ(d.request(http::verb::put, "/v1/nothing").status, 404);
+  r = d.post("/v1/jobs", R"({"scans": []})", {{"Content-Type", "text/plain"}});
+  EXPECT_EQ(r.status, 415) << r.body;
+  EXPECT_EQ(r.headers["Content-Type"], "application/problem+json");
+  EXPECT_NE(r.js()["detail"].get<std::string>().find("'text/plain'"), std::string::npos) << r.body;
+  EXPECT_EQ(d.post("/v1/uploads", "x", {{"Content-Type", "application/json"}}).status, 415);
+  EXPECT_EQ(d.post("/v1/jobs", "{}", {{"Content-Type", "application/json; charset=utf-8"}}).status, 400);  // JSON, read as such
+  EXPECT_EQ(d.get("/v1/jobs").js()["items"].size(), 0u);
 }
 
 TEST(Server, SigtermRequeuesTheRunningJobAndExitsZero) {
@@ -742,4 +655,191 @@ TEST(ServerConfig, ExampleConfigLoadsAndEnvironmentOverrides) {
   } catch (const std::exception& e) {
     EXPECT_NE(std::string(e.what()).find("tokens[0].sha256"), std::string::npos) << e.what();
   }
+}
+
+namespace {
+
+// A loopback HTTP receiver of callbacks: records every request; /flaky answers 500 twice.
+class Receiver {
+ public:
+  struct Got {
+    std::string target, body;
+    std::map<std::string, std::string> headers;
+  };
+  explicit Receiver(unsigned short port = 0) : acc_(ioc_) {
+    const tcp::endpoint ep(asio::ip::make_address("127.0.0.1"), port);
+    acc_.open(ep.protocol());
+    acc_.set_option(asio::socket_base::reuse_address(true));
+    acc_.bind(ep);
+    acc_.listen();
+    port_ = acc_.local_endpoint().port();
+    th_ = std::thread([this] { loop(); });
+  }
+  ~Receiver() {
+    stop_ = true;
+    beast::error_code ec;
+    asio::io_context c;
+    tcp::socket s(c);
+    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_), ec);  // wakes accept()
+    th_.join();
+  }
+  unsigned short port() const { return port_; }
+  std::string url(const std::string& path) const { return "http://127.0.0.1:" + std::to_string(port_) + path; }
+  std::vector<Got> got() {
+    std::lock_guard<std::mutex> l(m_);
+    return got_;
+  }
+
+ private:
+  void loop() {
+    while (!stop_) {
+      tcp::socket s(ioc_);
+      beast::error_code ec;
+      acc_.accept(s, ec);
+      if (stop_ || ec) continue;
+      beast::flat_buffer b;
+      http::request<http::string_body> req;
+      http::read(s, b, req, ec);
+      if (ec) continue;
+      Got g{std::string(req.target()), req.body(), {}};
+      for (auto& f : req) g.headers[std::string(f.name_string())] = std::string(f.value());
+      int status = 200;
+      {
+        std::lock_guard<std::mutex> l(m_);
+        if (g.target == "/flaky" && flaky_++ < 2) status = 500;
+        got_.push_back(g);
+      }
+      http::response<http::string_body> res(static_cast<http::status>(status), 11);
+      res.body() = "ok";
+      res.prepare_payload();
+      http::write(s, res, ec);
+    }
+  }
+  asio::io_context ioc_;
+  tcp::acceptor acc_;
+  unsigned short port_ = 0;
+  std::thread th_;
+  std::atomic<bool> stop_{false};
+  std::mutex m_;
+  std::vector<Got> got_;
+  int flaky_ = 0;
+};
+
+std::string hmac_hex(const std::string& key, const std::string& data) {
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  HMAC(EVP_sha256(), key.data(), static_cast<int>(key.size()), reinterpret_cast<const unsigned char*>(data.data()), data.size(), md, &n);
+  std::string out;
+  static const char* hex = "0123456789abcdef";
+  for (unsigned i = 0; i < n; ++i) out += hex[md[i] >> 4], out += hex[md[i] & 15];
+  return out;
+}
+
+// Every notification of a job, signed; waits until `n` arrived at `path`.
+std::vector<Receiver::Got> wait_for(Receiver& r, const std::string& path, std::size_t n, int seconds = 60) {
+  std::vector<Receiver::Got> at;
+  for (int t = 0; t <= seconds * 20; ++t) {  // at least one look
+    at.clear();
+    for (auto& g : r.got())
+      if (g.target == path) at.push_back(g);
+    if (at.size() >= n) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return at;
+}
+
+void expect_signed(const Receiver::Got& g, const std::string& secret) {
+  const std::string ts = g.headers.count("X-Roomtrace-Timestamp") ? g.headers.at("X-Roomtrace-Timestamp") : "";
+  ASSERT_FALSE(ts.empty());
+  const long long now = std::chrono::duration_cast<std::chrono::seconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  EXPECT_LT(std::llabs(now - std::stoll(ts)), 120);
+  EXPECT_EQ(g.headers.at("X-Roomtrace-Signature"), "sha256=" + hmac_hex(secret, ts + "." + g.body));
+  EXPECT_NE(g.headers.at("X-Roomtrace-Signature"), "sha256=" + hmac_hex("wrong", ts + "." + g.body));
+}
+
+}  // namespace
+
+TEST(Server, CallbacksAreSignedRetriedAndRefusedForLoopbackUnlessAllowed) {
+  const std::string secret = "s3cret";
+  {
+    Daemon strict(json{{"callback_secret", secret}});
+    const std::string uid = strict.upload(scenes().small);
+    Response r = strict.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}, {"subscriber", {{"successUri", "http://127.0.0.1:9/x"}}}}.dump(),
+                             {{"Content-Type", "application/json"}});
+    EXPECT_EQ(r.status, 400);
+    EXPECT_NE(r.js()["detail"].get<std::string>().find("subscriber.successUri"), std::string::npos) << r.body;
+    EXPECT_NE(r.js()["detail"].get<std::string>().find("loopback"), std::string::npos) << r.body;
+    r = strict.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}, {"subscriber", {{"failedUri", "ftp://example.org/x"}}}}.dump(),
+                    {{"Content-Type", "application/json"}});
+    EXPECT_NE(r.js()["detail"].get<std::string>().find("only http and https"), std::string::npos) << r.body;
+    r = strict.post("/v1/jobs", json{{"scans", {{{"upload", uid}}}}, {"subscriber", {{"failedUri", "http://169.254.169.254/latest"}}}}.dump(),
+                    {{"Content-Type", "application/json"}});
+    EXPECT_EQ(r.status, 400) << r.body;
+  }
+  Receiver rx;
+  const json cfg = {{"callback_secret", secret}, {"callbacks_allow_private", true}, {"callback_backoff_s", 0.2}, {"workers", 1}};
+  Daemon d(cfg);
+  const std::string uid = d.upload(scenes().small);
+  const json sub = {{"inProgressUri", rx.url("/progress")}, {"successUri", rx.url("/flaky")}, {"failedUri", rx.url("/failed")}};
+  Response r = d.post("/v1/jobs", json{{"scans", {{{"upload", uid}, {"origin", scenes().small_origin}}}}, {"subscriber", sub}}.dump(),
+                      {{"Content-Type", "application/json"}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string jid = r.js()["id"];
+  EXPECT_EQ(d.wait(jid, {"successful", "failed"})["status"], "successful");
+  auto flaky = wait_for(rx, "/flaky", 3);
+  ASSERT_EQ(flaky.size(), 3u);  // 500, 500, then 200
+  for (auto& g : flaky) {
+    expect_signed(g, secret);
+    EXPECT_EQ(json::parse(g.body)["status"], "successful");
+    EXPECT_EQ(json::parse(g.body)["id"], jid);
+    EXPECT_EQ(g.headers.at("X-Roomtrace-Delivery"), flaky[0].headers.at("X-Roomtrace-Delivery"));  // one notification, retried
+  }
+  auto progress = wait_for(rx, "/progress", 1);
+  ASSERT_EQ(progress.size(), 1u);
+  expect_signed(progress[0], secret);
+  EXPECT_EQ(json::parse(progress[0].body)["status"], "running");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_EQ(wait_for(rx, "/flaky", 4, 0).size(), 3u);  // nothing after the 200
+  EXPECT_EQ(wait_for(rx, "/failed", 1, 0).size(), 0u);
+  json st = d.get("/v1/jobs/" + jid).js();
+  ASSERT_EQ(st["callbacks"].size(), 2u) << st.dump();
+  EXPECT_EQ(st["callbacks"][1]["event"], "successful");
+  EXPECT_EQ(st["callbacks"][1]["state"], "delivered");
+  EXPECT_EQ(st["callbacks"][1]["attempts"], 3);
+  EXPECT_EQ(st["callbacks"][1]["last_status"], 200);
+}
+
+// The state change is committed with its notification: a daemon that dies before the POST
+// got through leaves it in the outbox, and the next start delivers it, once.
+TEST(Server, CallbackSurvivesACrashBeforeDelivery) {
+  const std::string secret = "k";
+  unsigned short port;
+  {
+    Receiver probe;
+    port = probe.port();
+  }  // closed: deliveries fail for now
+  const json cfg = {{"callback_secret", secret}, {"callbacks_allow_private", true}, {"callback_backoff_s", 0.5}};
+  auto d = std::make_unique<Daemon>(cfg);
+  const std::string uid = d->upload(scenes().small);
+  const json sub = {{"successUri", "http://127.0.0.1:" + std::to_string(port) + "/done"}};
+  Response r = d->post("/v1/jobs", json{{"scans", {{{"upload", uid}, {"origin", scenes().small_origin}}}}, {"subscriber", sub}}.dump(),
+                       {{"Content-Type", "application/json"}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string jid = r.js()["id"];
+  json st = d->wait(jid, {"successful", "failed"});
+  ASSERT_EQ(st["status"], "successful");
+  for (int t = 0; t < 100 && d->get("/v1/jobs/" + jid).js()["callbacks"][0]["attempts"] < 1; ++t) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  st = d->get("/v1/jobs/" + jid).js();
+  EXPECT_EQ(st["callbacks"][0]["state"], "pending");
+  EXPECT_NE(st["callbacks"][0].value("last_error", "").find("connect"), std::string::npos) << st.dump();
+  d->stop(SIGKILL);
+  Receiver rx(port);
+  d->start();
+  auto got = wait_for(rx, "/done", 1, 30);
+  ASSERT_EQ(got.size(), 1u);
+  expect_signed(got[0], secret);
+  EXPECT_EQ(json::parse(got[0].body)["status"], "successful");
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  EXPECT_EQ(wait_for(rx, "/done", 2, 0).size(), 1u);
+  EXPECT_EQ(d->get("/v1/jobs/" + jid).js()["callbacks"][0]["state"], "delivered");
 }
