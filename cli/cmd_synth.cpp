@@ -26,6 +26,10 @@ Run add_synth(CLI::App& app) {
   sub->add_flag("--intensity", o->intensity, "write a per-point intensity");
   sub->add_option("--format", o->format, "ply: scan_NNN.ply per scan; e57: one scans.e57 with every scan, its pose, spherical coordinates and invalid records")
       ->check(CLI::IsMember({"ply", "e57"}))->capture_default_str();
+  sub->add_flag("--merged", o->merged, "write one merged cloud (merged.ply) as mapping systems deliver it: no origins, cropped to the rooms, "
+                                       "resampled to --spacing, window panes recessed 5-20 cm behind the wall plane");
+  sub->add_option("--spacing", o->spacing, "with --merged: resample spacing in metres")->capture_default_str();
+  sub->add_option("--crop-margin", o->crop_margin, "with --merged: keep points this far outside the rooms, metres")->capture_default_str();
   sub->add_option("-o,--out", *out, "output folder")->required();
   return [o, out]() {
     bool known = false;

@@ -21,6 +21,7 @@ struct OpeningSpec {
   bool open = true;      // doors: open (see through) or closed (a leaf behind the wall plane)
   bool corridor = true;  // open doors: a corridor behind (false between two generated rooms)
   bool leaf = true;      // open doors: a leaf swung outward (one of a shared door's two sides has none)
+  double pane = 0;       // windows: m behind the wall's inner face of a glass pane that returns points (0 = glass gives none)
 };
 
 struct RoomSpec {
@@ -35,6 +36,7 @@ struct SceneSpec {
   std::vector<RoomSpec> rooms;
   std::vector<Solid> extra;  // clutter and the world outside
   std::vector<V3> scans;     // scanner positions
+  bool leaves_inward = false;  // open door leaves swing into the room (merged clouds keep them)
 };
 
 bool inside_polygon(const std::vector<V2>& poly, double x, double y);

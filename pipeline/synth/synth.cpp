@@ -7,6 +7,7 @@
 #include <random>
 #include <stdexcept>
 #include <thread>
+#include <unordered_map>
 
 #include "pipeline/core/atomic_file.hpp"
 #include "pipeline/core/error.hpp"
@@ -34,6 +35,9 @@ void SynthOptions::check() const {
   if (!(distance > 0 && distance < 1)) bad("distance", distance, "must be within (0, 1) m");
   if (rooms < 0 || rooms > 12) bad("rooms", rooms, "must be within [0, 12]");
   if (format != "ply" && format != "e57") throw OptionError("SynthOptions.format = '" + format + "': must be ply or e57");
+  if (!(spacing >= 0.005 && spacing <= 0.5)) bad("spacing", spacing, "must be within [0.005, 0.5] m");
+  if (!(crop_margin >= 0 && crop_margin <= 2)) bad("crop_margin", crop_margin, "must be within [0, 2] m");
+  if (merged && format != "ply") throw OptionError("SynthOptions.format = '" + format + "': a merged cloud is written as one PLY (format ply)");
 }
 
 const std::vector<std::string>& synth_presets() { return preset_names(); }
@@ -116,7 +120,9 @@ void build_solids(const SceneSpec& spec, Scene& scene) {
         cur = u1;
         const std::int32_t oi = inst++;
         if (o.kind == "window") {
-          const double fw = 0.05, w0 = 0.12, w1 = 0.18;  // frame recessed past the occupancy distance
+          // The frame recessed past the occupancy distance; a returning pane sits in the frame.
+          const double fw = 0.05, w0 = o.pane > 0 ? std::max(0.02, o.pane - 0.03) : 0.12, w1 = o.pane > 0 ? o.pane + 0.03 : 0.18;
+          if (o.pane > 0) scene.solids.push_back(wall_box(f, u0 + fw, u1 - fw, o.pane, o.pane + 0.008, s0 + fw, s1 - fw, window_frame, oi));
           scene.solids.push_back(wall_box(f, u0, u0 + fw, w0, w1, s0, s1, window_frame, oi));
           scene.solids.push_back(wall_box(f, u1 - fw, u1, w0, w1, s0, s1, window_frame, oi));
           scene.solids.push_back(wall_box(f, u0, u1, w0, w1, s0, s0 + fw, window_frame, oi));
@@ -128,7 +134,8 @@ void build_solids(const SceneSpec& spec, Scene& scene) {
         } else if (!o.open) {
           scene.solids.push_back(wall_box(f, u0, u1, 0.04, 0.08, s0, s1, door, oi));  // leaf a few cm behind the plane
         } else {
-          if (o.leaf) scene.solids.push_back(wall_box(f, u1 - 0.04, u1, t, t + o.width, s0, s1, door, oi));  // leaf swung outward
+          if (o.leaf && spec.leaves_inward) scene.solids.push_back(wall_box(f, u1 - 0.04, u1, -o.width, 0, s0, s1, door, oi));
+          else if (o.leaf) scene.solids.push_back(wall_box(f, u1 - 0.04, u1, t, t + o.width, s0, s1, door, oi));  // leaf swung outward
           if (o.corridor) scene.solids.push_back(wall_box(f, u0 - 2.5, u1 + 2.5, t + 1.8, t + 2.0, z0, z1, outside, inst++));
         }
       }
@@ -264,6 +271,65 @@ Vis visibility(const Scene& sc, const V3& o, const V3& p, const V3& n, const Syn
   return h.t < T - dd ? occluded : occupied;
 }
 
+double edge_distance(const std::vector<V2>& poly, double x, double y) {
+  double best = 1e300;
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const double ex = poly[i].x - poly[j].x, ey = poly[i].y - poly[j].y;
+    const double t = std::clamp(((x - poly[j].x) * ex + (y - poly[j].y) * ey) / std::max(ex * ex + ey * ey, 1e-12), 0.0, 1.0);
+    best = std::min(best, std::hypot(poly[j].x + t * ex - x, poly[j].y + t * ey - y));
+  }
+  return best;
+}
+
+// A mapping system's deliverable from the scans: the points within crop_margin of a room
+// (walls, reveals and recessed panes stay; what was seen through openings goes), then one
+// point per `spacing` cube, the one nearest the cube's centre (a measured point, with its
+// label), in the order of the input.
+PointCloud merge_crop_resample(const std::vector<PointCloud>& scans, const SceneSpec& spec, const SynthOptions& opt) {
+  const double m = opt.crop_margin, sp = opt.spacing;
+  std::unordered_map<std::uint64_t, std::pair<double, std::pair<std::size_t, std::size_t>>> best;
+  auto key = [](std::int64_t i, std::int64_t j, std::int64_t k) {
+    return (static_cast<std::uint64_t>(i + (1 << 20)) << 42) | (static_cast<std::uint64_t>(j + (1 << 20)) << 21) | static_cast<std::uint64_t>(k + (1 << 20));
+  };
+  for (std::size_t c = 0; c < scans.size(); ++c)
+    for (std::size_t i = 0; i < scans[c].size(); ++i) {
+      const Vec3d p = scans[c].world(i);
+      bool keep = false;
+      for (const auto& r : spec.rooms) {
+        if (p[2] < r.floor_z - m || p[2] > r.ceiling_z + m) continue;
+        if (inside_polygon(r.polygon, p[0], p[1]) || edge_distance(r.polygon, p[0], p[1]) <= m) {
+          keep = true;
+          break;
+        }
+      }
+      if (!keep) continue;
+      const double fx = std::floor(p[0] / sp), fy = std::floor(p[1] / sp), fz = std::floor(p[2] / sp);
+      const double d = std::hypot(p[0] - (fx + 0.5) * sp, p[1] - (fy + 0.5) * sp, p[2] - (fz + 0.5) * sp);
+      auto [it, fresh] = best.try_emplace(key(static_cast<std::int64_t>(fx), static_cast<std::int64_t>(fy), static_cast<std::int64_t>(fz)),
+                                          d, std::make_pair(c, i));
+      if (!fresh && d < it->second.first) it->second = {d, {c, i}};
+    }
+  std::vector<std::pair<std::size_t, std::size_t>> picks;
+  picks.reserve(best.size());
+  for (auto& [k, v] : best) picks.push_back(v.second);
+  std::sort(picks.begin(), picks.end());
+  PointCloud out;
+  out.set_offset({0, 0, 0});
+  out.reserve(picks.size());
+  Attribute& lab = out.attribute("label");
+  Attribute& ins = out.attribute("instance");
+  const bool inten = scans.empty() ? false : scans[0].find("intensity") != nullptr;
+  Attribute* it = inten ? &out.attribute("intensity") : nullptr;
+  for (auto [c, i] : picks) {
+    const Vec3d p = scans[c].world(i);
+    out.add_world(p[0], p[1], p[2]);
+    lab.data.push_back(scans[c].find("label")->data[i]);
+    ins.data.push_back(scans[c].find("instance")->data[i]);
+    if (it) it->data.push_back(scans[c].find("intensity")->data[i]);
+  }
+  return out;  // no origin: nobody knows where the sensor stood
+}
+
 }  // namespace
 
 SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
@@ -271,6 +337,16 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
   const double t0 = now_seconds();
   std::mt19937_64 rng(mix(opt.seed, 0x5eed));
   SceneSpec spec = make_preset(opt.preset, rng, opt.rooms);
+  if (opt.merged) {
+    // Panes from their own stream: the scene itself stays the one the seed gives unmerged.
+    std::mt19937_64 prng(mix(opt.seed, 0x9a9e));
+    std::uniform_real_distribution<double> depth(0.05, 0.20);
+    for (auto& r : spec.rooms)
+      for (auto& wall_ops : r.openings)
+        for (auto& o : wall_ops)
+          if (o.kind == "window") o.pane = depth(prng);
+    spec.leaves_inward = true;
+  }
   const double step = opt.step_deg > 0 ? opt.step_deg : (opt.preset == "large" ? 0.05 : 0.2);
   Scene sc;
   build_solids(spec, sc);
@@ -307,6 +383,7 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
                    {"rect", {{"u0", o.u0}, {"u1", u1}, {"v0", o.sill}, {"v1", o.sill + o.height}}}};
         if (o.kind == "door") jo["open"] = o.open;
         if (o.kind == "window") jo["mullion"] = o.mullion, jo["fan"] = o.fan;
+        if (o.pane > 0) jo["pane_depth"] = o.pane;
         jw["openings"].push_back(jo);
       }
       jr["walls"].push_back(jw);
@@ -334,6 +411,7 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
   const bool e57 = opt.format == "e57";
   std::vector<PointCloud> e57_clouds;
   std::vector<io::E57WriteScan> e57_scans;
+  std::vector<PointCloud> merged_clouds;
   for (std::size_t k = 0; k < spec.scans.size(); ++k) {
     const V3& o = spec.scans[k];
     char name[32];
@@ -353,6 +431,9 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
       e57_scans.push_back(w);
       e57_clouds.push_back(std::move(cloud));
       scans.push_back({{"file", "scans.e57"}, {"scan", k}, {"origin", {o[0], o[1], o[2]}}, {"points", sum.points_per_scan.back()}});
+    } else if (opt.merged) {
+      scans.push_back({{"file", "merged.ply"}, {"origin", {o[0], o[1], o[2]}}, {"points", cloud.size()}});
+      merged_clouds.push_back(std::move(cloud));
     } else {
       io::write_ply((fs::path(dir) / name).string(), cloud);
       scans.push_back({{"file", name}, {"origin", {o[0], o[1], o[2]}}, {"points", cloud.size()}});
@@ -380,6 +461,16 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
     io::write_e57((fs::path(dir) / "scans.e57").string(), e57_scans);
     e57_clouds.clear();
     manifest_scans.push_back({{"file", "scans.e57"}});  // every scan, each with its pose
+  }
+  json merged_info;
+  if (opt.merged) {
+    PointCloud m = merge_crop_resample(merged_clouds, spec, opt);
+    merged_clouds.clear();
+    io::write_ply((fs::path(dir) / "merged.ply").string(), m);
+    manifest_scans.push_back({{"file", "merged.ply"}});  // no origin
+    merged_info = {{"file", "merged.ply"}, {"points", m.size()}, {"spacing", opt.spacing}, {"crop_margin", opt.crop_margin}};
+    sum.points_per_scan = {m.size()};
+    sum.points_total = m.size();
   }
   json jsurf = json::array();
   for (auto& s : surfaces) {
@@ -413,6 +504,7 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
                                 {"values", {{"0", "not part of the surface"}, {"1", "occupied"}, {"2", "occluded"}, {"3", "empty"}}},
                                 {"pixel", "column i, row r (row 0 at the top): origin + (i + 0.5) cell u + (height - r - 0.5) cell v"}}},
                 {"rooms", rooms}, {"surfaces", jsurf}, {"scans", scans}};
+  if (opt.merged) truth["merged"] = merged_info;  // "scans": where the generator's scanners stood; the cloud has no origins
   write_text_atomic((fs::path(dir) / "truth.json").string(), truth.dump(1) + "\n");
   json manifest = {{"units", "m"}, {"scans", manifest_scans}};
   write_text_atomic((fs::path(dir) / "scans.json").string(), manifest.dump(2) + "\n");

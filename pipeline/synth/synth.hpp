@@ -20,6 +20,13 @@ struct SynthOptions {
   bool intensity = false;       // write a per-point intensity
   int rooms = 0;                // preset floor: number of rooms (0 = 3)
   std::string format = "ply";   // ply: one PLY per scan; e57: every scan in DIR/scans.e57 (poses, spherical, invalid records)
+  // A merged cloud as indoor mapping systems deliver it: every scan in DIR/merged.ply, no
+  // origins, cropped to the rooms (nothing seen through doors and windows), resampled to
+  // `spacing`, window glass returned by a pane recessed 5-20 cm behind the wall plane, open
+  // door leaves swung into the room. The truth stays the scanned scene's.
+  bool merged = false;
+  double spacing = 0.06;        // m, merged: one point per cube of this edge (the one nearest its centre)
+  double crop_margin = 0.25;    // m, merged: points farther than this outside every room are dropped
   void check() const;           // throws OptionError naming the field
 };
 

@@ -3,7 +3,9 @@
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
+#include <tuple>
 
 #include "pipeline/core/json_schema.hpp"
 #include "pipeline/imageio/png.hpp"
@@ -61,6 +63,58 @@ TEST(Synth, TruthAndManifestAreValid) {
     EXPECT_NE(scans[k].cloud.find("instance"), nullptr);
     EXPECT_EQ(scans[k].cloud.size(), t["scans"][k]["points"].get<std::size_t>());
   }
+}
+
+// A mapping system's merged cloud: one file without an origin, nothing beyond the rooms'
+// margin, one point per spacing cube, and window glass returned by a pane recessed 5-20 cm.
+TEST(Synth, MergedCloudIsCroppedResampledWithRecessedPanes) {
+  rt_test::TempDir d;
+  SynthOptions o = coarse("office", 5);
+  o.merged = true, o.spacing = 0.06;
+  run_synth(o, d.path().string());
+  const json t = truth_of(d.path().string());
+  EXPECT_EQ(validate_json(builtin_schema("truth"), t), "");
+  EXPECT_FALSE(std::filesystem::exists(d.file("scan_000.ply")));
+  io::Manifest m = io::load_manifest(d.file("scans.json"));
+  auto scans = io::read_inputs({}, &m);
+  ASSERT_EQ(scans.size(), 1u);
+  const PointCloud& c = scans[0].cloud;
+  EXPECT_FALSE(c.origin.has_value());
+  EXPECT_EQ(c.size(), t["merged"]["points"].get<std::size_t>());
+  const json& room = t["rooms"][0];
+  double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+  for (auto& p : room["polygon"]) x0 = std::min(x0, p[0].get<double>()), x1 = std::max(x1, p[0].get<double>()), y0 = std::min(y0, p[1].get<double>()), y1 = std::max(y1, p[1].get<double>());
+  // Spacing: no two points share a 6 cm cube; crop: nothing beyond the 0.25 m margin.
+  std::set<std::tuple<long, long, long>> cubes;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const Vec3d p = c.world(i);
+    EXPECT_TRUE(p[0] > x0 - 0.26 && p[0] < x1 + 0.26 && p[1] > y0 - 0.26 && p[1] < y1 + 0.26) << p[0] << " " << p[1];
+    EXPECT_TRUE(cubes.insert({std::lround(std::floor(p[0] / 0.06)), std::lround(std::floor(p[1] / 0.06)), std::lround(std::floor(p[2] / 0.06))}).second);
+  }
+  EXPECT_GT(c.size(), 15000u);  // walls, floor and ceiling of a 4 x 5 m room at 6 cm
+  // Each window's pane: points inside its rectangle, at the truth's depth behind the wall.
+  int windows = 0;
+  for (auto& w : room["walls"]) {
+    const auto n = w["plane"]["normal"];
+    const double d = w["plane"]["d"];
+    for (auto& op : w["openings"]) {
+      if (op["kind"] != "window") continue;
+      ++windows;
+      const double pane = op["pane_depth"];
+      EXPECT_GE(pane, 0.05), EXPECT_LE(pane, 0.20);
+      const auto& a = op["corners"][0], &b = op["corners"][2];
+      int on_pane = 0;
+      for (std::size_t i = 0; i < c.size(); ++i) {
+        const Vec3d p = c.world(i);
+        const double e = n[0].get<double>() * p[0] + n[1].get<double>() * p[1] + d;  // + into the room
+        const double u = (p[0] - a[0].get<double>()) * n[1].get<double>() - (p[1] - a[1].get<double>()) * n[0].get<double>();  // along the wall
+        const double len = std::hypot(b[0].get<double>() - a[0].get<double>(), b[1].get<double>() - a[1].get<double>());
+        if (u > 0.1 && u < len - 0.1 && p[2] > a[2].get<double>() + 0.1 && p[2] < b[2].get<double>() - 0.1 && std::fabs(e + pane) < 0.015) ++on_pane;
+      }
+      EXPECT_GT(on_pane, 20) << op["id"];
+    }
+  }
+  EXPECT_GE(windows, 1);
 }
 
 // What a real terrestrial scanner does: nothing under the blind disc, things outside seen
