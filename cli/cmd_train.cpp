@@ -61,6 +61,9 @@ Run add_train(CLI::App& app) {
     int scenes = 5;
     double step = 0.2;  // the presets' default, and a large hall small enough to learn from
     std::vector<std::string> presets = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large"};
+    // The same rooms as merged clouds (no origins, cropped, resampled): the other kind of scene.
+    std::vector<std::string> merged_presets = {"office", "seminar", "basement", "lshape", "skewed", "multiscan"};
+    double spacing = 0.06;
   };
   auto a = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("train", "Retrain the opening SVM on generated scenes (reproducible)");
@@ -68,6 +71,9 @@ Run add_train(CLI::App& app) {
   sub->add_option("--seed", a->seed, "seed of the negative sampling and the cross-validation split")->capture_default_str();
   sub->add_option("--scenes", a->scenes, "scenes per preset (seeds 1001, 1002, ...)")->capture_default_str();
   sub->add_option("--presets", a->presets, "presets to learn from")->capture_default_str();
+  sub->add_option("--merged-presets", a->merged_presets, "presets to learn from as merged clouds (synth --merged); \"\" = none")
+      ->capture_default_str();
+  sub->add_option("--spacing", a->spacing, "spacing (m) of the merged clouds")->check(CLI::Range(0.005, 0.5))->capture_default_str();
   sub->add_option("--step", a->step, "scanner angular step (deg) of every generated scene; 0 = each preset's own (large: 0.05)")
       ->check(CLI::Range(0.0, 5.0))
       ->capture_default_str();
@@ -77,11 +83,16 @@ Run add_train(CLI::App& app) {
     JobOptions jo;
     int used = 0;
     std::mt19937_64 rng(a->seed);
-    for (const auto& preset : a->presets)
+    std::vector<std::pair<std::string, bool>> kinds;
+    for (const auto& p : a->presets) kinds.push_back({p, false});
+    for (const auto& p : a->merged_presets)
+      if (!p.empty()) kinds.push_back({p, true});
+    for (const auto& [preset, merged] : kinds)
       for (int k = 0; k < a->scenes; ++k) {
         SynthOptions so;
         so.preset = preset, so.seed = 1001 + static_cast<std::uint64_t>(k), so.step_deg = a->step;
-        const fs::path dir = tmp / (preset + std::to_string(so.seed));
+        so.merged = merged, so.spacing = a->spacing;
+        const fs::path dir = tmp / (preset + (merged ? "_merged" : "") + std::to_string(so.seed));
         run_synth(so, dir.string());
         JobInputs in;
         in.manifest = (dir / "scans.json").string();
@@ -99,7 +110,8 @@ Run add_train(CLI::App& app) {
         try {
           room = build_room(reduced, detect_planes_rht(reduced, jo.rht), known, jo.room);
         } catch (const RoomError& e) {
-          std::cerr << "train: " << preset << " seed " << so.seed << ": the pipeline's room failed; the generator's room is used\n";
+          std::cerr << "train: " << preset << (merged ? " merged" : "") << " seed " << so.seed
+                    << ": the pipeline's room failed; the generator's room is used\n";
           room = room_from_truth(truth);
         }
         OcclusionResult occ = label_occlusion(all, room, origins, jo.occlusion);
@@ -147,7 +159,8 @@ Run add_train(CLI::App& app) {
         scene_neg.resize(std::min(scene_neg.size(), std::max<std::size_t>(50, 4 * static_cast<std::size_t>(np))));
         neg.insert(neg.end(), scene_neg.begin(), scene_neg.end());
         ++used;
-        std::cerr << "train: " << preset << " seed " << so.seed << ": " << np << " positive, " << nn << " negative candidates\n";
+        std::cerr << "train: " << preset << (merged ? " merged" : "") << " seed " << so.seed << ": " << np << " positive, " << nn
+                  << " negative candidates\n";
         fs::remove_all(dir);
       }
     fs::remove_all(tmp);

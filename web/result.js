@@ -4,7 +4,7 @@ import { api, artifact, Poller, auth } from './api.js';
 import { h, clear, bytes, when, duration } from './dom.js';
 import { badge, stageBar, active } from './status.js';
 
-const LEGEND = [['occupied', 'l-occupied'], ['occluded', 'l-occluded'], ['empty', 'l-empty'], ['opening', 'l-opening'], ['not the surface', 'l-none']];
+const LEGEND = [['occupied', 'l-occupied'], ['occluded', 'l-occluded'], ['empty', 'l-empty'], ['opening', 'l-opening'], ['unobserved', 'l-unobserved'], ['not the surface', 'l-none']];
 
 // Every surface of every room, once (a wall between two rooms may be listed by both).
 export function surfacesOf(model) {
@@ -114,7 +114,7 @@ export function resultView(root, id) {
       const ops = Array.isArray(s.openings) ? s.openings : [];
       const fig = h('figure', { class: 'wall', dataset: { surface: s.id } });
       const cap = h('figcaption', {}, h('strong', {}, s.id), room?.name || room?.id ? ` · ${room.name || room.id}` : '',
-        s.labels ? h('span', { class: 'muted' }, ' · ' + ['occupied', 'occluded', 'empty', 'opening'].filter((k) => typeof s.labels[k] === 'number')
+        s.labels ? h('span', { class: 'muted' }, ' · ' + ['occupied', 'occluded', 'empty', 'opening', 'unobserved'].filter((k) => typeof s.labels[k] === 'number')
           .map((k) => `${k} ${num(100 * s.labels[k], 0)} %`).join(', ')) : '');
       fig.append(cap);
       const art = s.labels_image && byName.get(s.labels_image);

@@ -429,7 +429,7 @@ json run_eval(const std::string& truth_path, const std::string& model_path, cons
   // Occlusion labels: truth visibility cells looked up in the matched model surface's image.
   if (truth.contains("surfaces")) {
     const fs::path tdir = fs::path(truth_path).parent_path(), mdir = fs::path(model_path).parent_path();
-    std::size_t conf[4][5] = {};  // truth occupied/occluded/empty (1-3) x model none/occupied/occluded/empty/opening
+    std::size_t conf[4][6] = {};  // truth occupied/occluded/empty (1-3) x model none/occupied/occluded/empty/opening/unobserved
     int surfaces_scored = 0;
     for (const auto& ts : truth["surfaces"]) {
       const Poly* mp = nullptr;
@@ -467,12 +467,13 @@ json run_eval(const std::string& truth_path, const std::string& model_path, cons
       const char* names[] = {"", "occupied", "occluded", "empty"};
       for (int t = 1; t <= 3; ++t) {
         std::size_t tot = 0;
-        for (int m = 0; m < 5; ++m) tot += conf[t][m];
-        // A model "opening" cell is an empty cell that opening detection explained.
-        const std::size_t ok = t == 3 ? conf[3][3] + conf[3][4] : conf[t][t];
+        for (int m = 0; m < 6; ++m) tot += conf[t][m];
+        // A model "opening" cell is an empty cell that opening detection explained; an
+        // "unobserved" one (no origin known) is right where the truth has it hidden.
+        const std::size_t ok = t == 3 ? conf[3][3] + conf[3][4] : t == 2 ? conf[2][2] + conf[2][5] : conf[t][t];
         per[names[t]] = tot ? double(ok) / tot : 1.0;
         cm.push_back({{"truth", names[t]}, {"model_none", conf[t][0]}, {"model_occupied", conf[t][1]}, {"model_occluded", conf[t][2]},
-                      {"model_empty", conf[t][3]}, {"model_opening", conf[t][4]}});
+                      {"model_empty", conf[t][3]}, {"model_opening", conf[t][4]}, {"model_unobserved", conf[t][5]}});
       }
       rep["labels"] = {{"surfaces", surfaces_scored}, {"accuracy", per}, {"confusion", cm}};
     }

@@ -174,7 +174,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
       OcclusionResult part;
       const std::size_t b = room_first[r], e = r + 1 < room_first.size() ? room_first[r + 1] : occ.surfaces.size();
       part.surfaces.assign(std::make_move_iterator(occ.surfaces.begin() + b), std::make_move_iterator(occ.surfaces.begin() + e));
-      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx);
+      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx, &all);
       for (const WallOpenings& w : o.walls)
         for (const Opening& op : w.openings) {
           if (op.kind != "door") continue;
@@ -212,7 +212,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string&
       js["grid"] = to_json(s.grid);
       js["labels_image"] = "surfaces/" + s.id + "_labels.png";
       js["depth_image"] = "surfaces/" + s.id + "_depth.png";
-      js["labels"] = {{"occupied", s.occupied}, {"occluded", s.occluded}, {"empty", s.empty}, {"opening", s.opening}};
+      js["labels"] = {{"occupied", s.occupied}, {"occluded", s.occluded}, {"empty", s.empty}, {"opening", s.opening}, {"unobserved", s.unobserved}};
       js["openings"] = json::array();
       for (auto& w : ops.walls)
         if (w.surface == s.id)

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <limits>
 #include <optional>
+#include <unordered_map>
 
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/integral.hpp"
@@ -148,6 +149,46 @@ bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double 
 
 }  // namespace
 
+double point_spacing(const PointCloud& cloud, std::size_t samples) {
+  const std::size_t n = cloud.size();
+  if (n < 2) return 0;
+  // Hash cells sized so that a cell holds a few dozen points, then the nearest neighbour
+  // of evenly strided samples among the 27 cells around each.
+  double h = 0.2;
+  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> cells;
+  auto key = [&](const float* p, int dx, int dy, int dz) {
+    const auto c = [&](float v, int d) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v / h)) + d + (1 << 20)) & 0x1fffff; };
+    return (c(p[0], dx) << 42) | (c(p[1], dy) << 21) | c(p[2], dz);
+  };
+  for (int round = 0; round < 5; ++round) {
+    cells.clear();
+    for (std::size_t i = 0; i < n; ++i) cells[key(cloud.local(i), 0, 0, 0)].push_back(static_cast<std::uint32_t>(i));
+    if (static_cast<double>(n) / cells.size() <= 64 || h <= 0.0125) break;
+    h /= 2;
+  }
+  std::vector<double> nn;
+  const std::size_t stride = std::max<std::size_t>(1, n / std::max<std::size_t>(1, samples));
+  for (std::size_t i = 0; i < n; i += stride) {
+    const float* p = cloud.local(i);
+    double best = 1e300;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          auto it = cells.find(key(p, dx, dy, dz));
+          if (it == cells.end()) continue;
+          for (auto j : it->second) {
+            const float* q = cloud.local(j);
+            const double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
+            if (d2 > 1e-12 && d2 < best) best = d2;
+          }
+        }
+    if (best < h * h) nn.push_back(std::sqrt(best));
+  }
+  if (nn.empty()) return h;
+  std::nth_element(nn.begin(), nn.begin() + nn.size() / 2, nn.end());
+  return nn[nn.size() / 2];
+}
+
 Vec3d estimate_origin(const RoomModel& room, double height) {
   std::vector<Vector2d> poly;
   for (auto& p : room.polygon) poly.push_back({p[0], p[1]});
@@ -187,9 +228,12 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   if (origins.empty()) {
     origins.push_back(estimate_origin(room, opt.origin_height));
     sum.origin_estimated = true;
-    char buf[160];
-    std::snprintf(buf, sizeof buf, "no scanner origin known: labelled from an estimated origin (%.2f, %.2f, %.2f)", origins[0][0],
-                  origins[0][1], origins[0][2]);
+    char buf[400];
+    std::snprintf(buf, sizeof buf,
+                  "no scanner origin known: point-less cells are unobserved%s; a virtual viewpoint (%.2f, %.2f, %.2f), the room's interior "
+                  "point farthest from its walls, makes a cell empty only where its ray sees points behind the surface",
+                  opt.virtual_occlusion ? " (occluded where the virtual viewpoint's ray is blocked)" : "", origins[0][0], origins[0][1],
+                  origins[0][2]);
     sum.warnings.push_back(buf);
   }
   std::vector<Vector2d> poly;
@@ -219,10 +263,18 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   }
   for (auto& o : origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
   const bool need_behind = sum.origin_estimated && opt.see_through > 0;
-  const Vector3d pad = Vector3d::Constant(opt.distance + opt.voxel + (need_behind ? opt.see_through : 0.0));
+  // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
+  // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve.
+  double voxel = opt.voxel;
+  if (sum.origin_estimated) {
+    sum.spacing = point_spacing(full, 4000);
+    voxel = std::clamp(1.25 * sum.spacing, opt.voxel, std::max(opt.voxel, 0.8 * opt.distance));
+  }
+  sum.voxel = voxel;
+  const Vector3d pad = Vector3d::Constant(opt.distance + voxel + (need_behind ? opt.see_through : 0.0));
   lo = lo - pad - offv, hi = hi + pad - offv;
   ctx.check_cancel();
-  const OccupancyGrid grid = OccupancyGrid::build(full, opt.voxel, a3(lo), a3(hi), opt.max_grid_mb << 20);
+  const OccupancyGrid grid = OccupancyGrid::build(full, voxel, a3(lo), a3(hi), opt.max_grid_mb << 20);
   ctx.check_cancel();
 
   // Occupied: the nearest point within `distance` of each cell (full-resolution points).
@@ -284,6 +336,10 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   std::vector<Image<std::uint8_t>> behind;  // need_behind: 1 where a ray through the cell met a point behind it
   if (need_behind)
     for (auto& f : frames) behind.emplace_back(f.grid.width, f.grid.height, 0);
+  if (sum.origin_estimated)
+    for (std::size_t k = 0; k < frames.size(); ++k) res.surfaces[k].blocked = Image<std::uint8_t>(frames[k].grid.width, frames[k].grid.height, 0);
+  // A blocked ray from a virtual viewpoint says nothing about where the real sensor went.
+  const auto hidden = static_cast<std::uint8_t>(sum.origin_estimated && !opt.virtual_occlusion ? CellLabel::unobserved : CellLabel::occluded);
   const double t_ray = now_seconds();
   parallel_for(rows.size(), nt, [&](std::size_t job) {
     if ((job & 63) == 0) {
@@ -300,7 +356,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
       std::uint8_t& lab = out.labels.at(i, r);
       if (lab != static_cast<std::uint8_t>(CellLabel::empty)) continue;
       const Vector3d p = o + (i + 0.5) * c * u + (f.grid.height - r - 0.5) * c * v;
-      bool seen_empty = false, seen_surface = false;
+      bool seen_empty = false, seen_surface = false, was_blocked = false;
       for (const auto& s : org) {
         Vector3d dir = p - s;
         const double T = dir.norm();
@@ -321,9 +377,12 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
           if (need_behind && blocked(grid, s.data(), dir.data(), T + opt.distance / cosi, T + opt.see_through / cosi, steps))
             behind[k].at(i, r) = 1;
           seen_empty = true;
+        } else {
+          was_blocked = true;
         }
       }
-      lab = static_cast<std::uint8_t>(seen_surface ? CellLabel::occupied : seen_empty ? CellLabel::empty : CellLabel::occluded);
+      lab = seen_surface ? static_cast<std::uint8_t>(CellLabel::occupied) : seen_empty ? static_cast<std::uint8_t>(CellLabel::empty) : hidden;
+      if (sum.origin_estimated && was_blocked && !seen_surface && !seen_empty) out.blocked.at(i, r) = 1;
     }
     n_rays += rays, n_steps += steps;
   });
@@ -392,7 +451,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     }
     // No origin known: an empty cell needs a ray that met something behind the surface
     // within 10 cm of it (RGB-D door leaves are sampled every 3 cm or so: single rays slip
-    // between their voxels); otherwise nobody is known to have looked there.
+    // between their voxels); otherwise nobody is known to have looked there: unobserved.
     if (need_behind) {
       const int R = std::max(1, static_cast<int>(std::lround(0.10 / opt.cell)));
       Integral seen;
@@ -400,7 +459,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
       for (int y = 0; y < s.labels.height; ++y)
         for (int x = 0; x < s.labels.width; ++x)
           if (s.labels.at(x, y) == E && seen.sum(x - R, y - R, x + R + 1, y + R + 1) == 0)
-            s.labels.at(x, y) = static_cast<std::uint8_t>(CellLabel::occluded);
+            s.labels.at(x, y) = static_cast<std::uint8_t>(CellLabel::unobserved);
     }
     update_fractions(s);
   });
@@ -413,10 +472,11 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
 }
 
 void update_fractions(SurfaceLabels& s) {
-  std::size_t cnt[5] = {};
-  for (auto l : s.labels.data) ++cnt[std::min<std::size_t>(l, 4)];
-  const double tot = static_cast<double>(cnt[1] + cnt[2] + cnt[3] + cnt[4]);
-  if (tot > 0) s.occupied = cnt[1] / tot, s.occluded = cnt[2] / tot, s.empty = cnt[3] / tot, s.opening = cnt[4] / tot;
+  std::size_t cnt[6] = {};
+  for (auto l : s.labels.data) ++cnt[std::min<std::size_t>(l, 5)];
+  const double tot = static_cast<double>(cnt[1] + cnt[2] + cnt[3] + cnt[4] + cnt[5]);
+  if (tot > 0)
+    s.occupied = cnt[1] / tot, s.occluded = cnt[2] / tot, s.empty = cnt[3] / tot, s.opening = cnt[4] / tot, s.unobserved = cnt[5] / tot;
 }
 
 void write_surface_images(const SurfaceLabels& s, const std::string& dir) {

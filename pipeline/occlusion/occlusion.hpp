@@ -31,6 +31,8 @@ struct OcclusionOptions {
                                  // meets a point this far behind the surface (0 = off), see label_occlusion
   std::uint64_t max_cells = 20'000'000;  // cells per surface, a memory guard
   std::uint64_t max_grid_mb = 2048;      // MiB of the voxel occupancy grid
+  bool virtual_occlusion = false;  // no origin known: a cell whose ray from the virtual viewpoint is blocked is occluded
+                                  // (off: unobserved; a mapping system's path is unknown, another spot saw past the blocker)
   bool surface_hit = false;      // also occupied: a ray that arrives meets voxels within `distance`
                                  // of the surface (off by default: voxels swell opening edges)
   int threads = 0;               // 0 = all cores
@@ -51,13 +53,16 @@ struct SurfaceLabels {
   Vec3d normal{0, 0, 1};       // unit, into the room (depth is measured along it)
   Image<std::uint8_t> labels;  // CellLabel values
   Image<float> depth;          // signed distance (m, + into the room) of the nearest point; NaN where none
-  double occupied = 0, occluded = 0, empty = 0, opening = 0;  // fractions of the surface's cells
+  Image<std::uint8_t> blocked; // no origin known: 1 where the virtual viewpoint's ray met something before the surface (else empty)
+  double occupied = 0, occluded = 0, empty = 0, opening = 0, unobserved = 0;  // fractions of the surface's cells
 };
 
 struct OcclusionSummary {
   std::size_t cells = 0, rays = 0, voxel_steps = 0;
   int scanners = 0;
   bool origin_estimated = false;
+  double spacing = 0;  // m, median nearest-neighbour distance of the points (measured when no origin is known)
+  double voxel = 0;    // m, the voxel the rays walked
   double seconds = 0, ray_seconds = 0;
   std::vector<std::string> warnings;
 };
@@ -69,19 +74,23 @@ struct OcclusionResult {
 
 // full: the full-resolution points (not the reduced set), attribute scan_id naming each
 // point's scan; scan_origins: each scan's scanner position (world), when known. With no
-// origin at all, one is estimated (warning), and since nobody knows where the sensor
-// looked, a cell is empty only where the ray through it shows what is behind (a door
-// leaf, a window pane, the next room within see_through); a stretch nobody scanned shows
-// nothing and is occluded. Throws OptionError when a surface or the
+// origin at all, a virtual viewpoint is placed (warning), and since nobody knows where the
+// sensor looked, a cell is empty only where the ray through it shows what is behind (a door
+// leaf, a window pane, the next room within see_through); every other point-less cell is
+// unobserved (occluded with virtual_occlusion, where the virtual ray is blocked). Throws OptionError when a surface or the
 // voxel grid would exceed its memory guard, naming the size and the option.
 OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
                                 const OcclusionOptions& opt, const Context& ctx = {});
+
+// Median nearest-neighbour distance of about `samples` evenly strided points (m; 0 for fewer
+// than two points).
+double point_spacing(const PointCloud& cloud, std::size_t samples);
 
 // A scanner position for scans without one: the interior point of the floor polygon farthest
 // from its edges, origin_height above the floor (below the ceiling).
 Vec3d estimate_origin(const RoomModel& room, double height);
 
-// Recomputes occupied/occluded/empty/opening from the label image (fractions of the
+// Recomputes occupied/occluded/empty/opening/unobserved from the label image (fractions of the
 // surface's cells; cells outside the surface do not count).
 void update_fractions(SurfaceLabels& s);
 

@@ -35,6 +35,8 @@ void OpeningOptions::check() const {
   if (!(line_gap >= 0)) bad("line_gap", line_gap, "must be >= 0");
   if (!(min_side_support >= 0 && min_side_support <= 1)) bad("min_side_support", min_side_support, "must be in [0, 1]");
   if (!(door_floor_tolerance >= 0)) bad("door_floor_tolerance", door_floor_tolerance, "must be >= 0");
+  if (!(recess > 0)) bad("recess", recess, "must be positive");
+  if (!(leaf_coverage > 0 && leaf_coverage <= 1)) bad("leaf_coverage", leaf_coverage, "must be in (0, 1]");
   if (max_positions < 2) bad("max_positions", max_positions, "must be at least 2");
   if (max_candidates < 1) bad("max_candidates", max_candidates, "must be at least 1");
 }
@@ -61,16 +63,41 @@ struct WallImages {
 std::uint8_t lab_at(const WallImages& w, int x, int y) { return w.lab[static_cast<std::size_t>(y) * w.W + x]; }
 float depth_at(const WallImages& w, int x, int y) { return w.depth[static_cast<std::size_t>(y) * w.W + x]; }
 
-WallImages prepare(const SurfaceLabels& s) {
+// The labels the features read: a cell recessed deeper than opt.recess (a pane, a leaf
+// set back) is empty-like, not wall; with no origin known, an unobserved cell is empty-like
+// where the virtual viewpoint's ray reached it and occluded where something stood before it.
+WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
   WallImages w;
   w.W = s.labels.width, w.H = s.labels.height, w.cell = s.grid.cell;
   w.lab.resize(static_cast<std::size_t>(w.W) * w.H);
   w.depth.resize(w.lab.size());
+  const bool has_blocked = s.blocked.width == w.W && s.blocked.height == w.H;
+  const auto unobs = static_cast<std::uint8_t>(CellLabel::unobserved);
   for (int y = 0; y < w.H; ++y)
     for (int x = 0; x < w.W; ++x) {
       w.lab[static_cast<std::size_t>(y) * w.W + x] = s.labels.at(x, w.H - 1 - y);
       w.depth[static_cast<std::size_t>(y) * w.W + x] = s.depth.at(x, w.H - 1 - y);
     }
+  // Sampling gaps filled as occupied (no depth of their own) are recessed when the measured
+  // cells around them are: a pane sampled every 6 cm is a pane, not a sieve of wall.
+  Integral nd, sd;
+  nd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? 1.0 : 0.0; });
+  sd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? depth_at(w, x, y) : 0.0; });
+  std::vector<std::uint8_t> eff(w.lab.size());
+  for (int y = 0; y < w.H; ++y)
+    for (int x = 0; x < w.W; ++x) {
+      const std::size_t i = static_cast<std::size_t>(y) * w.W + x;
+      std::uint8_t l = w.lab[i];
+      float d = w.depth[i];
+      if (l == kOcc && std::isnan(d)) {
+        const double k = nd.sum(x - 3, y - 3, x + 4, y + 4);
+        if (k > 0) d = static_cast<float>(sd.sum(x - 3, y - 3, x + 4, y + 4) / k);
+      }
+      if (l == kOcc && d < -opt.recess) l = kEmpty;
+      else if (l == unobs) l = has_blocked && s.blocked.at(x, w.H - 1 - y) ? kOccl : kEmpty;
+      eff[i] = l;
+    }
+  w.lab.swap(eff);
   // The edge image: Canny plus Sobel x/y magnitude of an 8-bit image of the depth, where cells
   // without points sit far below the surface (empty) or halfway (occluded). Occupied cells
   // without a point (sampling gaps between scan lines at grazing angles, filled by the
@@ -377,14 +404,58 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
   return out;
 }
 
+// Points near one wall in its grid frame: u along, v up (m from the grid origin), e into the room.
+struct WallPoint {
+  float u, v, e;
+};
+std::vector<WallPoint> wall_points(const PointCloud& cloud, const SurfaceLabels& s, double reach) {
+  std::vector<WallPoint> out;
+  const auto& g = s.grid;
+  const double U = g.width * g.cell, V = g.height * g.cell;
+  const Vec3d& off = cloud.offset();
+  const double o[3] = {g.origin[0] - off[0], g.origin[1] - off[1], g.origin[2] - off[2]};
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const float* p = cloud.local(i);
+    const double q[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]};
+    const double e = q[0] * s.normal[0] + q[1] * s.normal[1] + q[2] * s.normal[2];
+    if (e < 0.02 || e > reach) continue;
+    const double u = q[0] * g.u[0] + q[1] * g.u[1] + q[2] * g.u[2], v = q[0] * g.v[0] + q[1] * g.v[1] + q[2] * g.v[2];
+    if (u < -0.2 || u > U + 0.2 || v < 0 || v > V) continue;
+    out.push_back({static_cast<float>(u), static_cast<float>(v), static_cast<float>(e)});
+  }
+  return out;
+}
+
+// An open leaf at the side u = at of a floor-reaching gap [u0, u1] x [0, h] (m): a thin
+// vertical face standing into the room, as long as the gap is wide: points within 6 cm of
+// the side cover `coverage` of its (depth x height) bins up to 0.9 of the width, and the bins
+// from 1.4 to 2 widths out stay mostly empty (a wall corner or a cabinet side runs on).
+bool leaf_at(const std::vector<WallPoint>& pts, double at, double width, double h, double coverage) {
+  const double be = 0.06, bv = 0.1;
+  const int ne = std::max(1, static_cast<int>(std::floor(0.9 * width / be))), nv = std::max(1, static_cast<int>(std::floor((h - 0.4) / bv)));
+  const int nf = std::max(1, static_cast<int>(std::floor(0.6 * width / be)));
+  std::vector<std::uint8_t> near(static_cast<std::size_t>(ne) * nv, 0), far(static_cast<std::size_t>(nf) * nv, 0);
+  for (const auto& p : pts) {
+    if (std::fabs(p.u - at) > 0.06 || p.v < 0.2 || p.v >= 0.2 + nv * bv) continue;
+    const int j = static_cast<int>((p.v - 0.2) / bv);
+    const double e = p.e - 0.05;
+    if (e >= 0 && e < ne * be) near[static_cast<std::size_t>(j) * ne + static_cast<int>(e / be)] = 1;
+    const double ef = p.e - 1.4 * width;
+    if (ef >= 0 && ef < nf * be) far[static_cast<std::size_t>(j) * nf + static_cast<int>(ef / be)] = 1;
+  }
+  const double cn = std::accumulate(near.begin(), near.end(), 0.0) / near.size(), cf = std::accumulate(far.begin(), far.end(), 0.0) / far.size();
+  return cn >= coverage && cf < 0.5 * coverage;
+}
+
 }  // namespace
 
 std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOptions& opt, WallOpenings* stats) {
-  const WallImages w = prepare(s);
+  const WallImages w = prepare(s, opt);
   return candidates_of(w, opt, stats, nullptr);
 }
 
-OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx) {
+OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx,
+                               const PointCloud* cloud) {
   opt.check();
   const double t0 = now_seconds();
   OpeningsResult res;
@@ -401,7 +472,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
     SurfaceLabels& s = occ.surfaces[walls[wi]];
     WallOpenings& out = res.walls[wi];
     out.surface = s.id;
-    const WallImages w = prepare(s);
+    const WallImages w = prepare(s, opt);
     std::vector<cv::Vec4i> lines;
     std::vector<Candidate> cands = candidates_of(w, opt, &out, opt.debug_dir.empty() ? nullptr : &lines);
     out.candidates = static_cast<int>(cands.size());
@@ -418,8 +489,27 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
         // OpenCV's raw output is the signed distance with class 1 on the negative side.
         cands[i].decision = -raw.at<float>(static_cast<int>(i));
         cands[i].accepted = cands[i].decision > 0;
-        if (cands[i].accepted) acc.push_back(cands[i]);
       }
+    }
+    // Door leaves: a rejected floor-reaching gap that is clean (opening-like inside, edged on
+    // its sides) with an open leaf at one side is a door; the leaf is recorded on finals too.
+    std::vector<WallPoint> wpts;
+    if (cloud) wpts = wall_points(*cloud, s, std::min(opt.max_width * 2.2, 4.0));
+    std::map<std::pair<int, int>, std::pair<bool, bool>> leaf_memo;  // (x0, x1, height bucket) -> leaf left / right
+    auto leaves = [&](const Candidate& c) {
+      auto key = std::make_pair(c.x0 * 4096 + c.x1, c.y1 / 10);
+      auto it = leaf_memo.find(key);
+      if (it != leaf_memo.end()) return it->second;
+      const double wd = (c.x1 - c.x0) * w.cell, h = (c.y1 - c.y0) * w.cell;
+      const std::pair<bool, bool> r{leaf_at(wpts, c.x0 * w.cell, wd, h, opt.leaf_coverage), leaf_at(wpts, c.x1 * w.cell, wd, h, opt.leaf_coverage)};
+      return leaf_memo[key] = r;
+    };
+    for (auto& c : cands) {
+      if (!c.accepted && !wpts.empty() && c.y0 == 0 && c.f[11] >= 0.8 && c.f[9] <= 0.05 && c.f[14] >= 0.7 && leaf_memo.size() < 400) {
+        auto [l, r] = leaves(c);
+        if (l || r) c.accepted = true, c.decision = std::max(c.decision, 0.01);
+      }
+      if (c.accepted) acc.push_back(c);
     }
     out.accepted = static_cast<int>(acc.size());
     std::vector<Candidate> finals;
@@ -534,6 +624,13 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
       o.kind = o.v0 <= opt.door_floor_tolerance ? "door" : "window";
       if (o.kind == "door") o.sill = 0;
       o.confidence = 1.0 / (1.0 + std::exp(-2.0 * f.decision));
+      if (o.kind == "door" && !wpts.empty()) {
+        Candidate g = f;
+        g.y0 = 0;
+        auto [l, r] = leaves(g);
+        o.leaf = l ? "left" : r ? "right" : "";
+        if (!o.leaf.empty()) o.confidence = std::max(o.confidence, 0.9);
+      }
       o.corners = {world(o.u0, o.v0), world(o.u0, o.v1), world(o.u1, o.v1), world(o.u1, o.v0)};
       out.openings.push_back(o);
       // Relabel: every cell of the opening is opening (a closed leaf, a mullion or a fan
@@ -544,9 +641,11 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
           if (l != static_cast<std::uint8_t>(CellLabel::none)) l = kOpening;
         }
     }
-    // Every other empty cell is missing data: the inpainting mask.
+    // Every other empty cell is missing data: the inpainting mask (unobserved when no
+    // viewpoint is known: nobody's ray says it is hidden).
+    const std::uint8_t missing = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
     for (auto& l : s.labels.data)
-      if (l == kEmpty) l = kOccl;
+      if (l == kEmpty) l = missing;
     if (!opt.debug_dir.empty()) debug_images(opt.debug_dir, s.id, w, lines, cands, finals);
     out.seconds = now_seconds() - tw;
   });
@@ -554,7 +653,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
   for (auto& s : occ.surfaces)
     if (s.kind != "wall")
       for (auto& l : s.labels.data)
-        if (l == kEmpty) l = kOccl;
+        if (l == kEmpty) l = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
   int no = 0;
   for (auto& w : res.walls) {
     res.summary.candidates += w.candidates, res.summary.accepted += w.accepted;

@@ -22,6 +22,9 @@ struct OpeningOptions {
   double line_gap = 0.06;                     // m, Hough gap bridged inside a segment
   double min_side_support = 0.5;              // fraction of each candidate side on edge pixels
   double door_floor_tolerance = 0.10;         // m, an opening whose bottom is this close to the floor is a door
+  double leaf_coverage = 0.5;                 // fraction of a door-wide, door-high face beside a gap that a door leaf covers
+  double recess = 0.045;                      // m, a cell whose nearest point lies deeper than this behind the wall plane is
+                                              // recessed (a window pane), not wall: thinner than occlusion.distance
   int max_positions = 60;                     // distinct line positions per direction and wall (cap: pairs grow quadratically)
   int max_candidates = 20000;                 // per wall, after pruning (the best supported are kept)
   std::string model;                          // SVM file; empty = the model built into the binary
@@ -44,6 +47,7 @@ struct Opening {
   double confidence = 0;
   std::vector<std::array<double, 3>> corners;  // world: bottom-left, top-left, top-right, bottom-right
   double width = 0, height = 0, sill = 0;
+  std::string leaf;  // doors: "left" | "right" when an open leaf stands at that side into the room, else empty
 };
 
 struct WallOpenings {
@@ -69,8 +73,12 @@ struct OpeningsResult {
 std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOptions& opt, WallOpenings* stats = nullptr);
 
 // Detects openings on the walls of `occ` and relabels their cells: opening cells become
-// CellLabel::opening, every other empty cell becomes occluded (the inpainting mask).
-OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx = {});
+// CellLabel::opening, every other empty cell becomes occluded (the inpainting mask;
+// unobserved when no origin was known). With `cloud` (the points, any frame offset), an open
+// door leaf standing into the room at one side of a floor-reaching gap confirms a door: the
+// gap is accepted even where the SVM hesitated.
+OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx = {},
+                               const PointCloud* cloud = nullptr);
 
 // Training: features and labels -> an RBF SVM with C and gamma by k-fold cross-validation;
 // the scaling is stored in the file. Same inputs and seed, same file.

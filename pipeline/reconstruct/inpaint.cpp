@@ -130,7 +130,7 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
         const float d = s.depth.at(c, r);
         const bool measured = l == static_cast<std::uint8_t>(CellLabel::occupied) && !std::isnan(d) && std::fabs(d) <= band;
         if (measured) depth.at<std::uint16_t>(r, c) = static_cast<std::uint16_t>(std::lround(32768 + d * 10000.0));
-        if (l == static_cast<std::uint8_t>(CellLabel::occluded) ||
+        if (l == static_cast<std::uint8_t>(CellLabel::occluded) || l == static_cast<std::uint8_t>(CellLabel::unobserved) ||
             (l == static_cast<std::uint8_t>(CellLabel::occupied) && !measured))
           mask.at<std::uint8_t>(r, c) = 255, any = true;
       }

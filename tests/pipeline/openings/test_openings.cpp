@@ -181,3 +181,37 @@ TEST(OpeningScenes, PrecisionRecallKindAndSizeOnUnseenSeeds) {
   EXPECT_LE(eh / matched, 0.05);
   EXPECT_EQ(in_empty, 0);
 }
+
+// A merged cloud (no origins, cropped to the room, 6 cm spacing, recessed panes, leaves
+// swung in): the walls, every opening of the right kind, and no cell called occluded,
+// since no viewpoint is known.
+TEST(OpeningScenes, MergedOfficeWithoutOrigins) {
+  rt_test::TempDir tmp;
+  SynthOptions so;
+  so.preset = "office", so.seed = 7, so.merged = true, so.spacing = 0.06;
+  const std::string scene = tmp.file("scene"), out = tmp.file("out");
+  run_synth(so, scene);
+  JobInputs in;
+  in.manifest = scene + "/scans.json";
+  run_job(in, JobOptions{}, out);
+  const json rep = run_eval(scene + "/truth.json", out + "/model.json");
+  const json& w = rep["surfaces"]["wall"];
+  EXPECT_EQ(w["matched"], w["truth"]) << rep["surfaces"].dump(1);
+  EXPECT_EQ(w["spurious"], 0);
+  EXPECT_LE(rep["surfaces"]["max_offset_cm"].get<double>(), 3.0);
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["matched"], o["truth"]) << o.dump(1);
+  EXPECT_EQ(o["model"], o["truth"]) << o.dump(1);
+  EXPECT_EQ(o["kind_accuracy"], 1.0);
+  const json model = json::parse(std::ifstream(out + "/model.json"));
+  bool said = false;
+  for (auto& m : model["warnings"]) said |= m.get<std::string>().find("unobserved") != std::string::npos;
+  EXPECT_TRUE(said) << model["warnings"].dump();
+  double unobserved = 0;
+  for (auto& r : model["rooms"])
+    for (auto& s : r["surfaces"]) {
+      EXPECT_EQ(s["labels"]["occluded"].get<double>(), 0.0) << s["id"];
+      unobserved += s["labels"]["unobserved"].get<double>();
+    }
+  EXPECT_GT(unobserved, 0.0);
+}
