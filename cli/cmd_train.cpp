@@ -62,8 +62,9 @@ Run add_train(CLI::App& app) {
     double step = 0.2;  // the presets' default, and a large hall small enough to learn from
     std::vector<std::string> presets = {"office", "seminar", "basement", "lshape", "skewed", "multiscan", "large"};
     // The same rooms as merged clouds (no origins, cropped, resampled): the other kind of scene.
-    std::vector<std::string> merged_presets = {"office", "seminar", "basement", "lshape", "skewed", "multiscan"};
+    std::vector<std::string> merged_presets = {"office", "seminar", "basement", "multiscan"};
     double spacing = 0.06;
+    int max_positives = 30;  // per scene: a merged room's few openings give hundreds of near-identical positives
   };
   auto a = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("train", "Retrain the opening SVM on generated scenes (reproducible)");
@@ -73,6 +74,7 @@ Run add_train(CLI::App& app) {
   sub->add_option("--presets", a->presets, "presets to learn from")->capture_default_str();
   sub->add_option("--merged-presets", a->merged_presets, "presets to learn from as merged clouds (synth --merged); \"\" = none")
       ->capture_default_str();
+  sub->add_option("--max-positives", a->max_positives, "positives kept per scene (seeded draw)")->check(CLI::Range(1, 100000))->capture_default_str();
   sub->add_option("--spacing", a->spacing, "spacing (m) of the merged clouds")->check(CLI::Range(0.005, 0.5))->capture_default_str();
   sub->add_option("--step", a->step, "scanner angular step (deg) of every generated scene; 0 = each preset's own (large: 0.05)")
       ->check(CLI::Range(0.0, 5.0))
@@ -116,7 +118,7 @@ Run add_train(CLI::App& app) {
         }
         OcclusionResult occ = label_occlusion(all, room, origins, jo.occlusion);
         int np = 0, nn = 0;
-        std::vector<std::array<float, kOpeningFeatures>> scene_neg;
+        std::vector<std::array<float, kOpeningFeatures>> scene_neg, scene_pos;
         for (const auto& s : occ.surfaces) {
           if (s.kind != "wall") continue;
           const auto& g = s.grid;
@@ -149,14 +151,17 @@ Run add_train(CLI::App& app) {
           for (const auto& cd : wall_candidates(s, jo.openings)) {
             double best = 0;
             for (auto& r : rects) best = std::max(best, iou(r, cd));
-            if (best >= 0.5) pos.push_back(cd.f), ++np;
+            if (best >= 0.5) scene_pos.push_back(cd.f), ++np;
             else if (best < 0.3) scene_neg.push_back(cd.f), ++nn;  // in between: ambiguous, left out
           }
         }
         // Negatives are kept per scene (at most 4 per positive of that scene, at least 50):
         // one large hall's 60,000 would otherwise crowd out every small room's clutter.
+        std::shuffle(scene_pos.begin(), scene_pos.end(), rng);
+        scene_pos.resize(std::min(scene_pos.size(), static_cast<std::size_t>(a->max_positives)));
+        pos.insert(pos.end(), scene_pos.begin(), scene_pos.end());
         std::shuffle(scene_neg.begin(), scene_neg.end(), rng);
-        scene_neg.resize(std::min(scene_neg.size(), std::max<std::size_t>(50, 4 * static_cast<std::size_t>(np))));
+        scene_neg.resize(std::min(scene_neg.size(), std::max<std::size_t>(50, 4 * scene_pos.size())));
         neg.insert(neg.end(), scene_neg.begin(), scene_neg.end());
         ++used;
         std::cerr << "train: " << preset << (merged ? " merged" : "") << " seed " << so.seed << ": " << np << " positive, " << nn

@@ -36,6 +36,8 @@ void OpeningOptions::check() const {
   if (!(min_side_support >= 0 && min_side_support <= 1)) bad("min_side_support", min_side_support, "must be in [0, 1]");
   if (!(door_floor_tolerance >= 0)) bad("door_floor_tolerance", door_floor_tolerance, "must be >= 0");
   if (!(recess > 0)) bad("recess", recess, "must be positive");
+  if (!(pier > 0)) bad("pier", pier, "must be positive");
+  if (!(shadow_cover > 0 && shadow_cover <= 1)) bad("shadow_cover", shadow_cover, "must be in (0, 1]");
   if (!(leaf_coverage > 0 && leaf_coverage <= 1)) bad("leaf_coverage", leaf_coverage, "must be in (0, 1]");
   if (max_positions < 2) bad("max_positions", max_positions, "must be at least 2");
   if (max_candidates < 1) bad("max_candidates", max_candidates, "must be at least 1");
@@ -78,8 +80,8 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
       w.lab[static_cast<std::size_t>(y) * w.W + x] = s.labels.at(x, w.H - 1 - y);
       w.depth[static_cast<std::size_t>(y) * w.W + x] = s.depth.at(x, w.H - 1 - y);
     }
-  // Sampling gaps filled as occupied (no depth of their own) are recessed when the measured
-  // cells around them are: a pane sampled every 6 cm is a pane, not a sieve of wall.
+  // Sampling gaps filled as occupied (no depth of their own) take the depth of the measured
+  // cells around them: a pane sampled every 6 cm is a pane, a wall a wall, not a sieve.
   Integral nd, sd;
   nd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? 1.0 : 0.0; });
   sd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? depth_at(w, x, y) : 0.0; });
@@ -91,7 +93,7 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
       float d = w.depth[i];
       if (l == kOcc && std::isnan(d)) {
         const double k = nd.sum(x - 3, y - 3, x + 4, y + 4);
-        if (k > 0) d = static_cast<float>(sd.sum(x - 3, y - 3, x + 4, y + 4) / k);
+        if (k > 0) w.depth[i] = d = static_cast<float>(sd.sum(x - 3, y - 3, x + 4, y + 4) / k);  // wall, pane or leaf alike
       }
       if (l == kOcc && d < -opt.recess) l = kEmpty;
       else if (l == unobs) l = has_blocked && s.blocked.at(x, w.H - 1 - y) ? kOccl : kEmpty;
@@ -340,6 +342,20 @@ void debug_images(const std::string& dir, const std::string& id, const WallImage
   write_png_rgb((fs::path(dir) / (id + "_candidates.png")).string(), w.W, w.H, b2);
 }
 
+// Wall across a rectangle: a run of at least `run` columns (or rows) each measured on the
+// plane over 60 % of the rectangle's height (width). Two doors and the pier between them are
+// two openings, not one; a mullion or a pipe (narrower, or off the plane) is no pier.
+bool wall_strip(const WallImages& w, int x0, int x1, int y0, int y1, int run) {
+  const double h = y1 - y0, wd = x1 - x0;
+  int k = 0;
+  for (int x = x0 + 1; x < x1 - 1; ++x)
+    if ((k = w.wall.sum(x, y0, x + 1, y1) >= 0.6 * h ? k + 1 : 0) >= run) return true;
+  k = 0;
+  for (int y = y0 + 1; y < y1 - 1; ++y)
+    if ((k = w.wall.sum(x0, y, x1, y + 1) >= 0.6 * wd ? k + 1 : 0) >= run) return true;
+  return false;
+}
+
 std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& opt, WallOpenings* st, std::vector<cv::Vec4i>* keep_lines) {
   std::vector<cv::Vec4i> vert, horiz;
   const double c = w.cell;
@@ -363,6 +379,7 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
   std::vector<Candidate> out;
   const int wmin = static_cast<int>(std::ceil(opt.min_width / c)), wmax = static_cast<int>(opt.max_width / c);
   const int hmin = static_cast<int>(std::ceil(opt.min_height / c)), hmax = static_cast<int>(opt.max_height / c);
+  const int strip = std::max(2, static_cast<int>(std::lround(opt.pier / c)));
   for (std::size_t a = 0; a < xs.size(); ++a)
     for (std::size_t b = a + 1; b < xs.size(); ++b) {
       const int x0 = xs[a], x1 = xs[b];
@@ -378,6 +395,7 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
           const double sl = side_v(w, x0, y0, y1), sr = side_v(w, x1, y0, y1), sb = side_h(w, y0, x0, x1), stp = side_h(w, y1, x0, x1);
           if (sl < opt.min_side_support || sr < opt.min_side_support || stp < opt.min_side_support) continue;
           if (sb < opt.min_side_support && y0 > 0) continue;
+          if (wall_strip(w, x0, x1, y0, y1, strip)) continue;
           Candidate cd;
           cd.x0 = x0, cd.x1 = x1, cd.y0 = y0, cd.y1 = y1;
           features(w, cd, sl, sr, sb, stp);
@@ -491,8 +509,9 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
         cands[i].accepted = cands[i].decision > 0;
       }
     }
-    // Door leaves: a rejected floor-reaching gap that is clean (opening-like inside, edged on
-    // its sides) with an open leaf at one side is a door; the leaf is recorded on finals too.
+    // Door leaves: a rejected floor-reaching gap without points (opening-like, or hidden from
+    // the virtual viewpoint: an open leaf shadows its own gap), edged on its sides, with an
+    // open leaf at one side is a door; the leaf is recorded on finals too.
     std::vector<WallPoint> wpts;
     if (cloud) wpts = wall_points(*cloud, s, std::min(opt.max_width * 2.2, 4.0));
     std::map<std::pair<int, int>, std::pair<bool, bool>> leaf_memo;  // (x0, x1, height bucket) -> leaf left / right
@@ -504,8 +523,34 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
       const std::pair<bool, bool> r{leaf_at(wpts, c.x0 * w.cell, wd, h, opt.leaf_coverage), leaf_at(wpts, c.x1 * w.cell, wd, h, opt.leaf_coverage)};
       return leaf_memo[key] = r;
     };
+    // No origin known: a point-less rectangle with a face standing in front of it (a cabinet,
+    // a shelf) is that face's shadow, whatever the virtual viewpoint's rays slipped through.
+    Integral front;
+    const double fb = 0.1;  // m, bins of the front coverage
+    const int fw = static_cast<int>(std::ceil(w.W * w.cell / fb)), fh = static_cast<int>(std::ceil(w.H * w.cell / fb));
+    const bool shadows = !wpts.empty() && !s.blocked.data.empty();
+    if (shadows) {
+      std::vector<std::uint8_t> hit(static_cast<std::size_t>(fw) * fh, 0);
+      for (const auto& p : wpts)
+        if (p.e >= 0.1 && p.e <= 1.5 && p.u >= 0 && p.v >= 0) {
+          const int i = static_cast<int>(p.u / fb), j = static_cast<int>(p.v / fb);
+          if (i < fw && j < fh) hit[static_cast<std::size_t>(j) * fw + i] = 1;
+        }
+      front.build(fw, fh, [&](int x, int y) { return hit[static_cast<std::size_t>(y) * fw + x]; });
+    }
+    auto shadow = [&](const Candidate& c) {
+      const int i0 = static_cast<int>(std::ceil(c.x0 * w.cell / fb)), i1 = static_cast<int>(std::floor(c.x1 * w.cell / fb));
+      const int j0 = static_cast<int>(std::ceil(c.y0 * w.cell / fb)), j1 = static_cast<int>(std::floor(c.y1 * w.cell / fb));
+      if (i1 <= i0 || j1 <= j0) return false;
+      return front.sum(i0, j0, i1, j1) >= opt.shadow_cover * (i1 - i0) * (j1 - j0);
+    };
     for (auto& c : cands) {
-      if (!c.accepted && !wpts.empty() && c.y0 == 0 && c.f[11] >= 0.8 && c.f[9] <= 0.05 && c.f[14] >= 0.7 && leaf_memo.size() < 400) {
+      const bool shade = shadows && shadow(c);
+      if (shade) c.accepted = false;
+      // Door-sized (as wide as the narrowest door, 1.6 m high at least), and only without
+      // origins: with them the rays already tell a gap from a shadow.
+      if (!c.accepted && shadows && !shade && c.y0 == 0 && (c.x1 - c.x0) * w.cell >= 0.6 && c.y1 * w.cell >= 1.6 &&
+          c.f[11] + c.f[10] >= 0.85 && c.f[11] >= 0.2 && c.f[9] <= 0.05 && c.f[14] >= 0.7 && leaf_memo.size() < 400) {
         auto [l, r] = leaves(c);
         if (l || r) c.accepted = true, c.decision = std::max(c.decision, 0.01);
       }

@@ -23,6 +23,9 @@ struct OpeningOptions {
   double min_side_support = 0.5;              // fraction of each candidate side on edge pixels
   double door_floor_tolerance = 0.10;         // m, an opening whose bottom is this close to the floor is a door
   double leaf_coverage = 0.5;                 // fraction of a door-wide, door-high face beside a gap that a door leaf covers
+  double shadow_cover = 0.4;                  // no origin known: a rectangle this much covered (10 cm bins) by points
+                                              // 0.1-1.5 m in front of it is a shadow, not an opening
+  double pier = 0.16;                         // m, a band of plane-measured wall this wide across a rectangle splits it
   double recess = 0.045;                      // m, a cell whose nearest point lies deeper than this behind the wall plane is
                                               // recessed (a window pane), not wall: thinner than occlusion.distance
   int max_positions = 60;                     // distinct line positions per direction and wall (cap: pairs grow quadratically)
