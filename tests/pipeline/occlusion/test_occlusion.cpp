@@ -180,15 +180,17 @@ TEST(Occlusion, MissingOrBadOriginsStillLabelWithAWarning) {
   const RoomModel room = box_room();
   OcclusionResult r = label_occlusion(pts, room, {std::nullopt}, {});
   ASSERT_EQ(r.summary.warnings.size(), 1u);
-  EXPECT_NE(r.summary.warnings[0].find("estimated origin ("), std::string::npos) << r.summary.warnings[0];
+  EXPECT_NE(r.summary.warnings[0].find("virtual viewpoint ("), std::string::npos) << r.summary.warnings[0];
+  EXPECT_NE(r.summary.warnings[0].find("unobserved"), std::string::npos) << r.summary.warnings[0];
   const Vec3d est = estimate_origin(room, 1.5);
   EXPECT_NEAR(est[0], 2.0, 0.05);
   EXPECT_NEAR(est[1], 1.5, 0.05);
   EXPECT_NEAR(est[2], 1.5, 1e-9);
   EXPECT_TRUE(r.summary.origin_estimated);
   // Nobody knows where the sensor looked: the hole with nothing behind it is not known to be
-  // empty (it could be a stretch nobody scanned)...
-  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);
+  // empty (it could be a stretch nobody scanned), nor occluded (no viewpoint says so)...
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::unobserved);
+  for (auto& s : r.surfaces) EXPECT_EQ(s.occluded, 0.0) << s.id;
   EXPECT_EQ(label_at(surface(r, "R1.W1"), {0.5, 0, 1.5}), CellLabel::occupied);
   // ...a door leaf 30 cm behind the hole, sampled every 3 cm as RGB-D is, shows it open.
   for (double x = 1.0; x <= 2.0; x += 0.03)
@@ -200,7 +202,7 @@ TEST(Occlusion, MissingOrBadOriginsStillLabelWithAWarning) {
   OcclusionOptions near;
   near.see_through = 0.2;
   r = label_occlusion(pts, room, {std::nullopt}, near);
-  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {1.5, 0, 1.5}), CellLabel::unobserved);
 
   r = label_occlusion(pts, room, {Vec3d{6, 1.5, 1.5}}, {});
   ASSERT_EQ(r.summary.warnings.size(), 1u);

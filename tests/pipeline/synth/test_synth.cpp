@@ -101,7 +101,8 @@ TEST(Synth, MergedCloudIsCroppedResampledWithRecessedPanes) {
       if (op["kind"] != "window") continue;
       ++windows;
       const double pane = op["pane_depth"];
-      EXPECT_GE(pane, 0.05), EXPECT_LE(pane, 0.20);
+      EXPECT_GE(pane, 0.05);
+      EXPECT_LE(pane, 0.20);
       const auto& a = op["corners"][0], &b = op["corners"][2];
       int on_pane = 0;
       for (std::size_t i = 0; i < c.size(); ++i) {
