@@ -64,7 +64,7 @@ Run add_train(CLI::App& app) {
     // The same rooms as merged clouds (no origins, cropped, resampled): the other kind of scene.
     std::vector<std::string> merged_presets = {"office", "seminar", "basement", "multiscan"};
     double spacing = 0.06;
-    int max_positives = 30;  // per scene: a merged room's few openings give hundreds of near-identical positives
+    int max_positives = 100;  // per scene: a merged room's few openings give hundreds of near-identical positives
   };
   auto a = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("train", "Retrain the opening SVM on generated scenes (reproducible)");
