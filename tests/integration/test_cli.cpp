@@ -179,7 +179,7 @@ TEST(Cli, ReconstructWritesAModelThatEvalScores) {
     EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/" + s["labels_image"].get<std::string>())) << s["id"];
     EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/surfaces/" + s["id"].get<std::string>() + "_depth.png")) << s["id"];
     const double sum = s["labels"]["occupied"].get<double>() + s["labels"]["occluded"].get<double>() + s["labels"]["empty"].get<double>() +
-                       s["labels"]["opening"].get<double>();
+                       s["labels"]["opening"].get<double>() + s["labels"]["unobserved"].get<double>();
     EXPECT_NEAR(sum, 1.0, 1e-9) << s["id"];
   }
   r = run("eval --truth " + dir + "/truth.json --model " + dir + "/out/model.json");
