@@ -284,7 +284,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       OcclusionResult part;
       const std::size_t b = room_first[r], e = r + 1 < room_first.size() ? room_first[r + 1] : occ.surfaces.size();
       part.surfaces.assign(std::make_move_iterator(occ.surfaces.begin() + b), std::make_move_iterator(occ.surfaces.begin() + e));
-      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx);
+      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx, &all);
       for (WallOpenings& w : o.walls)  // ids unique over the storey
         for (Opening& op : w.openings) op.id = "O" + std::to_string(++opening_no);
       for (const WallOpenings& w : o.walls)
@@ -324,7 +324,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       js["grid"] = to_json(s.grid);
       js["labels_image"] = "surfaces/" + s.id + "_labels.png";
       js["depth_image"] = "surfaces/" + s.id + "_depth.png";
-      js["labels"] = {{"occupied", s.occupied}, {"occluded", s.occluded}, {"empty", s.empty}, {"opening", s.opening}};
+      js["labels"] = {{"occupied", s.occupied}, {"occluded", s.occluded}, {"empty", s.empty}, {"opening", s.opening}, {"unobserved", s.unobserved}};
       js["openings"] = json::array();
       for (auto& w : ops.walls)
         if (w.surface == s.id)
