@@ -26,47 +26,38 @@ class BallAccumulator {
     votes_.assign(static_cast<std::size_t>(offset_[nphi_]) * nrho_, 0);
   }
   std::size_t cells() const { return votes_.size(); }
-  // Votes for the plane n·p = ρ (n unit, ρ >= 0); returns the cell's new count.
-  int vote(const Eigen::Vector3d& n, double rho, std::size_t& cell) {
+  // The cell of the plane n·p = ρ (n unit, ρ >= 0).
+  std::size_t cell_of(const Eigen::Vector3d& n, double rho) const {
     const double phi = std::acos(std::clamp(n.z(), -1.0, 1.0));
     double theta = std::atan2(n.y(), n.x());
     if (theta < 0) theta += 2 * M_PI;
     const int k = std::min(nphi_ - 1, static_cast<int>(phi / dphi_));
     const int t = std::min(ntheta_[k] - 1, static_cast<int>(theta / (2 * M_PI) * ntheta_[k]));
     const int r = std::min(nrho_ - 1, static_cast<int>(rho / drho_));
-    cell = static_cast<std::size_t>(offset_[k] + t) * nrho_ + r;
-    if (votes_[cell] == 0) touched_.push_back(cell);
+    return static_cast<std::size_t>(offset_[k] + t) * nrho_ + r;
+  }
+  // Votes in the centre block's dense array; returns the cell's new count.
+  int vote(const Eigen::Vector3d& n, double rho, std::size_t& cell) {
+    cell = cell_of(n, rho);
     if (votes_[cell] < 65535) ++votes_[cell];
     return votes_[cell];
   }
   // The same cells for a plan block other than the centre one, kept sparse (a storey has
   // hundreds of blocks, most with a few thousand touched cells).
   int vote_far(std::uint64_t block, const Eigen::Vector3d& n, double rho, std::uint64_t& key) {
-    std::size_t cell;
-    const int k = std::min(nphi_ - 1, static_cast<int>(std::acos(std::clamp(n.z(), -1.0, 1.0)) / dphi_));
-    double theta = std::atan2(n.y(), n.x());
-    if (theta < 0) theta += 2 * M_PI;
-    const int t = std::min(ntheta_[k] - 1, static_cast<int>(theta / (2 * M_PI) * ntheta_[k]));
-    cell = static_cast<std::size_t>(offset_[k] + t) * nrho_ + std::min(nrho_ - 1, static_cast<int>(rho / drho_));
-    key = block << 32 | cell;
+    key = block << 32 | cell_of(n, rho);
     std::uint16_t& v = far_[key];
     if (v < 65535) ++v;
     return v;
   }
   void clear_cell(std::size_t cell) { votes_[cell] = 0; }
   void clear_far(std::uint64_t key) { far_.erase(key); }
-  void clear() {  // only the touched cells: cheap after every detection
-    for (auto c : touched_) votes_[c] = 0;
-    touched_.clear();
-    far_.clear();
-  }
 
  private:
   double dphi_, drho_;
   int nphi_, nrho_;
   std::vector<int> ntheta_, offset_;
   std::vector<std::uint16_t> votes_;
-  std::vector<std::size_t> touched_;
   std::unordered_map<std::uint64_t, std::uint16_t> far_;
 };
 
