@@ -11,7 +11,9 @@
 int main(int argc, char** argv) {
   // Keep freed memory in the heap: the stages allocate and free large arrays per candidate,
   // and fresh mmap'd pages cost a page fault each (a fifth of plane detection on a VM).
-  mallopt(M_MMAP_THRESHOLD, 512 << 20);
+  // Point-scale arrays (64 MB and up: a few million points) are mapped on their own, so
+  // freeing them returns the memory; the job trims the heap after each stage.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 1024 << 20);
   CLI::App app{"roomtrace: reconstructs building interiors (walls, floor, ceiling, openings) from registered laser scans"};
   app.require_subcommand(1);

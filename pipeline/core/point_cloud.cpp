@@ -78,7 +78,18 @@ PointCloud PointCloud::subset(const std::vector<std::size_t>& idx) const {
       std::copy_n(&a.data[a.components * idx[k]], a.components, &b.data[a.components * k]);
     out.attrs_.push_back(std::move(b));
   }
+  if (!scan_starts.empty() && !find("scan_id")) {
+    Attribute b{"scan_id", 1, std::vector<float>(idx.size())};
+    for (std::size_t k = 0; k < idx.size(); ++k) b.data[k] = static_cast<float>(scan_of(idx[k]));
+    out.attrs_.push_back(std::move(b));
+  }
   return out;
+}
+
+int PointCloud::scan_of(std::size_t i) const {
+  if (const Attribute* a = find("scan_id")) return static_cast<int>(a->data[i]);
+  if (scan_starts.empty()) return 0;
+  return static_cast<int>(std::upper_bound(scan_starts.begin(), scan_starts.end(), i) - scan_starts.begin()) - 1;
 }
 
 void PointCloud::append(const PointCloud& o) {

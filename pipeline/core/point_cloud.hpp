@@ -72,6 +72,13 @@ class PointCloud {
   // Axis-aligned bounds in world coordinates; zeros for an empty cloud.
   std::pair<Vec3d, Vec3d> bounds() const;
 
+  // A job's merged cloud holds its scans one after another: scan k is the points from
+  // scan_starts[k] to scan_starts[k + 1] (or the end). It stands for a per-point scan_id
+  // attribute (4 bytes a point); subset() turns it back into that attribute.
+  std::vector<std::size_t> scan_starts;
+  // The scan of point i: the scan_id attribute, else scan_starts, else 0.
+  int scan_of(std::size_t i) const;
+
   std::optional<Vec3d> origin;       // scanner position (world), when known
   std::size_t dropped_nonfinite = 0; // NaN/Inf points skipped while reading
 

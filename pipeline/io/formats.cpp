@@ -68,7 +68,11 @@ std::string pose_beside(const std::string& path) {
 
 std::vector<Scan> read_scans(const std::string& path, const ReadOptions& opt) {
   const std::string format = opt.format.empty() ? detect_format(path) : lower(opt.format);
-  if (format != "e57") return {read_scan(path, opt)};
+  if (format != "e57") {
+    std::vector<Scan> one;  // not {read_scan(...)}: an initializer list would copy the whole cloud
+    one.push_back(read_scan(path, opt));
+    return one;
+  }
   FilePtr f = open_input(path);
   std::vector<Scan> all = read_e57(f.get(), path, opt), out;
   std::size_t points = 0;

@@ -83,6 +83,13 @@ Manifest load_manifest(const std::string& path) {
 }
 
 std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base) {
+  std::vector<Scan> out;
+  for_each_input(files, manifest, base, [&](Scan&& s) { out.push_back(std::move(s)); });
+  return out;
+}
+
+void for_each_input(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base,
+                    const std::function<void(Scan&&)>& each) {
   std::vector<ScanEntry> entries;
   if (manifest) entries = manifest->scans;
   for (const auto& f : files) {
@@ -93,7 +100,6 @@ std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manif
     entries.push_back(e);
   }
   const double scale = manifest ? manifest->unit_scale : 1.0;
-  std::vector<Scan> out;
   std::optional<Vec3d> offset = base.offset;
   for (const auto& entry : entries) {
     ReadOptions o = base;
@@ -139,10 +145,9 @@ std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manif
       }
       if (e.origin) s.cloud.origin = Vec3d{(*e.origin)[0] * scale, (*e.origin)[1] * scale, (*e.origin)[2] * scale};
       if (!offset) offset = s.cloud.offset();
-      out.push_back(std::move(s));
+      each(std::move(s));
     }
   }
-  return out;
 }
 
 }  // namespace roomtrace::io

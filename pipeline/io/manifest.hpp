@@ -1,6 +1,7 @@
 #pragma once
 // The scan manifest (scans.json) and reading a job's scans into one world frame.
 #include <array>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -34,6 +35,10 @@ Manifest load_manifest(const std::string& path);
 // offset, applies units and poses; origins come from the manifest, else from the file.
 // An E57 file gives one Scan per scan it holds (each with its pose applied and its origin);
 // a manifest pose on an E57 entry replaces the scan's own pose.
+// The same, handing each scan to `each` as soon as it is read (a job keeps one scan at a
+// time beside what it has merged, not every scan twice).
+void for_each_input(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base,
+                    const std::function<void(Scan&&)>& each);
 std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manifest* manifest,
                               const ReadOptions& base = {});
 

@@ -88,4 +88,81 @@ void write_ply(const std::string& path, const PointCloud& c, const PlyWriteOptio
   });
 }
 
+namespace {
+class StreamSink final : public PlyPointSink {
+ public:
+  StreamSink(std::FILE* f, bool dbl, std::vector<bool> ints) : f_(f), dbl_(dbl), ints_(std::move(ints)) { buf_.reserve(1 << 20); }
+  void add(const Vec3d& w, const float* v) override {
+    if (dbl_) put(w.data(), 24);
+    else {
+      const float p[3] = {static_cast<float>(w[0]), static_cast<float>(w[1]), static_cast<float>(w[2])};
+      put(p, 12);
+    }
+    for (std::size_t k = 0; k < ints_.size(); ++k) {
+      if (ints_[k]) {
+        const std::int32_t u = static_cast<std::int32_t>(std::lround(v[k]));
+        put(&u, 4);
+      } else {
+        put(&v[k], 4);
+      }
+    }
+    ++n_;
+    if (buf_.size() > (1u << 20) - 256) flush();
+  }
+  void flush() {
+    if (std::fwrite(buf_.data(), 1, buf_.size(), f_) != buf_.size()) throw std::runtime_error("short write");
+    buf_.clear();
+  }
+  std::size_t count() const { return n_; }
+
+ private:
+  void put(const void* p, std::size_t n) {
+    const char* c = static_cast<const char*>(p);
+    buf_.insert(buf_.end(), c, c + n);
+  }
+  std::FILE* f_;
+  bool dbl_;
+  std::vector<bool> ints_;
+  std::vector<char> buf_;
+  std::size_t n_ = 0;
+};
+
+// "element vertex N" and a comment padded so that the two lines always take kSlot bytes.
+constexpr std::size_t kSlot = 64;
+std::string count_slot(std::size_t n) {
+  std::string a = "element vertex " + std::to_string(n) + "\n", b = "comment";
+  const std::size_t used = a.size() + b.size() + 1;
+  b.append(kSlot - used, ' ');
+  return a + b + "\n";
+}
+}  // namespace
+
+std::size_t write_ply_streamed(const std::string& path, const Vec3d& o, const std::vector<std::string>& columns,
+                               const std::function<void(PlyPointSink&)>& produce) {
+  const bool dbl = std::fabs(o[0]) > 1e4 || std::fabs(o[1]) > 1e4 || std::fabs(o[2]) > 1e4;
+  std::size_t n = 0;
+  write_file_atomic(path, [&](std::FILE* f) {
+    std::string h = "ply\nformat binary_little_endian 1.0\ncomment written by roomtrace\n";
+    const long slot = static_cast<long>(h.size());
+    h += count_slot(0);
+    const char* xt = dbl ? "double" : "float";
+    for (const char* ax : {"x", "y", "z"}) h += std::string("property ") + xt + " " + ax + "\n";
+    std::vector<bool> ints;
+    for (auto& c : columns) {
+      ints.push_back(is_int_attr(c));
+      h += std::string("property ") + (ints.back() ? "int " : "float ") + c + "\n";
+    }
+    h += "end_header\n";
+    if (std::fwrite(h.data(), 1, h.size(), f) != h.size()) throw std::runtime_error("short write");
+    StreamSink sink(f, dbl, ints);
+    produce(sink);
+    sink.flush();
+    n = sink.count();
+    const std::string s = count_slot(n);
+    if (std::fseek(f, slot, SEEK_SET) != 0 || std::fwrite(s.data(), 1, s.size(), f) != s.size() || std::fseek(f, 0, SEEK_END) != 0)
+      throw std::runtime_error("cannot patch the vertex count");
+  });
+  return n;
+}
+
 }  // namespace roomtrace::io

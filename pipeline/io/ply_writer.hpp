@@ -1,5 +1,7 @@
 #pragma once
+#include <functional>
 #include <string>
+#include <vector>
 
 #include "pipeline/core/point_cloud.hpp"
 
@@ -13,5 +15,18 @@ struct PlyWriteOptions {
 // Writes world coordinates and every attribute (rgb as uchar red/green/blue, normal as
 // nx/ny/nz, label/instance/scan_id/surface/source as int, the rest float). Atomic.
 void write_ply(const std::string& path, const PointCloud& cloud, const PlyWriteOptions& opt = {});
+
+// A binary PLY written point by point, for clouds too large to hold (the reconstructed
+// cloud): float columns `columns` (int when the name is label/instance/scan_id/surface/
+// source/plane) after x y z. The vertex count, unknown until the end, is patched into a
+// header slot kept by a padded comment. Atomic like write_ply.
+class PlyPointSink {
+ public:
+  virtual ~PlyPointSink() = default;
+  virtual void add(const Vec3d& world, const float* values) = 0;  // values: one per column
+};
+// Returns the number of points written.
+std::size_t write_ply_streamed(const std::string& path, const Vec3d& offset, const std::vector<std::string>& columns,
+                               const std::function<void(PlyPointSink&)>& produce);
 
 }  // namespace roomtrace::io

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <deque>
+#include <malloc.h>
 #include <memory>
 
 #include "export/exporters.hpp"
@@ -162,6 +164,55 @@ std::vector<io::Scan> load_inputs(const JobInputs& a) {
   return io::read_inputs(a.files, m.get(), ro);
 }
 
+LoadedInputs load_merged(const JobInputs& a) {
+  if (a.files.empty() && a.manifest.empty()) throw InputError("give at least one INPUT file or --manifest");
+  std::unique_ptr<io::Manifest> m;
+  if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
+  io::ReadOptions ro;
+  ro.format = a.format;
+  ro.columns = a.columns;
+  LoadedInputs r;
+  std::vector<PointCloud> parts;
+  bool normals = false;
+  io::for_each_input(a.files, m.get(), ro, [&](io::Scan&& s) {
+    for (auto& w : s.warnings) r.warnings.push_back(w);
+    r.origins.push_back(s.cloud.origin);
+    r.files.push_back(s.file);
+    // Only the normals are read downstream (ingest); labels, colours, intensity go now.
+    std::deque<Attribute> keep;
+    for (auto& at : s.cloud.attributes_mut())
+      if (at.name == "normal" && at.components == 3) keep.push_back(std::move(at)), normals = true;
+    s.cloud.attributes_mut() = std::move(keep);
+    parts.push_back(std::move(s.cloud));
+    malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
+  });
+  std::size_t n = 0;
+  for (auto& p : parts) n += p.size();
+  PointCloud& all = r.cloud;
+  if (!parts.empty()) all.set_offset(parts[0].offset());
+  Attribute* nrm = normals ? &all.attribute("normal", 3) : nullptr;
+  all.reserve(n);  // once: pages are touched as scans are copied in and freed
+  for (std::size_t k = 0; k < parts.size(); ++k) {
+    PointCloud& p = parts[k];
+    const std::size_t n0 = all.size(), n1 = p.size();
+    const auto& o = p.offset();
+    const double d[3] = {o[0] - all.offset()[0], o[1] - all.offset()[1], o[2] - all.offset()[2]};
+    float* dst = all.grow(n1);
+    const float* src = p.xyz().data();
+    for (std::size_t i = 0; i < 3 * n1; ++i) dst[i] = static_cast<float>(src[i] + d[i % 3]);
+    all.scan_starts.push_back(n0);
+    if (nrm) {
+      const Attribute* pn = p.find("normal");
+      if (pn) nrm->data.insert(nrm->data.end(), pn->data.begin(), pn->data.end());
+      else nrm->data.resize(3 * (n0 + n1), 0.f);
+    }
+    all.dropped_nonfinite += p.dropped_nonfinite;
+    p = PointCloud();  // freed before the next scan is copied
+    malloc_trim(0);
+  }
+  return r;
+}
+
 json load_json_file(const std::string& path) {
   std::ifstream f(path);
   if (!f) throw InputError(path + ": cannot open");
@@ -187,29 +238,30 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   given.check();
   JobOptions opt = given;  // the whole job is validated before heavy work
   fs::create_directories(out_dir);
-  json timings = json::object();
+  json timings = json::object(), memory = json::object();
+  RssSampler rss;
   auto stage = [&](const char* name, auto&& fn) {
     ctx.check_cancel();
     ctx.progress(name, 0);
     const double t0 = now_seconds();
+    rss.restart();
     auto r = fn();
+    // The CLI keeps freed memory in the heap (main.cpp); a stage's large temporaries go
+    // back to the system here, so the next stage starts from what is really held.
+    malloc_trim(0);
     timings[name] = now_seconds() - t0;
+    memory[name] = std::round(rss.restart());
     ctx.progress(name, 100);
     return r;
   };
-  auto scans = stage("io", [&] { return load_inputs(in); });
-  std::vector<std::string> warnings;
-  std::vector<std::optional<Vec3d>> scan_origins;
-  for (auto& s : scans) {
-    for (auto& w : s.warnings) warnings.push_back(w);
-    scan_origins.push_back(s.cloud.origin);
-    if (!s.cloud.origin) warnings.push_back(s.file + ": no scanner origin known");
-  }
-  PointCloud all = merge_scans(scans);
-  const std::size_t n_scans = scans.size();
-  const std::string name = n_scans == 1 ? scans[0].file : !in.manifest.empty() ? in.manifest : std::to_string(n_scans) + " scans";
-  scans.clear();
-  scans.shrink_to_fit();
+  LoadedInputs loaded = stage("io", [&] { return load_merged(in); });
+  std::vector<std::string> warnings = std::move(loaded.warnings);
+  std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
+  for (std::size_t k = 0; k < scan_origins.size(); ++k)
+    if (!scan_origins[k]) warnings.push_back(loaded.files[k] + ": no scanner origin known");
+  PointCloud all = std::move(loaded.cloud);
+  const std::size_t n_scans = scan_origins.size();
+  const std::string name = n_scans == 1 ? loaded.files[0] : !in.manifest.empty() ? in.manifest : std::to_string(n_scans) + " scans";
   const std::size_t n_in = all.size();
   // Measure the cloud, level it when it is not z-up, and pick the profile it needs.
   IngestResult ing = stage("ingest", [&] { return ingest_cloud(all, scan_origins, name, opt.ingest); });
@@ -341,8 +393,11 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   });
   InpaintSummary isum;
   stage("reconstruct.inpaint", [&] {
-    PointCloud rec = reconstruct_surfaces(all, occ, opt.inpaint, isum, ctx);
-    io::write_ply((fs::path(out_dir) / "reconstructed.ply").string(), rec);
+    // Written as the points are made: the reconstructed cloud is about as large as the input.
+    io::write_ply_streamed((fs::path(out_dir) / "reconstructed.ply").string(), all.offset(), {"label", "surface", "source"},
+                           [&](io::PlyPointSink& out) {
+                             reconstruct_surfaces(all, occ, opt.inpaint, isum, [&](const Vec3d& w, const float* v) { out.add(w, v); }, ctx);
+                           });
     res.artifacts.push_back("reconstructed.ply");
     return 0;
   });
@@ -358,7 +413,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
                {"frame", frame_json}, {"profile", jprofile},
                {"rooms", jrooms}, {"walls", walls_json(storey)}, {"connections", connections_json(storey)}, {"scanners", storey.scanners}, {"warnings", warnings},
                {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans},
-                          {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()},
+                          {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()}, {"peak_rss_mb_by_stage", memory},
                           {"ingest", {{"spacing_m", me.spacing}, {"noise_m", me.noise}, {"neighbourhood_m", me.neighbourhood}, {"extent_m", me.extent},
                                       {"samples", me.samples}, {"seconds", ing.seconds}}},
                           {"planes", to_json(pr.summary)}, {"room", to_json(storey.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)},
@@ -381,6 +436,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     return 0;
   });
   res.model["stats"]["timings_s"] = timings;
+  res.model["stats"]["peak_rss_mb_by_stage"] = memory;
+  res.model["stats"]["peak_rss_mb"] = peak_rss_mb();
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
   res.artifacts.insert(res.artifacts.begin(), {"model.json", "plan.png", "model.glb", "model.obj", "model.mtl", "model.ifc"});
   return res;

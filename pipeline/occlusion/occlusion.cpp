@@ -274,6 +274,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
       if (p[0] >= a.x() && p[0] <= b.x() && p[1] >= a.y() && p[1] <= b.y() && p[2] >= a.z() && p[2] <= b.z()) near.push_back(static_cast<std::uint32_t>(i));
     }
   }
+  const Vector3d room_mid = 0.5 * (lo + hi);  // world
   for (auto& o : origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
   const bool need_behind = sum.origin_estimated && opt.see_through > 0;
   // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
@@ -292,7 +293,9 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
 
   // Occupied: the nearest point within `distance` of each cell (full-resolution points).
   // scan_id tells which scanner saw each point (merge_scans sets it); a single scan needs none.
-  const Attribute* sid = full.find("scan_id");
+  const Attribute* sid_attr = full.find("scan_id");
+  const bool sid = sid_attr || !full.scan_starts.empty();
+  const std::vector<std::size_t>& starts = full.scan_starts;
   std::vector<std::optional<Vector3d>> local_origin;
   for (auto& o : scan_origins) local_origin.push_back(o ? std::optional<Vector3d>(v3(*o) - offv) : std::nullopt);
   const bool one_scan = !sid && local_origin.size() == 1 && local_origin[0];
@@ -307,6 +310,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     const Vector3d u = v3(f.grid.u), v = v3(f.grid.v), o = v3(f.grid.origin) - offv;
     const double dl = f.d + f.n.dot(offv), inv = 1.0 / f.grid.cell, dist = opt.distance;
     const float nx = f.n.x(), ny = f.n.y(), nz = f.n.z();
+    std::size_t scan = 0;  // near is ascending: the scan of its points only moves forward
     for (std::size_t n = 0; n < near.size(); ++n) {
       if ((n & 0xfffff) == 0) ctx.check_cancel();
       const std::size_t i = near[n];
@@ -316,7 +320,9 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
       Vector3d q = Vector3d(p[0], p[1], p[2]);
       // A point off the plane (a window reveal, a frame) occupies the cell its scanner saw it
       // through: where the ray to it crosses the plane, not the foot of its normal.
-      const std::size_t k = sid ? static_cast<std::size_t>(sid->data[i]) : 0;
+      if (!sid_attr)
+        while (scan + 1 < starts.size() && starts[scan + 1] <= i) ++scan;
+      const std::size_t k = sid_attr ? static_cast<std::size_t>(sid_attr->data[i]) : scan;
       if ((sid || one_scan) && k < local_origin.size() && local_origin[k]) {
         {
           const Vector3d ray = q - *local_origin[k];
@@ -354,6 +360,13 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     for (std::size_t k = 0; k < frames.size(); ++k) res.surfaces[k].blocked = Image<std::uint8_t>(frames[k].grid.width, frames[k].grid.height, 0);
   // A blocked ray from a virtual viewpoint says nothing about where the real sensor went.
   const auto hidden = static_cast<std::uint8_t>(sum.origin_estimated && !opt.virtual_occlusion ? CellLabel::unobserved : CellLabel::occluded);
+  // With origins known and no surface_hit, one scanner that sees the cell decides it: the
+  // others are not traced, and the nearest go first (a cell is most often seen from its own room).
+  const bool first_sight = !opt.surface_hit && !need_behind && !sum.origin_estimated;
+  {
+    const Vector3d mid = room_mid - offv - v3(grid.min_local());
+    std::stable_sort(org.begin(), org.end(), [&](const Vector3d& a, const Vector3d& b) { return (a - mid).squaredNorm() < (b - mid).squaredNorm(); });
+  }
   const double t_ray = now_seconds();
   parallel_for(rows.size(), nt, [&](std::size_t job) {
     if ((job & 63) == 0) {
@@ -391,6 +404,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
           if (need_behind && blocked(grid, s.data(), dir.data(), T + opt.distance / cosi, T + opt.see_through / cosi, steps))
             behind[k].at(i, r) = 1;
           seen_empty = true;
+          if (first_sight) break;  // nothing another scanner finds can change the label
         } else {
           was_blocked = true;
         }

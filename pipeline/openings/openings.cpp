@@ -426,7 +426,9 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
 struct WallPoint {
   float u, v, e;
 };
-std::vector<WallPoint> wall_points(const PointCloud& cloud, const SurfaceLabels& s, double reach) {
+// keep: when given, only points whose u lies in one of these intervals.
+std::vector<WallPoint> wall_points(const PointCloud& cloud, const SurfaceLabels& s, double reach,
+                                   const std::vector<std::pair<double, double>>* keep = nullptr) {
   std::vector<WallPoint> out;
   const auto& g = s.grid;
   const double U = g.width * g.cell, V = g.height * g.cell;
@@ -439,6 +441,7 @@ std::vector<WallPoint> wall_points(const PointCloud& cloud, const SurfaceLabels&
     if (e < 0.02 || e > reach) continue;
     const double u = q[0] * g.u[0] + q[1] * g.u[1] + q[2] * g.u[2], v = q[0] * g.v[0] + q[1] * g.v[1] + q[2] * g.v[2];
     if (u < -0.2 || u > U + 0.2 || v < 0 || v > V) continue;
+    if (keep && std::none_of(keep->begin(), keep->end(), [&](const auto& k) { return u >= k.first && u <= k.second; })) continue;
     out.push_back({static_cast<float>(u), static_cast<float>(v), static_cast<float>(e)});
   }
   return out;
@@ -513,7 +516,9 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
     // the virtual viewpoint: an open leaf shadows its own gap), edged on its sides, with an
     // open leaf at one side is a door; the leaf is recorded on finals too.
     std::vector<WallPoint> wpts;
-    if (cloud) wpts = wall_points(*cloud, s, std::min(opt.max_width * 2.2, 4.0));
+    const double reach = std::min(opt.max_width * 2.2, 4.0);
+    const bool no_origin = !s.blocked.data.empty();
+    if (cloud && no_origin) wpts = wall_points(*cloud, s, reach);
     std::map<std::pair<int, int>, std::pair<bool, bool>> leaf_memo;  // (x0, x1, height bucket) -> leaf left / right
     auto leaves = [&](const Candidate& c) {
       auto key = std::make_pair(c.x0 * 4096 + c.x1, c.y1 / 10);
@@ -646,6 +651,15 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
     }
     std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.x0 < b.x0; });
     const double c = w.cell;
+    // With origins the points in front only name a door's leaf: those near the finals' sides
+    // (which grow by up to 3 cells below) are enough. All of a corridor wall's 4 m in front
+    // held 250 MB on the storey benchmark.
+    if (cloud && !no_origin && !finals.empty()) {
+      std::vector<std::pair<double, double>> keep;
+      const double m = 0.06 + 4 * c;
+      for (auto& f : finals) keep.push_back({f.x0 * c - m, f.x0 * c + m}), keep.push_back({f.x1 * c - m, f.x1 * c + m});
+      wpts = wall_points(*cloud, s, reach, &keep);
+    }
     auto world = [&](double u, double v) {
       return std::array<double, 3>{s.grid.origin[0] + u * s.grid.u[0] + v * s.grid.v[0], s.grid.origin[1] + u * s.grid.u[1] + v * s.grid.v[1],
                                    s.grid.origin[2] + u * s.grid.u[2] + v * s.grid.v[2]};

@@ -65,15 +65,26 @@ cv::Mat fill_depth(const cv::Mat& depth, const cv::Mat& mask, double radius_px, 
 
 PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                                 const Context& ctx) {
+  PointCloud out;
+  out.set_offset(full.offset());
+  std::vector<float> lab, surf, src;
+  reconstruct_surfaces(full, occ, opt, sum, [&](const Vec3d& w, const float* v) {
+    out.add_world(w[0], w[1], w[2]);
+    lab.push_back(v[0]), surf.push_back(v[1]), src.push_back(v[2]);
+  }, ctx);
+  out.attribute("label").data = std::move(lab);
+  out.attribute("surface").data = std::move(surf);
+  out.attribute("source").data = std::move(src);
+  return out;
+}
+
+void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
+                          const ReconstructEmit& emit, const Context& ctx) {
   opt.check();
   const double t0 = now_seconds();
-  const Vec3d off = full.offset();
-  PointCloud out;
-  out.set_offset(off);
-  std::vector<float> lab, surf, src;
   auto add = [&](const Vec3d& world, float l, float s, float so) {
-    out.add_world(world[0], world[1], world[2]);
-    lab.push_back(l), surf.push_back(s), src.push_back(so);
+    const float v[3] = {l, s, so};
+    emit(world, v);
   };
   std::mt19937_64 rng(opt.random_seed);
   const std::size_t ns = occ.surfaces.size();
@@ -214,11 +225,7 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
         ++sum.filled;
       }
   }
-  out.attribute("label").data = std::move(lab);
-  out.attribute("surface").data = std::move(surf);
-  out.attribute("source").data = std::move(src);
   sum.seconds = now_seconds() - t0;
-  return out;
 }
 
 }  // namespace roomtrace

@@ -4,6 +4,7 @@
 // depth spread of that surface as Gaussian noise, and put back in 3D; with the measured
 // surface points (clutter removed) they make the reconstructed cloud.
 #include <cstdint>
+#include <functional>
 #include <string>
 
 #include "pipeline/core/context.hpp"
@@ -31,5 +32,10 @@ struct InpaintSummary {
 // Opening cells stay empty. The labels of `occ` must already have their openings.
 PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                                 const Context& ctx = {});
+// The same points handed to `emit` (world position; values label, surface, source) as they
+// are made, in the same order: the job writes them straight to reconstructed.ply.
+using ReconstructEmit = std::function<void(const Vec3d& world, const float* values)>;
+void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
+                          const ReconstructEmit& emit, const Context& ctx = {});
 
 }  // namespace roomtrace

@@ -44,3 +44,20 @@ TEST(PointCloud, SubsetKeepsAttributes) {
   EXPECT_EQ(lo[0], 1.0);
   EXPECT_EQ(hi[0], 4.0);
 }
+
+TEST(PointCloud, ScanStartsNameEachPointsScanAndBecomeAnAttributeInSubsets) {
+  PointCloud c;
+  c.set_offset({0, 0, 0});
+  for (int i = 0; i < 10; ++i) c.add_world(i, 0, 0);
+  c.scan_starts = {0, 4, 4, 7};  // scan 2 is empty
+  EXPECT_EQ(c.scan_of(0), 0);
+  EXPECT_EQ(c.scan_of(3), 0);
+  EXPECT_EQ(c.scan_of(4), 2);
+  EXPECT_EQ(c.scan_of(6), 2);
+  EXPECT_EQ(c.scan_of(7), 3);
+  EXPECT_EQ(c.scan_of(9), 3);
+  PointCloud s = c.subset({1, 5, 8});
+  const Attribute* sid = s.find("scan_id");
+  ASSERT_NE(sid, nullptr);
+  EXPECT_EQ(sid->data, (std::vector<float>{0, 2, 3}));
+}

@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
+#include <iterator>
 
 #include "pipeline/io/ply_writer.hpp"
 #include "pipeline/io/readers.hpp"
@@ -101,6 +103,35 @@ TEST(Ply, WriterRoundTripsBinaryAndAscii) {
     EXPECT_EQ(s.cloud.find("label")->data[13], 6);
     EXPECT_EQ(s.cloud.find("rgb")->data[3 * 5], 200);
   }
+}
+
+TEST(Ply, StreamedWriterPatchesTheCountAndMatchesTheWholeCloudWriter) {
+  rt_test::TempDir tmp;
+  PointCloud c;
+  c.set_offset({0, 0, 0});
+  for (int i = 0; i < 123457; ++i) c.add_world(i * 0.001, 2.0, -i * 0.0005);
+  auto& lab = c.attribute("label");
+  auto& val = c.attribute("weight");
+  for (int i = 0; i < 123457; ++i) lab.data[i] = static_cast<float>(i % 3), val.data[i] = 0.25f * i;
+  io::write_ply(tmp.file("whole.ply"), c);
+  const std::size_t n = io::write_ply_streamed(tmp.file("streamed.ply"), c.offset(), {"label", "weight"}, [&](io::PlyPointSink& out) {
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      const float v[2] = {lab.data[i], val.data[i]};
+      out.add(c.world(i), v);
+    }
+  });
+  EXPECT_EQ(n, c.size());
+  io::Scan a = io::read_scan(tmp.file("whole.ply")), b = io::read_scan(tmp.file("streamed.ply"));
+  ASSERT_EQ(b.cloud.size(), 123457u);
+  EXPECT_EQ(a.cloud.xyz(), b.cloud.xyz());
+  EXPECT_EQ(a.cloud.find("label")->data, b.cloud.find("label")->data);
+  EXPECT_EQ(a.cloud.find("weight")->data, b.cloud.find("weight")->data);
+  // Nothing written: a header promising no points, not the placeholder's.
+  io::write_ply_streamed(tmp.file("empty.ply"), {0, 0, 0}, {"label"}, [](io::PlyPointSink&) {});
+  std::ifstream f(tmp.file("empty.ply"));
+  std::string text((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("\nelement vertex 0\ncomment"), std::string::npos);
+  EXPECT_EQ(text.substr(text.size() - 11), "end_header\n");
 }
 
 TEST(Ply, WriterKeepsMillimetresOfGeoreferencedClouds) {
