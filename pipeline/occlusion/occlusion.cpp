@@ -119,26 +119,48 @@ Frame make_frame(const RoomSurface& s, double cell, std::uint64_t max_cells) {
 bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double t0, double t1, std::size_t& steps) {
   const double vx = g.voxel(), inv = 1.0 / vx;
   const std::int64_t n[3] = {g.nx(), g.ny(), g.nz()};
+  constexpr int CB = OccupancyGrid::kCoarseBits, C = OccupancyGrid::kCoarse;
   std::int64_t ix[3];
   int step[3];
   double tmax[3], tdelta[3];
-  for (int k = 0; k < 3; ++k) {
-    const double p = o[k] + t0 * dir[k];
-    ix[k] = static_cast<std::int64_t>(std::floor(p * inv));
-    if (dir[k] > 0) {
-      step[k] = 1, tdelta[k] = vx / dir[k], tmax[k] = t0 + ((ix[k] + 1) * vx - p) / dir[k];
-    } else if (dir[k] < 0) {
-      step[k] = -1, tdelta[k] = -vx / dir[k], tmax[k] = t0 + (ix[k] * vx - p) / dir[k];
-    } else {
-      step[k] = 0, tdelta[k] = tmax[k] = std::numeric_limits<double>::infinity();
+  // The voxel walk (Amanatides & Woo) from parameter t; `force` pins axis `fa` to a voxel
+  // (the first one past a skipped block, which rounding of p could miss).
+  auto start = [&](double t, int fa, std::int64_t force) {
+    for (int k = 0; k < 3; ++k) {
+      const double p = o[k] + t * dir[k];
+      ix[k] = k == fa ? force : static_cast<std::int64_t>(std::floor(p * inv));
+      if (dir[k] > 0) {
+        step[k] = 1, tdelta[k] = vx / dir[k], tmax[k] = t + ((ix[k] + 1) * vx - p) / dir[k];
+      } else if (dir[k] < 0) {
+        step[k] = -1, tdelta[k] = -vx / dir[k], tmax[k] = t + (ix[k] * vx - p) / dir[k];
+      } else {
+        step[k] = 0, tdelta[k] = tmax[k] = std::numeric_limits<double>::infinity();
+      }
     }
-  }
+  };
+  start(t0, -1, 0);
   const std::uint64_t sx = 1, sy = static_cast<std::uint64_t>(n[0]), sz = sy * static_cast<std::uint64_t>(n[1]);
   for (;;) {
     ++steps;
-    if (ix[0] >= 0 && ix[1] >= 0 && ix[2] >= 0 && ix[0] < n[0] && ix[1] < n[1] && ix[2] < n[2] &&
-        g.bit(ix[0] * sx + ix[1] * sy + ix[2] * sz))
-      return true;
+    if (ix[0] >= 0 && ix[1] >= 0 && ix[2] >= 0 && ix[0] < n[0] && ix[1] < n[1] && ix[2] < n[2]) {
+      if (!g.coarse(ix[0] >> CB, ix[1] >> CB, ix[2] >> CB)) {
+        // An empty block (a room is mostly air): jump to where the ray leaves it.
+        double te = std::numeric_limits<double>::infinity();
+        int a = 0;
+        for (int k = 0; k < 3; ++k) {
+          if (dir[k] == 0) continue;
+          const std::int64_t b = ix[k] >> CB;
+          const double edge = (dir[k] > 0 ? (b + 1) * C : b * C) * vx, tk = (edge - o[k]) / dir[k];
+          if (tk < te) te = tk, a = k;
+        }
+        if (te > t1) return false;
+        const std::int64_t next = dir[a] > 0 ? ((ix[a] >> CB) + 1) * C : (ix[a] >> CB) * C - 1;
+        if (next < 0 || next >= n[a]) return false;  // leaving the grid for good
+        start(te, a, next);
+        continue;
+      }
+      if (g.bit(ix[0] * sx + ix[1] * sy + ix[2] * sz)) return true;
+    }
     const int a = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
     if (tmax[a] > t1) return false;
     // Leaving the grid for good: nothing more can be hit.

@@ -190,12 +190,16 @@ OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, const Vec3
                       " MiB; raise the occupancy voxel size or the memory limit");
   g.nx_ = dims[0], g.ny_ = dims[1], g.nz_ = dims[2];
   g.bits_.assign((static_cast<std::uint64_t>(g.nx_) * g.ny_ * g.nz_ + 63) / 64, 0);
+  g.cnx_ = (g.nx_ + kCoarse - 1) >> kCoarseBits, g.cny_ = (g.ny_ + kCoarse - 1) >> kCoarseBits, g.cnz_ = (g.nz_ + kCoarse - 1) >> kCoarseBits;
+  g.coarse_.assign((static_cast<std::uint64_t>(g.cnx_) * g.cny_ * g.cnz_ + 63) / 64, 0);
   for (std::size_t i = 0; i < c.size(); ++i) {
     const float* p = c.local(i);
     const std::int64_t ix = g.index(p[0], 0), iy = g.index(p[1], 1), iz = g.index(p[2], 2);
     if (ix < 0 || iy < 0 || iz < 0 || ix >= g.nx_ || iy >= g.ny_ || iz >= g.nz_) continue;
     std::uint64_t k = (static_cast<std::uint64_t>(iz) * g.ny_ + iy) * g.nx_ + ix;
     g.bits_[k >> 6] |= 1ull << (k & 63);
+    k = (static_cast<std::uint64_t>(iz >> kCoarseBits) * g.cny_ + (iy >> kCoarseBits)) * g.cnx_ + (ix >> kCoarseBits);
+    g.coarse_[k >> 6] |= 1ull << (k & 63);
   }
   return g;
 }

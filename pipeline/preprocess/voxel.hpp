@@ -35,6 +35,13 @@ class OccupancyGrid {
                              std::uint64_t max_bytes = 2ull << 30);
   // Raw bit of a voxel inside the grid (no bounds check; the ray walker's hot path).
   bool bit(std::uint64_t k) const { return (bits_[k >> 6] >> (k & 63)) & 1u; }
+  // Blocks of kCoarse^3 voxels with any voxel occupied: a ray walker skips empty blocks
+  // (a room is mostly air) instead of stepping through each voxel. Block indices = voxel >> kCoarseBits.
+  static constexpr int kCoarseBits = 3, kCoarse = 1 << kCoarseBits;
+  bool coarse(std::int64_t bx, std::int64_t by, std::int64_t bz) const {
+    const std::uint64_t k = (static_cast<std::uint64_t>(bz) * cny_ + by) * cnx_ + bx;
+    return (coarse_[k >> 6] >> (k & 63)) & 1u;
+  }
   bool occupied(std::int64_t ix, std::int64_t iy, std::int64_t iz) const {
     if (ix < 0 || iy < 0 || iz < 0 || ix >= nx_ || iy >= ny_ || iz >= nz_) return false;
     std::uint64_t k = (static_cast<std::uint64_t>(iz) * ny_ + iy) * nx_ + ix;
@@ -53,8 +60,8 @@ class OccupancyGrid {
   std::size_t count() const;
 
  private:
-  std::vector<std::uint64_t> bits_;
-  std::int64_t nx_ = 0, ny_ = 0, nz_ = 0;
+  std::vector<std::uint64_t> bits_, coarse_;
+  std::int64_t nx_ = 0, ny_ = 0, nz_ = 0, cnx_ = 0, cny_ = 0, cnz_ = 0;
   double voxel_ = 1, inv_ = 1;
   Vec3d min_{0, 0, 0};
 };
