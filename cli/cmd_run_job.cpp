@@ -2,6 +2,7 @@
 // workers). Reads DIR/job.json ({"options": {...}}) and DIR/input/scans.json, writes into
 // DIR/WORK (--work, default "work"; the daemon names each attempt's folder); reports on stdout, one line each: "progress STAGE PERCENT", then
 // "artifacts [names]" or "error MESSAGE". Exit 0 ok, 1 bad input, 2 bad options, 3 cancelled.
+// --threads N caps the pipeline's threads (the daemon's job_threads; 0 = all cores).
 #include <csignal>
 #include <filesystem>
 #include <iostream>
@@ -22,12 +23,15 @@ extern "C" void on_term(int) { g_cancel = true; }
 Run add_run_job(CLI::App& app) {
   auto dir = std::make_shared<std::string>();
   auto work = std::make_shared<std::string>("work");
+  auto threads = std::make_shared<int>(0);
   CLI::App* sub = app.add_subcommand("run-job", "Run one daemon job folder (used by `roomtrace serve`)");
   sub->group("");  // internal
   sub->add_option("dir", *dir, "job folder")->required();
   sub->add_option("--work", *work, "output folder inside DIR");
-  return [dir, work]() {
+  sub->add_option("--threads", *threads, "threads of the pipeline's parallel stages (0 = all cores)")->check(CLI::NonNegativeNumber);
+  return [dir, work, threads]() {
     std::signal(SIGTERM, on_term);
+    set_job_threads(*threads);
     namespace fs = std::filesystem;
     auto say = [](const std::string& line) { std::cout << line << "\n" << std::flush; };
     try {

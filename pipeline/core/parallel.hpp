@@ -1,6 +1,8 @@
 #pragma once
 // Runs fn(job) for job in [0, jobs) on `threads` threads (0 = all cores), jobs taken in order
 // from a shared counter; the first exception thrown by any job is rethrown after all stop.
+// set_max_threads(n) caps every stage of this process at n threads (the daemon's
+// `job_threads`, passed to `roomtrace run-job --threads`); 0 = no cap.
 #include <algorithm>
 #include <atomic>
 #include <cstddef>
@@ -11,8 +13,16 @@
 
 namespace roomtrace {
 
+inline std::atomic<int>& max_threads() {
+  static std::atomic<int> cap{0};
+  return cap;
+}
+inline void set_max_threads(int n) { max_threads() = std::max(0, n); }
+
 inline int thread_count(int requested) {
-  return requested > 0 ? requested : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int n = requested > 0 ? requested : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int cap = max_threads();
+  return cap > 0 ? std::min(n, cap) : n;
 }
 
 template <class F>

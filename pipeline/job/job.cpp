@@ -4,12 +4,14 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <opencv2/core/utility.hpp>
 
 #include "export/exporters.hpp"
 #include "export/plan.hpp"
 #include "pipeline/core/atomic_file.hpp"
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/json_fields.hpp"
+#include "pipeline/core/parallel.hpp"
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/io/ply_writer.hpp"
 #include "pipeline/occlusion/occlusion_json.hpp"
@@ -181,6 +183,11 @@ PointCloud merge_scans(const std::vector<io::Scan>& scans) {
     all.append(c);
   }
   return all;
+}
+
+void set_job_threads(int n) {
+  set_max_threads(n);
+  cv::setNumThreads(n > 0 ? n : -1);  // -1: OpenCV's default (all cores)
 }
 
 JobResult run_job(const JobInputs& in, const JobOptions& given, const std::string& out_dir, const Context& ctx) {

@@ -82,4 +82,9 @@ struct JobResult {
 // OptionError, RoomError or Cancelled; progress goes to ctx.
 JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string& out_dir, const Context& ctx = {});
 
+// Caps every parallel stage of this process (the pipeline's own thread pools and OpenCV's)
+// at n threads; 0 = all cores (the default). `roomtrace run-job --threads N`, set by the
+// daemon's `job_threads`.
+void set_job_threads(int n);
+
 }  // namespace roomtrace

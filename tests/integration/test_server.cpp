@@ -641,9 +641,12 @@ TEST(ServerConfig, ExampleConfigLoadsAndEnvironmentOverrides) {
   EXPECT_EQ(c.listen, "127.0.0.1:8080");
   setenv("ROOMTRACE_MAX_QUEUE", "7", 1);
   setenv("ROOMTRACE_LISTEN", "127.0.0.1:9999", 1);
+  setenv("ROOMTRACE_JOB_THREADS", "1", 1);
   c = roomtrace::server::load_config(example);
   EXPECT_EQ(c.max_queue, 7);
   EXPECT_EQ(c.port(), 9999);
+  EXPECT_EQ(c.job_threads, 1);
+  unsetenv("ROOMTRACE_JOB_THREADS");
   setenv("ROOMTRACE_MAX_QUEUE", "many", 1);
   EXPECT_THROW(roomtrace::server::load_config(example), std::exception);
   unsetenv("ROOMTRACE_MAX_QUEUE");
