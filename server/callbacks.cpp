@@ -168,20 +168,29 @@ int Notifier::deliver(const Callback& c, std::string& error) {
     beast::flat_buffer buf;
     http::response<http::string_body> res;
     beast::error_code ec;
+    const auto done = [&](beast::error_code e, auto&&...) { ec = e; };
+    const auto wait = [&] {
+      ioc.run();
+      ioc.restart();
+      return !ec;
+    };
+    // Connect (TCP), then over `s` (plain or TLS) write the request and read the answer;
+    // each step has its own timeout.
+    const auto connect = [&](beast::tcp_stream& t) {
+      t.expires_after(timeout);
+      t.async_connect(eps, done);
+      return wait();
+    };
+    const auto exchange = [&](auto& s) {
+      beast::get_lowest_layer(s).expires_after(timeout);
+      http::async_write(s, req, done);
+      if (wait()) http::async_read(s, buf, res, done);
+      return wait();
+    };
     if (u->scheme == "http") {
       beast::tcp_stream s(ioc);
-      s.expires_after(timeout);
-      s.async_connect(eps, [&](beast::error_code e, const tcp::endpoint&) { ec = e; });
-      ioc.run();
-      ioc.restart();
-      if (ec) return error = "connect: " + ec.message(), 0;
-      s.expires_after(timeout);
-      http::async_write(s, req, [&](beast::error_code e, std::size_t) { ec = e; });
-      ioc.run();
-      ioc.restart();
-      if (!ec) http::async_read(s, buf, res, [&](beast::error_code e, std::size_t) { ec = e; });
-      ioc.run();
-      if (ec) return error = ec.message(), 0;
+      if (!connect(s)) return error = "connect: " + ec.message(), 0;
+      if (!exchange(s)) return error = ec.message(), 0;
     } else {
       asio::ssl::context ctx(asio::ssl::context::tls_client);
       ctx.set_default_verify_paths();
@@ -189,21 +198,11 @@ int Notifier::deliver(const Callback& c, std::string& error) {
       beast::ssl_stream<beast::tcp_stream> s(ioc, ctx);
       s.set_verify_callback(asio::ssl::host_name_verification(u->host));
       SSL_set_tlsext_host_name(s.native_handle(), u->host.c_str());
+      if (!connect(beast::get_lowest_layer(s))) return error = "connect: " + ec.message(), 0;
       beast::get_lowest_layer(s).expires_after(timeout);
-      beast::get_lowest_layer(s).async_connect(eps, [&](beast::error_code e, const tcp::endpoint&) { ec = e; });
-      ioc.run();
-      ioc.restart();
-      if (ec) return error = "connect: " + ec.message(), 0;
-      s.async_handshake(asio::ssl::stream_base::client, [&](beast::error_code e) { ec = e; });
-      ioc.run();
-      ioc.restart();
-      if (ec) return error = "TLS: " + ec.message(), 0;
-      http::async_write(s, req, [&](beast::error_code e, std::size_t) { ec = e; });
-      ioc.run();
-      ioc.restart();
-      if (!ec) http::async_read(s, buf, res, [&](beast::error_code e, std::size_t) { ec = e; });
-      ioc.run();
-      if (ec) return error = ec.message(), 0;
+      s.async_handshake(asio::ssl::stream_base::client, done);
+      if (!wait()) return error = "TLS: " + ec.message(), 0;
+      if (!exchange(s)) return error = ec.message(), 0;
     }
     return static_cast<int>(res.result_int());
   } catch (const std::exception& e) {

@@ -28,16 +28,9 @@
 #include "server/config.hpp"
 #include "server/http_server.hpp"
 
-namespace fs = std::filesystem;
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace asio = boost::asio;
-using tcp = asio::ip::tcp;
-using nlohmann::json;
-
 #include "tests/integration/daemon.hpp"
 
-using namespace rt_daemon;
+using namespace rt_daemon;  // fs, beast, http, asio, tcp, json, the Daemon and its client
 
 namespace {
 
