@@ -10,7 +10,8 @@ jobs=${JOBS:-$(nproc)}
 
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j "$jobs"
-(cd build && ctest --output-on-failure -j "$jobs")
+# ROOMTRACE_PG_FULL: the 30-job multi-daemon kill test (about 40 s), in the Release suite only
+(cd build && ROOMTRACE_PG_FULL=1 ctest --output-on-failure -j "$jobs")
 
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Debug -DROOMTRACE_BENCH=OFF
 cmake --build build-asan -j "$jobs"

@@ -4,6 +4,9 @@
 // who holds which lease.
 #include <libpq-fe.h>
 
+#include <cstdlib>
+#include <random>
+
 #include "server/store.hpp"
 #include "tests/integration/daemon.hpp"
 
@@ -244,23 +247,35 @@ TEST(PgStore, BadStoresStopTheStartWithOneLine) {
   fs::remove_all(dir);
 }
 
-// Three daemons, one database, one data root; jobs submitted round-robin; one daemon
-// killed mid-job and left dead (its lease runs out), another killed and restarted at once
-// (its slot's dead runs go back at start).
-TEST(PgServer, ThreeDaemonsOneQueueSurviveKillNine) {
+// Three daemons, one database, one data root; jobs submitted round-robin; daemons killed
+// (-9) mid-job, each kill either left dead until another daemon has its job (lease
+// expiry) and then restarted, or restarted at once (its slot's dead runs go back at
+// start). Every job ends successful, its artifacts equal a single-daemon run of its input,
+// one published attempt, none left running, the killed runs retried.
+namespace {
+
+struct Kill {
+  int daemon;       // which of the three
+  bool leave_dead;  // until the lease runs out; else restarted at once
+};
+
+void three_daemons_one_queue(int njobs, const std::vector<Kill>& kills, bool random_moments) {
   Cluster pg;
   NEED_POSTGRES(pg);
   const std::string url = pg.create_db("queue");
   Inputs in(3, 0.5, 101);
-  const int njobs = 9;
   const double lease = 3;
 
-  // The single-daemon reference (SQLite), one run per input.
+  // The single-daemon reference (SQLite), one run per input; its shortest run bounds the
+  // random moment of a kill after a job started.
   std::vector<std::map<std::string, std::string>> want;
+  double shortest = 1e9;
   {
     Daemon ref(json{{"workers", 1}});
     for (std::size_t k = 0; k < in.ply.size(); ++k) {
+      const double t0 = now_s();
       json s = ref.wait(ref.job(ref.upload(in.ply[k]), in.origin[k]), {"successful", "failed"});
+      shortest = std::min(shortest, now_s() - t0);
       ASSERT_EQ(s["status"], "successful") << s.dump();
       want.push_back(fingerprint(ref, s));
     }
@@ -281,65 +296,97 @@ TEST(PgServer, ThreeDaemonsOneQueueSurviveKillNine) {
     input_of.push_back(i);
   }
 
-  // A job running on daemon `k`, once one is.
-  auto running_on = [&](int k, const std::string& not_this) -> std::string {
-    const std::string node = d[k]->node();
-    for (int t = 0; t < 3000; ++t) {
-      auto r = Cluster::query(url, "SELECT id FROM jobs WHERE status = 'running' AND lease_owner = '" + node + "' AND id <> '" + not_this + "' LIMIT 1");
-      if (!r.empty()) return r[0][0];
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    return "";
+  std::mt19937 rng(std::random_device{}());
+  std::set<std::string> interrupted;  // each kill takes another job, so each kill is one more retried job
+  auto running_of = [&](const std::string& node) {
+    std::vector<std::string> out;
+    for (auto& r : Cluster::query(url, "SELECT id FROM jobs WHERE status = 'running' AND lease_owner = '" + node + "'"))
+      if (!interrupted.count(r[0])) out.push_back(r[0]);
+    return out;
   };
-  // 1. Killed and left dead: another daemon takes the job once the lease is out.
-  const std::string dead_node = d[0]->node();
-  const std::string x = running_on(0, "");
-  ASSERT_FALSE(x.empty());
-  d[0]->stop(SIGKILL);
-  const double killed = now_s();
-  double failover = -1;
-  while (now_s() - killed < lease + 30) {
-    if (owner_of(url, x) != dead_node) {  // back in the queue, or already taken by another daemon
-      failover = now_s() - killed;
-      break;
+  for (const Kill& kill : kills) {
+    Daemon& v = *d[static_cast<std::size_t>(kill.daemon)];
+    const std::string node = v.node();
+    // Once a job runs on it: at once, or at a random moment within the shortest run (tried
+    // again if the job ended meanwhile).
+    bool hit = false;
+    for (int tries = 0; tries < 20 && !hit; ++tries) {
+      std::vector<std::string> mine;
+      for (int t = 0; t < 3000 && mine.empty(); ++t) {
+        mine = running_of(node);
+        if (mine.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      ASSERT_FALSE(mine.empty()) << "no job ran on daemon " << kill.daemon;
+      if (random_moments) {
+        std::this_thread::sleep_for(std::chrono::duration<double>(std::uniform_real_distribution<double>(0, 0.6 * shortest)(rng)));
+        hit = running_of(node) == mine;
+      } else {
+        hit = true;
+      }
     }
-    auto st = Cluster::query(url, "SELECT status FROM jobs WHERE id = '" + x + "'");
-    if (st[0][0] == "successful") {
-      failover = now_s() - killed;
-      break;
+    ASSERT_TRUE(hit);
+    v.stop(SIGKILL);
+    const double killed = now_s();
+    std::vector<std::string> mine = running_of(node);  // what it held when it died (it writes nothing any more)
+    ASSERT_EQ(mine.size(), 1u) << "daemon " << kill.daemon << " was killed between two jobs";
+    const std::string x = mine[0];
+    interrupted.insert(x);
+    std::cerr << "daemon " << kill.daemon << " killed (-9) while running " << x << "\n";
+    if (kill.leave_dead) {
+      double failover = -1;
+      while (now_s() - killed < lease + 30) {
+        auto st = Cluster::query(url, "SELECT status FROM jobs WHERE id = '" + x + "'");
+        if (owner_of(url, x) != node || st[0][0] == "successful") {  // back in the queue, or already taken by another daemon
+          failover = now_s() - killed;
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+      ASSERT_GE(failover, 0);
+      EXPECT_LT(failover, lease + 5) << "the job of the dead daemon was free for others after " << failover << " s";
+      std::cerr << "failover after " << failover << " s (lease " << lease << " s)\n";
+      v.start();
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      v.start();
+      EXPECT_NE(v.log().find("1 interrupted job(s) requeued"), std::string::npos) << v.log();
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  ASSERT_GE(failover, 0);
-  EXPECT_LT(failover, lease + 5) << "the job of the dead daemon was free for others after " << failover << " s";
-  std::cerr << "failover after " << failover << " s (lease " << lease << " s)\n";
-  // 2. Killed and restarted at once.
-  const std::string y = running_on(1, x);
-  ASSERT_FALSE(y.empty());
-  d[1]->stop(SIGKILL);
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  d[1]->start();
-  EXPECT_NE(d[1]->log().find("1 interrupted job(s) requeued"), std::string::npos) << d[1]->log();
-  d[0]->start();
 
   int retried = 0;
   for (int k = 0; k < njobs; ++k) {
-    json s = d[k % 3]->wait(ids[k], {"successful", "failed"}, {}, 300);
+    json s = d[static_cast<std::size_t>(k % 3)]->wait(ids[static_cast<std::size_t>(k)], {"successful", "failed"}, {}, 300);
     ASSERT_EQ(s["status"], "successful") << s.dump();
-    EXPECT_EQ(fingerprint(*d[(k + 2) % 3], s), want[static_cast<std::size_t>(input_of[k])]) << ids[k];
-    if (ids[k] == x || ids[k] == y) EXPECT_GE(s["attempts"].get<int>(), 2) << s.dump();
+    EXPECT_EQ(fingerprint(*d[static_cast<std::size_t>((k + 2) % 3)], s), want[static_cast<std::size_t>(input_of[static_cast<std::size_t>(k)])]) << ids[k];
+    if (interrupted.count(ids[static_cast<std::size_t>(k)])) EXPECT_GE(s["attempts"].get<int>(), 2) << s.dump();
     retried += s["attempts"].get<int>() > 1;
     // Exactly one published attempt, the one the status names.
     std::vector<std::string> dirs;
-    for (auto& e : fs::directory_iterator(root + "/d/jobs/" + ids[k]))
+    for (auto& e : fs::directory_iterator(root + "/d/jobs/" + ids[static_cast<std::size_t>(k)]))
       if (e.is_directory() && e.path().filename() != "input") dirs.push_back(e.path().filename().string());
     EXPECT_EQ(dirs, std::vector<std::string>{"out-" + std::to_string(s["attempts"].get<int>())}) << ids[k];
   }
-  EXPECT_GE(retried, 2);
+  EXPECT_GE(retried, static_cast<int>(interrupted.size()));
+  std::cerr << njobs << " jobs successful, " << retried << " retried\n";
   EXPECT_EQ(Cluster::query(url, "SELECT COUNT(*) FROM jobs WHERE status <> 'successful'")[0][0], "0");
+  EXPECT_EQ(Cluster::query(url, "SELECT COUNT(*) FROM jobs")[0][0], std::to_string(njobs));
   EXPECT_EQ(d[2]->get("/v1/jobs?limit=100").js()["items"].size(), static_cast<std::size_t>(njobs));  // the list, from any daemon
   d.clear();
   fs::remove_all(root);
+}
+
+}  // namespace
+
+// CI: 9 jobs; one daemon killed and left dead, another killed and restarted at once.
+TEST(PgServer, ThreeDaemonsOneQueueSurviveKillNine) { three_daemons_one_queue(9, {{0, true}, {1, false}}, false); }
+
+// The full case (opt-in, about 2-4 min on 2 cores: ROOMTRACE_PG_FULL=1 ctest -R
+// PgServerFull): 30 jobs, one daemon killed twice at random moments mid-job (first left
+// dead past its lease, then restarted at once).
+TEST(PgServerFull, ThirtyJobsOneDaemonKilledTwiceAtRandomMoments) {
+  const char* full = std::getenv("ROOMTRACE_PG_FULL");
+  if (!full || std::string(full) != "1") GTEST_SKIP() << "opt-in: ROOMTRACE_PG_FULL=1";
+  three_daemons_one_queue(30, {{0, true}, {0, false}}, true);
 }
 
 // A daemon paused (SIGSTOP) past its lease loses the job to the other; resumed, its late
