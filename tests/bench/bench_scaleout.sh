@@ -100,7 +100,7 @@ J=$(job "$A" "$UP")
 until curl -s "$A/v1/jobs/$J" | grep -q '"successful"'; do sleep 0.2; done
 rps=() p99=()
 for r in $(seq "$REPS"); do
-  for _ in $(seq 15); do job "$B" "$UP" > /dev/null; done  # more than 10 s of work for B's worker
+  for _ in $(seq 30); do job "$B" "$UP" > /dev/null; done  # more than 10 s of work for B's worker
   until [ "$(psql reads "SELECT COUNT(*) FROM jobs WHERE status = 'running'")" != "0" ]; do sleep 0.05; done
   out=$(wrk -t2 -c32 -d10s --latency "$A/v1/jobs/$J")
   q=$(echo "$out" | awk '/Requests\/sec/ {print $2}')
