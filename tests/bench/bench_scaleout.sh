@@ -8,12 +8,15 @@
 # hits both alike); the load average is printed with each.
 #   bash tests/bench/bench_scaleout.sh [build/bin/roomtrace] [jobs=40] [reps=3]
 #   THREADS="1 0"  the job_threads values the drain is measured with
+#   SECTIONS="drain reads failover"  which measurements run
 set -euo pipefail
 shopt -s inherit_errexit  # a failing command inside $(...) stops the run too
 BIN=$(realpath "${1:-build/bin/roomtrace}")
 N=${2:-40}
 REPS=${3:-3}
 THREADS=${THREADS:-1 0}
+SECTIONS=${SECTIONS:-drain reads failover}
+want() { case " $SECTIONS " in *" $1 "*) return 0;; esac; return 1; }
 PGBIN=$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -1)
 T=$(mktemp -d)
 AS=""
@@ -77,6 +80,7 @@ drain() {
   killall_in "$root"
 }
 
+if want drain; then
 echo "== drain of $N small jobs (office seed 31, step 0.4), daemons x 1 worker, $(nproc) cores, median of $REPS"
 dbn=0
 for th in $THREADS; do
@@ -91,7 +95,10 @@ for th in $THREADS; do
   python3 -c "print(f'job_threads $th: 1 daemon: $T1 s ({$N/$T1:.2f} jobs/s); 2 daemons: $T2 s ({$N/$T2:.2f} jobs/s); speed-up {$T1/$T2:.2f}x (medians)')"
 done
 
-echo "== GET /v1/jobs/{id} from a daemon on PostgreSQL while the other runs jobs (wrk -t2 -c32 -d10s), median of $REPS"
+fi
+
+if want reads; then
+echo "== GET /v1/jobs/{id} from a daemon on PostgreSQL while both daemons run jobs (wrk -t2 -c32 -d10s), median of $REPS"
 psql postgres "CREATE DATABASE reads"
 A=$(start reads "$T/reads" a 30)
 B=$(start reads "$T/reads" b 30)
@@ -100,8 +107,11 @@ J=$(job "$A" "$UP")
 until curl -s "$A/v1/jobs/$J" | grep -q '"successful"'; do sleep 0.2; done
 rps=() p99=()
 for r in $(seq "$REPS"); do
-  for _ in $(seq 30); do job "$B" "$UP" > /dev/null; done  # more than 10 s of work for B's worker
-  until [ "$(psql reads "SELECT COUNT(*) FROM jobs WHERE status = 'running'")" != "0" ]; do sleep 0.05; done
+  # Jobs queued faster than the two workers take them (curl alone, ~10 ms each), more
+  # than the 10 s of wrk need (~1-2 s a job per worker).
+  for _ in $(seq 40); do
+    curl -sf -o /dev/null -X POST -H 'Content-Type: application/json' -d "{\"scans\":[{\"upload\":\"$UP\",\"origin\":$ORIGIN}]}" "$B/v1/jobs"
+  done
   out=$(wrk -t2 -c32 -d10s --latency "$A/v1/jobs/$J")
   q=$(echo "$out" | awk '/Requests\/sec/ {print $2}')
   p=$(echo "$out" | awk '$1 == "99%" {v=$2; if (v ~ /us$/) {sub(/us/, "", v); v/=1000} else if (v ~ /ms$/) {sub(/ms/, "", v)} else if (v ~ /s$/) {sub(/s/, "", v); v*=1000}; print v}')
@@ -111,7 +121,9 @@ for r in $(seq "$REPS"); do
 done
 echo "status reads: $(median "${rps[@]}") req/s, p99 $(median "${p99[@]}") ms (medians)"
 killall_in "$T/reads"
+fi
 
+if want failover; then
 echo "== failover: a daemon killed (-9) mid-job, lease_s 5; seconds until another daemon runs it, $REPS trials"
 psql postgres "CREATE DATABASE fo"
 fos=()
@@ -136,3 +148,4 @@ while [ "${#fos[@]}" -lt "$REPS" ] && [ "$trial" -lt $((REPS * 3)) ]; do
   killall_in "$root"
 done
 echo "failover: $(median "${fos[@]}") s (median of ${#fos[@]}; lease 5 s, target <= 10 s)"
+fi
