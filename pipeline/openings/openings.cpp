@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -58,8 +59,9 @@ struct WallImages {
   cv::Mat gray;                   // top-down: the 8-bit depth/label image the edges come from
   cv::Mat edges;                  // top-down (image convention), 0/255
   cv::Mat edges_v, edges_h;       // the edge pixels whose gradient is mostly along x (vertical lines) / y
-  // occupied, occluded, empty, "opening-like" (empty or recessed), depth moments, edges
-  Integral occ, occl, emp, open_like, wall, n, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz, ecol, erow;
+  // occupied, occluded, empty, "opening-like" (empty or recessed), wall, measured wall cells
+  // (not sampling gaps) and their depth, depth moments, edges
+  Integral occ, occl, emp, open_like, wall, mwall, mwz, n, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz, ecol, erow;
 };
 
 std::uint8_t lab_at(const WallImages& w, int x, int y) { return w.lab[static_cast<std::size_t>(y) * w.W + x]; }
@@ -85,7 +87,8 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
   Integral nd, sd;
   nd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? 1.0 : 0.0; });
   sd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? depth_at(w, x, y) : 0.0; });
-  std::vector<std::uint8_t> eff(w.lab.size());
+  std::vector<std::uint8_t> eff(w.lab.size()), measured(w.lab.size());
+  for (std::size_t i = 0; i < w.lab.size(); ++i) measured[i] = w.lab[i] == kOcc && !std::isnan(w.depth[i]);
   for (int y = 0; y < w.H; ++y)
     for (int x = 0; x < w.W; ++x) {
       const std::size_t i = static_cast<std::size_t>(y) * w.W + x;
@@ -157,6 +160,12 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
     const float d = depth_at(w, x, y);
     return lab_at(w, x, y) == kOcc && std::fabs(d) <= 0.025f ? 1.0 : 0.0;
   });
+  auto mwall = [&](int x, int y) {
+    const std::size_t i = static_cast<std::size_t>(y) * w.W + x;
+    return measured[i] && lab_at(w, x, y) == kOcc && std::fabs(w.depth[i]) <= 0.025f;
+  };
+  w.mwall.build(w.W, w.H, [&](int x, int y) { return mwall(x, y) ? 1.0 : 0.0; });
+  w.mwz.build(w.W, w.H, [&](int x, int y) { return mwall(x, y) ? double(depth_at(w, x, y)) : 0.0; });
   auto occd = [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)); };
   const double c = w.cell;
   w.n.build(w.W, w.H, [&](int x, int y) { return occd(x, y) ? 1.0 : 0.0; });
@@ -340,19 +349,46 @@ void debug_images(const std::string& dir, const std::string& id, const WallImage
   for (auto& c : finals) cv::rectangle(cr, {c.x0, w.H - c.y1}, {c.x1 - 1, w.H - 1 - c.y0}, cv::Scalar(0, 255, 0), 1);
   std::vector<std::uint8_t> b2(cr.datastart, cr.dataend);
   write_png_rgb((fs::path(dir) / (id + "_candidates.png")).string(), w.W, w.H, b2);
+  // Every candidate as text: cells [x0, x1) x [y0, y1) from the bottom, SVM decision,
+  // selection score and features; the finals after them.
+  std::FILE* f = std::fopen((fs::path(dir) / (id + "_candidates.txt")).string().c_str(), "w");
+  if (!f) return;
+  auto put = [&](const char* tag, const Candidate& c) {
+    std::fprintf(f, "%s %d %d %d %d dec %.3f score %.4f", tag, c.x0, c.x1, c.y0, c.y1, c.decision, c.score);
+    for (float v : c.f) std::fprintf(f, " %.3g", v);
+    std::fprintf(f, "\n");
+  };
+  for (auto& l : lines) std::fprintf(f, "line %d %d %d %d\n", l[0], w.H - l[1], l[2], w.H - l[3]);  // bottom-up rows
+  for (auto& c : cands) put(c.accepted ? "acc" : "rej", c);
+  for (auto& c : finals) put("final", c);
+  std::fclose(f);
 }
 
-// Wall across a rectangle: a run of at least `run` columns (or rows) each measured on the
-// plane over 60 % of the rectangle's height (width). Two doors and the pier between them are
-// two openings, not one; a mullion or a pipe (narrower, or off the plane) is no pier.
+// Wall across a rectangle: a run of at least `run` columns (or rows), each on the plane over
+// 60 % of the rectangle's height (width) and crossed by no opening (fewer than 10 % of its
+// cells opening-like), and flush with the wall around the rectangle (mean depth of its
+// measured wall cells within 1 cm of theirs; sampling gaps take their neighbours' depth and
+// would mix a fan's with a pipe's). Two doors and the pier between them are two openings,
+// not one; a mullion or a pipe (narrower, or off the plane) is no pier, and neither is a fan
+// mounted in a window 2 cm behind the plane, nor one with the window open above or below it.
 bool wall_strip(const WallImages& w, int x0, int x1, int y0, int y1, int run) {
   const double h = y1 - y0, wd = x1 - x0;
+  const double band_n = w.mwall.sum(x0 - 3, y0 - 3, x1 + 3, y1 + 3) - w.mwall.sum(x0, y0, x1, y1);
+  const double band_z = band_n >= 10 ? (w.mwz.sum(x0 - 3, y0 - 3, x1 + 3, y1 + 3) - w.mwz.sum(x0, y0, x1, y1)) / band_n : 0.0;
+  auto flush = [&](int a0, int b0, int a1, int b1) {
+    const double n = w.mwall.sum(a0, b0, a1, b1);
+    return n == 0 || std::fabs(w.mwz.sum(a0, b0, a1, b1) / n - band_z) <= 0.01;
+  };
   int k = 0;
-  for (int x = x0 + 1; x < x1 - 1; ++x)
-    if ((k = w.wall.sum(x, y0, x + 1, y1) >= 0.6 * h ? k + 1 : 0) >= run) return true;
+  for (int x = x0 + 1; x < x1 - 1; ++x) {
+    const bool pier = w.wall.sum(x, y0, x + 1, y1) >= 0.6 * h && w.open_like.sum(x, y0, x + 1, y1) < std::max(2.0, 0.1 * h);
+    if ((k = pier ? k + 1 : 0) >= run && flush(x + 1 - run, y0, x + 1, y1)) return true;
+  }
   k = 0;
-  for (int y = y0 + 1; y < y1 - 1; ++y)
-    if ((k = w.wall.sum(x0, y, x1, y + 1) >= 0.6 * wd ? k + 1 : 0) >= run) return true;
+  for (int y = y0 + 1; y < y1 - 1; ++y) {
+    const bool band = w.wall.sum(x0, y, x1, y + 1) >= 0.6 * wd && w.open_like.sum(x0, y, x1, y + 1) < std::max(2.0, 0.1 * wd);
+    if ((k = band ? k + 1 : 0) >= run && flush(x0, y + 1 - run, x1, y + 1)) return true;
+  }
   return false;
 }
 
@@ -363,15 +399,19 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
   cv::HoughLinesP(w.edges_v, vert, 1, CV_PI / 180, votes, opt.min_line / c, opt.line_gap / c);
   cv::HoughLinesP(w.edges_h, horiz, 1, CV_PI / 180, votes, opt.min_line / c, opt.line_gap / c);
   std::vector<Position> pu, pv;
-  const double tol = std::tan(opt.line_angle_deg * M_PI / 180);
+  // A line is kept when it is within line_angle_deg of the axis, or drifts by at most 2 cells
+  // end to end: an edge is a band 2-3 pixels wide (Canny plus Sobel), and the probabilistic
+  // transform often spends a short side's pixels on a segment slanted across that band (a
+  // window's side between a pipe and the wall: 18 rows, 2 cells of drift, 6.3°).
+  const double tol = std::tan(opt.line_angle_deg * M_PI / 180), drift = 2.0;
   std::vector<cv::Vec4i> kept;
   for (auto& l : vert) {
     const double dx = l[2] - l[0], dy = l[3] - l[1];
-    if (std::fabs(dx) <= tol * std::fabs(dy)) pu.push_back({(l[0] + l[2]) / 2.0, std::fabs(dy)}), kept.push_back(l);
+    if (std::fabs(dx) <= std::max(tol * std::fabs(dy), drift)) pu.push_back({(l[0] + l[2]) / 2.0, std::fabs(dy)}), kept.push_back(l);
   }
   for (auto& l : horiz) {
     const double dx = l[2] - l[0], dy = l[3] - l[1];
-    if (std::fabs(dy) <= tol * std::fabs(dx)) pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
+    if (std::fabs(dy) <= std::max(tol * std::fabs(dx), drift)) pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
   }
   const std::vector<int> xs = positions(pu, opt.max_positions, w.W), ys = positions(pv, opt.max_positions, w.H);
   if (st) st->lines = static_cast<int>(kept.size()), st->positions_u = static_cast<int>(xs.size()), st->positions_v = static_cast<int>(ys.size());
