@@ -407,8 +407,11 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   // ends (along a row or a column) is surface the scan pattern skipped, not a hole. Far and
   // grazing parts of a large room are sampled more coarsely than gap_fill: there a run up
   // to gap_fill_max that is no longer than twice the median of the runs around it (within
-  // 1 m on its line; at least three of them: a regular pattern of scan lines) is a gap too;
-  // a window is one long run among short ones and stays.
+  // 1 m on its line; at least three of them: a regular pattern of scan lines) is a gap too,
+  // when the measured cells at its two ends lie on one surface (depths within 3 cm); a
+  // window is one long run among short ones and stays, and so does the band of a window
+  // between a fan mounted in it and the recessed frame (whether a cell-count median around
+  // it reached 3 or stayed at 2 came and went with one point).
   const int gap = static_cast<int>(std::floor(opt.gap_fill / opt.cell + 1e-9));
   const int gap_max = std::max(gap, static_cast<int>(std::floor(opt.gap_fill_max / opt.cell + 1e-9)));
   const int reach = std::max(1, static_cast<int>(std::lround(1.0 / opt.cell)));
@@ -418,10 +421,14 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
     Image<std::uint8_t> fill(s.labels.width, s.labels.height, 0);
     struct Run {
       int start, len;
+      float da, db;  // depth of the measured (or filled) cells at its two ends
     };
     std::vector<Run> runs;
     std::vector<int> near;
-    auto scan_line = [&](int n, auto&& at, auto&& mark) {
+    // Depth per cell for the ends of runs: the measured one, or a filled cell's (the mean of
+    // the ends of the run it filled). NaN where neither.
+    Image<float> fd = s.depth;
+    auto scan_line = [&](int n, auto&& at, auto&& dep, auto&& mark) {
       runs.clear();
       int last_occ = -1;
       for (int x = 0; x < n; ++x) {
@@ -429,14 +436,16 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
         if (last_occ >= 0 && x - last_occ > 1) {
           bool all_empty = true;
           for (int y = last_occ + 1; y < x && all_empty; ++y) all_empty = at(y) == E;
-          if (all_empty) runs.push_back({last_occ + 1, x - last_occ - 1});
+          if (all_empty) runs.push_back({last_occ + 1, x - last_occ - 1, dep(last_occ), dep(x)});
         }
         last_occ = x;
       }
       for (std::size_t a = 0, lo = 0, hi = 0; a < runs.size(); ++a) {
         const Run& r = runs[a];
         bool is_gap = r.len <= gap;
-        if (!is_gap && r.len <= gap_max) {
+        // Both ends on one surface (an end without a depth, ray-occupied, does not object).
+        const bool one_surface = !(std::fabs(r.da - r.db) > 0.03f);
+        if (!is_gap && r.len <= gap_max && one_surface) {
           while (runs[lo].start + reach < r.start) ++lo;
           while (hi < runs.size() && runs[hi].start <= r.start + reach) ++hi;
           if (hi - lo >= 3) {
@@ -446,21 +455,32 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
             is_gap = r.len <= 2 * near[near.size() / 2];
           }
         }
-        if (is_gap)
-          for (int y = r.start; y < r.start + r.len; ++y) mark(y);
+        if (is_gap) {
+          const float d = std::isnan(r.da) ? r.db : std::isnan(r.db) ? r.da : 0.5f * (r.da + r.db);
+          for (int y = r.start; y < r.start + r.len; ++y) mark(y, d);
+        }
       }
     };
     // Points on a lattice (every few rows and columns) leave cells that see no sample in
     // their row nor their column: a second round, over the first round's result, closes them.
     for (int round = 0; gap > 0 && round < 3; ++round) {
       std::fill(fill.data.begin(), fill.data.end(), 0);
+      Image<float> fill_d(s.labels.width, s.labels.height, std::numeric_limits<float>::quiet_NaN());
+      auto mark = [&](int x, int y, float d) {
+        fill.at(x, y) = 1;
+        if (std::isnan(fill_d.at(x, y))) fill_d.at(x, y) = d;
+      };
       for (int r = 0; r < s.labels.height; ++r)
-        scan_line(s.labels.width, [&](int x) { return s.labels.at(x, r); }, [&](int x) { fill.at(x, r) = 1; });
+        scan_line(
+            s.labels.width, [&](int x) { return s.labels.at(x, r); }, [&](int x) { return fd.at(x, r); },
+            [&](int x, float d) { mark(x, r, d); });
       for (int c = 0; c < s.labels.width; ++c)
-        scan_line(s.labels.height, [&](int y) { return s.labels.at(c, y); }, [&](int y) { fill.at(c, y) = 1; });
+        scan_line(
+            s.labels.height, [&](int y) { return s.labels.at(c, y); }, [&](int y) { return fd.at(c, y); },
+            [&](int y, float d) { mark(c, y, d); });
       bool changed = false;
       for (std::size_t i = 0; i < fill.data.size(); ++i)
-        if (fill.data[i]) s.labels.data[i] = O, changed = true;
+        if (fill.data[i]) s.labels.data[i] = O, fd.data[i] = fill_d.data[i], changed = true;
       if (!changed) break;
     }
     // No origin known: an empty cell needs a ray that met something behind the surface
