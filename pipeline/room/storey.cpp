@@ -769,6 +769,19 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       }
     }
     simplify_outline(p.poly, p.edge_cands, opt.min_wall_length);
+    // The outline starts at its lower-left corner (least x + y; within 5 cm, the lower one),
+    // as the generator's rooms do: the loop above starts wherever the arrangement numbered
+    // its vertices, so the same room's walls were numbered from different corners by inputs
+    // a float rounding apart (a scan set as PLYs and as one E57).
+    if (!p.poly.empty()) {
+      std::size_t first = 0;
+      for (std::size_t i = 1; i < p.poly.size(); ++i) {
+        const double si = p.poly[i][0] + p.poly[i][1], sf = p.poly[first][0] + p.poly[first][1];
+        if (si < sf - 0.05 || (si <= sf + 0.05 && p.poly[i][1] < p.poly[first][1])) first = i;
+      }
+      std::rotate(p.poly.begin(), p.poly.begin() + static_cast<std::ptrdiff_t>(first), p.poly.end());
+      std::rotate(p.edge_cands.begin(), p.edge_cands.begin() + static_cast<std::ptrdiff_t>(first), p.edge_cands.end());
+    }
   }
 
   // Surfaces per room.
