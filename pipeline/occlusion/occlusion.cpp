@@ -408,7 +408,8 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   // grazing parts of a large room are sampled more coarsely than gap_fill: there a run up
   // to gap_fill_max that is no longer than twice the median of the runs around it (within
   // 1 m on its line; at least three of them: a regular pattern of scan lines) is a gap too,
-  // when the measured cells at its two ends lie on one surface (depths within 3 cm); a
+  // when (scanner origins known) the measured cells at its two ends lie on one surface
+  // (depths within 3 cm); a
   // window is one long run among short ones and stays, and so does the band of a window
   // between a fan mounted in it and the recessed frame (whether a cell-count median around
   // it reached 3 or stayed at 2 came and went with one point).
@@ -443,8 +444,10 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
       for (std::size_t a = 0, lo = 0, hi = 0; a < runs.size(); ++a) {
         const Run& r = runs[a];
         bool is_gap = r.len <= gap;
-        // Both ends on one surface (an end without a depth, ray-occupied, does not object).
-        const bool one_surface = !(std::fabs(r.da - r.db) > 0.03f);
+        // Both ends on one surface (an end without a depth, ray-occupied, does not object);
+        // asked only where real scanners' rays said the run is empty (with an estimated
+        // origin the fill is most of the evidence there is: merged clouds lost a door's half).
+        const bool one_surface = sum.origin_estimated || !(std::fabs(r.da - r.db) > 0.03f);
         if (!is_gap && r.len <= gap_max && one_surface) {
           while (runs[lo].start + reach < r.start) ++lo;
           while (hi < runs.size() && runs[hi].start <= r.start + reach) ++hi;

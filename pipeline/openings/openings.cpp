@@ -399,19 +399,21 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
   cv::HoughLinesP(w.edges_v, vert, 1, CV_PI / 180, votes, opt.min_line / c, opt.line_gap / c);
   cv::HoughLinesP(w.edges_h, horiz, 1, CV_PI / 180, votes, opt.min_line / c, opt.line_gap / c);
   std::vector<Position> pu, pv;
-  // A line is kept when it is within line_angle_deg of the axis, or drifts by at most 2 cells
-  // end to end: an edge is a band 2-3 pixels wide (Canny plus Sobel), and the probabilistic
-  // transform often spends a short side's pixels on a segment slanted across that band (a
-  // window's side between a pipe and the wall: 18 rows, 2 cells of drift, 6.3°).
-  const double tol = std::tan(opt.line_angle_deg * M_PI / 180), drift = 2.0;
+  // A line is kept when it is within line_angle_deg of the axis, or when at least 15 cells
+  // long it drifts by at most 2 cells end to end: an edge is a band 2-3 pixels wide (Canny
+  // plus Sobel), and the probabilistic transform often spends a side's pixels on a segment
+  // slanted across that band (a window's side between a pipe and the wall: 18 rows, 2 cells
+  // of drift, 6.3°). Shorter ones stay out: sparse clouds' jagged edges are full of them.
+  const double tol = std::tan(opt.line_angle_deg * M_PI / 180);
+  auto axis = [&](double along, double across) { return across <= tol * along || (along >= 15 && across <= 2); };
   std::vector<cv::Vec4i> kept;
   for (auto& l : vert) {
     const double dx = l[2] - l[0], dy = l[3] - l[1];
-    if (std::fabs(dx) <= std::max(tol * std::fabs(dy), drift)) pu.push_back({(l[0] + l[2]) / 2.0, std::fabs(dy)}), kept.push_back(l);
+    if (axis(std::fabs(dy), std::fabs(dx))) pu.push_back({(l[0] + l[2]) / 2.0, std::fabs(dy)}), kept.push_back(l);
   }
   for (auto& l : horiz) {
     const double dx = l[2] - l[0], dy = l[3] - l[1];
-    if (std::fabs(dy) <= std::max(tol * std::fabs(dx), drift)) pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
+    if (axis(std::fabs(dx), std::fabs(dy))) pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
   }
   const std::vector<int> xs = positions(pu, opt.max_positions, w.W), ys = positions(pv, opt.max_positions, w.H);
   if (st) st->lines = static_cast<int>(kept.size()), st->positions_u = static_cast<int>(xs.size()), st->positions_v = static_cast<int>(ys.size());
