@@ -123,12 +123,14 @@ bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double 
   std::int64_t ix[3];
   int step[3];
   double tmax[3], tdelta[3];
-  // The voxel walk (Amanatides & Woo) from parameter t; `force` pins axis `fa` to a voxel
-  // (the first one past a skipped block, which rounding of p could miss).
-  auto start = [&](double t, int fa, std::int64_t force) {
+  // The voxel walk (Amanatides & Woo) from parameter t. After a skipped block `lo`/`hi`
+  // bound each axis's voxel: the block the ray enters (rounding of p must not put it back
+  // in the block it left, or two axes crossed at one corner would hand it back and forth).
+  auto start = [&](double t, const std::int64_t* lo, const std::int64_t* hi) {
     for (int k = 0; k < 3; ++k) {
       const double p = o[k] + t * dir[k];
-      ix[k] = k == fa ? force : static_cast<std::int64_t>(std::floor(p * inv));
+      ix[k] = static_cast<std::int64_t>(std::floor(p * inv));
+      if (lo) ix[k] = std::clamp(ix[k], lo[k], hi[k]);
       if (dir[k] > 0) {
         step[k] = 1, tdelta[k] = vx / dir[k], tmax[k] = t + ((ix[k] + 1) * vx - p) / dir[k];
       } else if (dir[k] < 0) {
@@ -138,25 +140,31 @@ bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double 
       }
     }
   };
-  start(t0, -1, 0);
+  start(t0, nullptr, nullptr);
   const std::uint64_t sx = 1, sy = static_cast<std::uint64_t>(n[0]), sz = sy * static_cast<std::uint64_t>(n[1]);
   for (;;) {
     ++steps;
     if (ix[0] >= 0 && ix[1] >= 0 && ix[2] >= 0 && ix[0] < n[0] && ix[1] < n[1] && ix[2] < n[2]) {
       if (!g.coarse(ix[0] >> CB, ix[1] >> CB, ix[2] >> CB)) {
         // An empty block (a room is mostly air): jump to where the ray leaves it.
-        double te = std::numeric_limits<double>::infinity();
-        int a = 0;
+        double tk[3], te = std::numeric_limits<double>::infinity();
         for (int k = 0; k < 3; ++k) {
+          tk[k] = std::numeric_limits<double>::infinity();
           if (dir[k] == 0) continue;
           const std::int64_t b = ix[k] >> CB;
-          const double edge = (dir[k] > 0 ? (b + 1) * C : b * C) * vx, tk = (edge - o[k]) / dir[k];
-          if (tk < te) te = tk, a = k;
+          tk[k] = ((dir[k] > 0 ? (b + 1) * C : b * C) * vx - o[k]) / dir[k];
+          te = std::min(te, tk[k]);
         }
         if (te > t1) return false;
-        const std::int64_t next = dir[a] > 0 ? ((ix[a] >> CB) + 1) * C : (ix[a] >> CB) * C - 1;
-        if (next < 0 || next >= n[a]) return false;  // leaving the grid for good
-        start(te, a, next);
+        std::int64_t lo[3], hi[3];
+        for (int k = 0; k < 3; ++k) {
+          const std::int64_t b = ix[k] >> CB;
+          // Axes whose block edge the ray meets at te (a corner: several) move to the next block.
+          const std::int64_t nb = tk[k] <= te + 1e-12 * (1 + std::fabs(te)) ? b + (dir[k] > 0 ? 1 : -1) : b;
+          lo[k] = nb * C, hi[k] = nb * C + C - 1;
+          if (nb != b && ((dir[k] > 0 && lo[k] >= n[k]) || (dir[k] < 0 && hi[k] < 0))) return false;  // leaving the grid for good
+        }
+        start(te, lo, hi);
         continue;
       }
       if (g.bit(ix[0] * sx + ix[1] * sy + ix[2] * sz)) return true;
