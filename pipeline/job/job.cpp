@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <deque>
 #include <malloc.h>
 #include <memory>
@@ -156,27 +157,29 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
       .finish();
 }
 
-std::vector<io::Scan> load_inputs(const JobInputs& a) {
+namespace {
+void each_input(const JobInputs& a, const std::function<void(io::Scan&&)>& each) {
   if (a.files.empty() && a.manifest.empty()) throw InputError("give at least one INPUT file or --manifest");
   std::unique_ptr<io::Manifest> m;
   if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
   io::ReadOptions ro;
   ro.format = a.format;
   ro.columns = a.columns;
-  return io::read_inputs(a.files, m.get(), ro);
+  io::for_each_input(a.files, m.get(), ro, each);
+}
+}  // namespace
+
+std::vector<io::Scan> load_inputs(const JobInputs& a) {
+  std::vector<io::Scan> out;
+  each_input(a, [&](io::Scan&& s) { out.push_back(std::move(s)); });
+  return out;
 }
 
 LoadedInputs load_merged(const JobInputs& a) {
-  if (a.files.empty() && a.manifest.empty()) throw InputError("give at least one INPUT file or --manifest");
-  std::unique_ptr<io::Manifest> m;
-  if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
-  io::ReadOptions ro;
-  ro.format = a.format;
-  ro.columns = a.columns;
   LoadedInputs r;
   std::vector<PointCloud> parts;
   bool normals = false;
-  io::for_each_input(a.files, m.get(), ro, [&](io::Scan&& s) {
+  each_input(a, [&](io::Scan&& s) {
     for (auto& w : s.warnings) r.warnings.push_back(w);
     r.origins.push_back(s.cloud.origin);
     r.files.push_back(s.file);
