@@ -246,14 +246,18 @@ void features(const WallImages& w, Candidate& c, double sl, double sr, double sb
   const double nin = w.n.sum(x0, y0, x1, y1), zin = w.sz.sum(x0, y0, x1, y1);
   const double nall = w.n.sum(x0 - 3, y0 - 3, x1 + 3, y1 + 3) - nin, zall = w.sz.sum(x0 - 3, y0 - 3, x1 + 3, y1 + 3) - zin;
   const double contrast = (nin > 10 && nall > 10) ? std::fabs(zin / nin - zall / nall) : 0.0;
+  // Position along the wall, seen as in the rooms the SVM learnt on: a door 8 m into a
+  // corridor's 20 m wall is one 3 m from the corner, and its share of the wall's length is
+  // taken on at most 8 m of wall (else every door of a long wall is out of distribution).
+  const double span = std::min<double>(w.W, std::round(8.0 / cell));
   c.f = {static_cast<float>(wd * ht),
          static_cast<float>(wd / ht),
-         static_cast<float>(static_cast<double>(x1 - x0) / w.W),
+         static_cast<float>(std::min(1.0, (x1 - x0) / span)),
          static_cast<float>(static_cast<double>(y1 - y0) / w.H),
          static_cast<float>((w.H - y1) * cell),
          static_cast<float>(y0 * cell),
-         static_cast<float>(x0 * cell),
-         static_cast<float>((w.W - x1) * cell),
+         static_cast<float>(std::min(3.0, x0 * cell)),
+         static_cast<float>(std::min(3.0, (w.W - x1) * cell)),
          static_cast<float>(plane_rms(w, x0, y0, x1, y1)),
          static_cast<float>(occ),
          static_cast<float>(occl),
