@@ -380,8 +380,15 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   for (std::size_t k = 0; k < frames.size(); ++k)
     for (int r = 0; r < frames[k].grid.height; ++r) rows.push_back({static_cast<int>(k), r});
   std::atomic<std::size_t> n_rays{0}, n_steps{0};
-  std::vector<Vector3d> org;  // grid-relative
-  for (auto& o : origins) org.push_back(v3(o) - offv - v3(grid.min_local()));
+  // grid-relative, and whether the scanner stands outside the room: its rays cross walls,
+  // whose sampled shells leak at grazing angles (storey seed 4242: the wall behind a
+  // cabinet was "seen" through two walls from the next room's scanner and became a door),
+  // so they walk the grid grown by a voxel.
+  std::vector<std::pair<Vector3d, bool>> org;
+  for (auto& o : origins) org.push_back({v3(o) - offv - v3(grid.min_local()), !poly.empty() && !inside(poly, o[0], o[1])});
+  bool any_outside = false;
+  for (auto& o : org) any_outside = any_outside || o.second;
+  const OccupancyGrid thick = any_outside ? grid.dilated() : OccupancyGrid();
   const double fov0 = std::sin(opt.fov_min_deg * M_PI / 180), fov1 = std::sin(opt.fov_max_deg * M_PI / 180);
   std::vector<Image<std::uint8_t>> behind;  // need_behind: 1 where a ray through the cell met a point behind it
   if (need_behind)
@@ -395,7 +402,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   const bool first_sight = !opt.surface_hit && !need_behind && !sum.origin_estimated;
   {
     const Vector3d mid = room_mid - offv - v3(grid.min_local());
-    std::stable_sort(org.begin(), org.end(), [&](const Vector3d& a, const Vector3d& b) { return (a - mid).squaredNorm() < (b - mid).squaredNorm(); });
+    std::stable_sort(org.begin(), org.end(), [&](const auto& a, const auto& b) { return (a.first - mid).squaredNorm() < (b.first - mid).squaredNorm(); });
   }
   const double t_ray = now_seconds();
   parallel_for(rows.size(), nt, [&](std::size_t job) {
@@ -414,7 +421,8 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
       if (lab != static_cast<std::uint8_t>(CellLabel::empty)) continue;
       const Vector3d p = o + (i + 0.5) * c * u + (f.grid.height - r - 0.5) * c * v;
       bool seen_empty = false, seen_surface = false, was_blocked = false;
-      for (const auto& s : org) {
+      for (const auto& [s, outside] : org) {
+        const OccupancyGrid& g = outside ? thick : grid;
         Vector3d dir = p - s;
         const double T = dir.norm();
         if (T < 1e-9 || T > opt.max_range) continue;
@@ -424,7 +432,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
         if (cosi < 1e-3) continue;
         const double t1 = T - opt.distance / cosi, t0 = std::min(0.05, std::max(t1, 0.0));
         ++rays;
-        if (t1 <= t0 || !blocked(grid, s.data(), dir.data(), t0, t1, steps)) {
+        if (t1 <= t0 || !blocked(g, s.data(), dir.data(), t0, t1, steps)) {
           // Arrived: material within `distance` of the surface along the ray (a reveal, a
           // spot between samples) means the scanner saw the surface here.
           if (opt.surface_hit && blocked(grid, s.data(), dir.data(), std::max(t1, t0), T + opt.distance / cosi, steps)) {

@@ -204,6 +204,41 @@ OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, const Vec3
   return g;
 }
 
+namespace {
+// out |= in shifted by k bits (k > 0: towards higher indices) over the flat bit index.
+void or_shifted(const std::vector<std::uint64_t>& in, std::vector<std::uint64_t>& out, std::int64_t k) {
+  const std::int64_t n = static_cast<std::int64_t>(in.size()), q = (k >= 0 ? k : -k) / 64;
+  const int r = static_cast<int>((k >= 0 ? k : -k) % 64);
+  for (std::int64_t w = 0; w < n; ++w) {
+    std::uint64_t v = 0;
+    if (k >= 0) {
+      const std::int64_t a = w - q, b = a - 1;
+      if (a >= 0) v |= in[a] << r;
+      if (r && b >= 0) v |= in[b] >> (64 - r);
+    } else {
+      const std::int64_t a = w + q, b = a + 1;
+      if (a < n) v |= in[a] >> r;
+      if (r && b < n) v |= in[b] << (64 - r);
+    }
+    out[w] |= v;
+  }
+}
+std::vector<std::uint64_t> grow6(const std::vector<std::uint64_t>& in, std::int64_t nx, std::int64_t ny) {
+  // Along x the shift also carries a bit across a row's end into the next row's first voxel:
+  // grids are padded by a voxel, so that voxel is never a ray's.
+  std::vector<std::uint64_t> out = in;
+  for (std::int64_t k : {std::int64_t{1}, nx, nx * ny}) or_shifted(in, out, k), or_shifted(in, out, -k);
+  return out;
+}
+}  // namespace
+
+OccupancyGrid OccupancyGrid::dilated() const {
+  OccupancyGrid g = *this;
+  g.bits_ = grow6(bits_, nx_, ny_);
+  g.coarse_ = grow6(coarse_, cnx_, cny_);  // a grown voxel may cross into the next block
+  return g;
+}
+
 std::size_t OccupancyGrid::count() const {
   std::size_t n = 0;
   for (auto w : bits_) n += __builtin_popcountll(w);

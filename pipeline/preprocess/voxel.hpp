@@ -58,6 +58,9 @@ class OccupancyGrid {
   double voxel() const { return voxel_; }
   const Vec3d& min_local() const { return min_; }  // corner of voxel (0,0,0), local frame
   std::size_t count() const;
+  // Every occupied voxel grown by its 6 neighbours: a shell of samples one voxel thick leaves
+  // diagonal gaps a grazing ray slips through; grown, it is closed.
+  OccupancyGrid dilated() const;
 
  private:
   std::vector<std::uint64_t> bits_, coarse_;

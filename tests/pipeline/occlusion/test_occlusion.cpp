@@ -160,6 +160,26 @@ TEST(Occlusion, SecondScannerTurnsOccludedIntoOccupiedOrEmpty) {
   EXPECT_LT(surface(two, "R1.W1").occluded, surface(one, "R1.W1").occluded);
 }
 
+// A scanner in the next room sees this room's walls only through its wall: a wall sampled in
+// scan lines 4 cm apart is a sieve of 2 cm voxels a straight ray slips through, so without
+// care the stretch of wall 3 hidden behind a column became "empty" (seen) from next door.
+TEST(Occlusion, ScannerNextDoorSeesThroughADoorwayNotThroughTheSampledWall) {
+  auto scene = [](bool doorway) {
+    PointCloud pts = box_points({-1, 5, -1, 5}, {{1.8, 2.3, 0.0, 2.2, 2.5, 2.5}}, {0.2, 0.7, 0.0, 2.5});
+    for (double x = 0; x <= 4.0; x += 0.04)
+      for (double z = 0; z <= 2.5; z += 0.01)
+        if (!(doorway && x >= 0.2 && x <= 0.7 && z >= 0.5 && z <= 2.0)) pts.add_world(x, 0, z);
+    return pts;
+  };
+  const std::vector<std::optional<Vec3d>> origins = {Vec3d{3.5, 2.0, 1.5}, Vec3d{0.45, -1.0, 1.2}};
+  OcclusionResult r = label_occlusion(scene(false), box_room(), origins, {});
+  const auto& w3 = surface(r, "R1.W3");
+  for (double x = 0.30; x <= 0.60; x += 0.01) EXPECT_EQ(label_at(w3, {x, 3, 1.2}), CellLabel::occluded) << "x " << x;
+  EXPECT_EQ(label_at(surface(r, "R1.W1"), {2.0, 0, 1.2}), CellLabel::occupied);  // the scan lines' gaps are wall
+  r = label_occlusion(scene(true), box_room(), origins, {});
+  EXPECT_EQ(label_at(surface(r, "R1.W3"), {0.45, 3, 1.2}), CellLabel::empty);  // seen through the doorway
+}
+
 TEST(Occlusion, CellsOutsideTheFieldOfViewAreNotEmpty) {
   // Only the hole region of the floor under the scanner... here: a hole straight below it.
   PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0});

@@ -123,3 +123,22 @@ TEST(OccupancyGrid, MarksVoxelsOfPointsAndRefusesHugeGrids) {
     EXPECT_NE(std::string(e.what()).find("MiB"), std::string::npos);
   }
 }
+
+TEST(OccupancyGrid, DilatedGrowsEachVoxelByItsSixNeighbours) {
+  PointCloud c;
+  c.set_offset({0, 0, 0});
+  c.add_world(0, 0, 0);
+  c.add_world(1.0, 1.0, 1.0);
+  const OccupancyGrid g = OccupancyGrid::build(c, 0.1);
+  const OccupancyGrid d = g.dilated();
+  EXPECT_EQ(d.count(), 14u);
+  const std::int64_t i = g.index(1.0, 0), j = g.index(1.0, 1), k = g.index(1.0, 2);
+  for (int a = -1; a <= 1; a += 2) {
+    EXPECT_TRUE(d.occupied(i + a, j, k));
+    EXPECT_TRUE(d.occupied(i, j + a, k));
+    EXPECT_TRUE(d.occupied(i, j, k + a));
+    EXPECT_FALSE(g.occupied(i + a, j, k));
+  }
+  EXPECT_FALSE(d.occupied(i + 1, j + 1, k));  // not the diagonals
+  EXPECT_EQ(g.count(), 2u);
+}
