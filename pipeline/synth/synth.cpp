@@ -105,8 +105,12 @@ void build_solids(const SceneSpec& spec, Scene& scene) {
       const WallFrame f = wall_frame(r, k);
       const double t = r.thickness[k];
       V2 prev = r.polygon[(k + n - 1) % n], a = r.polygon[k], b = r.polygon[(k + 1) % n], next = r.polygon[(k + 2) % n];
-      // Extend past convex corners to close them; never at reflex corners (that would enter the room).
-      const double e0 = cross2(sub(a, prev), sub(b, a)) > 0 ? t : 0, e1 = cross2(sub(b, a), sub(next, b)) > 0 ? t : 0;
+      // Extend past convex corners to close them, by the thickness of the wall met there (its
+      // own would poke a 25 cm outer wall 19 cm past a 6 cm one, into the next room: a
+      // column in an office corner the truth does not have, storey seeds 5003, 5006); never
+      // at reflex corners (that would enter the room).
+      const double e0 = cross2(sub(a, prev), sub(b, a)) > 0 ? r.thickness[(k + n - 1) % n] : 0,
+                   e1 = cross2(sub(b, a), sub(next, b)) > 0 ? r.thickness[(k + 1) % n] : 0;
       const double z0 = r.floor_z - slab, z1 = r.ceiling_z + slab;
       const std::int32_t wi = 100 + static_cast<std::int32_t>(k) + 100 * (&r - spec.rooms.data());
       auto ops = r.openings[k];
