@@ -44,6 +44,8 @@ std::size_t ByteReader::fill(std::size_t n) {
       eof_ = true;
     }
     end_ += got;
+    read_ += got;
+    if (on_read && got > 0) on_read(read_);
   }
   return available();
 }

@@ -3,6 +3,7 @@
 // never hold a whole file. Internal to pipeline/io.
 #include <cstdint>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -40,6 +41,9 @@ class ByteReader {
   // longer than max_len, so a 2 GB "line" costs at most max_len bytes of memory.
   bool getline(std::string_view& out, std::size_t max_len);
 
+  // Called with the bytes read from the file so far after each read (ReadOptions::on_bytes).
+  std::function<void(std::uint64_t)> on_read;
+
   [[noreturn]] void fail(const std::string& what) const;       // "<name>: line N: what"
   [[noreturn]] void fail_at_byte(const std::string& what) const;  // "<name>: byte N: what"
 
@@ -49,7 +53,7 @@ class ByteReader {
   std::unique_ptr<char[]> buf_;  // not zero-filled: only bytes read are looked at
   std::size_t cap_;
   std::size_t pos_ = 0, end_ = 0;
-  std::uint64_t consumed_ = 0, line_ = 0;
+  std::uint64_t consumed_ = 0, line_ = 0, read_ = 0;
   bool eof_ = false;
 };
 

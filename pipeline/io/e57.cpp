@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <memory>
 #include <pugixml.hpp>
 
@@ -99,6 +100,7 @@ class Pager {
   std::uint64_t size() const { return size_; }
   std::uint64_t pages() const { return pages_; }
   void set_pages(std::uint64_t n) { pages_ = n; }
+  std::function<void(std::uint64_t)> on_read;  // bytes read so far (ReadOptions::on_bytes)
 
   [[noreturn]] void fail(std::uint64_t phys, const std::string& what) const {
     throw InputError(name_ + ": byte " + std::to_string(phys) + ": " + what);
@@ -127,6 +129,8 @@ class Pager {
     if (fseeko(f_, static_cast<off_t>(page * kPage), SEEK_SET) != 0) fail(page * kPage, "cannot seek");
     const std::size_t got = std::fread(raw_.data(), 1, n * kPage, f_);
     if (got < n * kPage) fail(page * kPage + got, "truncated: the file ends inside a page");
+    read_ += got;
+    if (on_read) on_read(read_);
     for (std::uint64_t k = 0; k < n; ++k) {
       const std::uint8_t* p = raw_.data() + k * kPage;
       const std::uint32_t want = get<std::uint32_t>(p + kLogical);
@@ -140,7 +144,7 @@ class Pager {
   static constexpr std::uint64_t kChunk = 128;
   std::FILE* f_;
   std::string name_;
-  std::uint64_t size_ = 0, pages_ = 0, first_ = 0, count_ = 0;
+  std::uint64_t size_ = 0, pages_ = 0, first_ = 0, count_ = 0, read_ = 0;
   std::vector<std::uint8_t> raw_, buf_;
 };
 
@@ -487,7 +491,8 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
   if (bits > 0 && d.records > (sec_len - kSectionHeader) * 8 / bits)
     pg.fail(phys, where + " claims " + std::to_string(d.records) + " records of " + std::to_string(bits) + " bits, its section of " +
                       std::to_string(sec_len) + " bytes holds at most " + std::to_string((sec_len - kSectionHeader) * 8 / bits));
-  if (d.records == 0) return;
+  if (opt.on_header) opt.on_header(d.records);
+  if (d.records == 0 || opt.header_only) return;
   if (bits == 0) pg.fail(phys, where + ": every prototype field is a constant (0 bits); " + std::to_string(d.records) + " records would all be one point");
 
   PointCloud& cloud = s.cloud;
@@ -646,6 +651,7 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
 
 std::vector<Scan> read_e57(std::FILE* f, const std::string& name, const ReadOptions& opt) {
   Pager pg(f, name);
+  pg.on_read = opt.on_bytes;
   if (pg.size() == 0) throw InputError(name + ": empty file");
   std::uint8_t raw[kPage];
   if (fseeko(f, 0, SEEK_SET) != 0) pg.fail(0, "cannot seek");

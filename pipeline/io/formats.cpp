@@ -85,6 +85,7 @@ std::vector<Scan> read_scans(const std::string& path, const ReadOptions& opt) {
     if (s.cloud.empty()) continue;  // an empty scan of a multi-scan file is no scan of the job
     out.push_back(std::move(s));
   }
+  if (opt.header_only) return all;  // no points read yet
   if (points == 0)
     throw InputError(path + ": no valid points (" + std::to_string(all.size()) + (all.size() == 1 ? " scan" : " scans") + " in /data3D)");
   return out;
@@ -101,6 +102,9 @@ Scan read_scan(const std::string& path, const ReadOptions& opt) {
     return std::move(v[0]);
   }
   if (s.format == "laz") throw InputError(path + ": LAZ is not supported yet; decompress to LAS (laszip) or export to PLY");
+  // Text formats have no header count: nothing to read up front.
+  const bool text = s.format == "xyz" || s.format == "txt" || s.format == "pts" || s.format == "uos" || s.format == "xyz3dtk";
+  if (opt.header_only && text) return s;
   FilePtr f = open_input(path);
   if (s.format == "ply") s.cloud = read_ply(f.get(), path, opt);
   else if (s.format == "xyz" || s.format == "txt") s.cloud = read_text(f.get(), path, opt, false);
@@ -116,7 +120,7 @@ Scan read_scan(const std::string& path, const ReadOptions& opt) {
   }
   if (s.cloud.dropped_nonfinite > 0)
     s.warnings.push_back(path + ": dropped " + std::to_string(s.cloud.dropped_nonfinite) + " points with NaN/Inf coordinates");
-  if (s.cloud.empty()) throw InputError(path + ": no valid points");
+  if (s.cloud.empty() && !opt.header_only) throw InputError(path + ": no valid points");
   return s;
 }
 

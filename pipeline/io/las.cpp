@@ -18,6 +18,7 @@ V get(const char* p) {
 
 PointCloud read_las(std::FILE* f, const std::string& name, const ReadOptions& opt) {
   ByteReader r(f, name);
+  r.on_read = opt.on_bytes;
   if (r.fill(227) == 0) throw InputError(name + ": empty file");
   if (r.available() < 4 || std::memcmp(r.data(), "LASF", 4) != 0) r.fail_at_byte("not a LAS file (no 'LASF' signature)");
   if (r.available() < 227) r.fail_at_byte("truncated LAS header (" + std::to_string(r.available()) + " of 227 bytes)");
@@ -67,8 +68,10 @@ PointCloud read_las(std::FILE* f, const std::string& name, const ReadOptions& op
   Attribute* scan_id = &cloud.attribute("scan_id");  // point source id
   Attribute* rgb = rgb_at >= 0 ? &cloud.attribute("rgb", 3) : nullptr;
   if (auto left = r.bytes_left(); left && count > *left / rec_len)
-    r.fail_at_byte("truncated: header promises " + std::to_string(count) + " points, file has " +
-                   std::to_string(*left / rec_len));
+    r.fail_at_byte("truncated: header promises " + std::to_string(count) + " points (" + std::to_string(count * rec_len) +
+                   " bytes) but only " + std::to_string(*left) + " bytes follow the header");
+  if (opt.on_header) opt.on_header(count);
+  if (opt.header_only) return cloud;
   cloud.reserve(r.reserve_hint(count, rec_len));
 
   const std::size_t batch = std::max<std::size_t>(1, (1u << 20) / rec_len);

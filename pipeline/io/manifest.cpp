@@ -1,12 +1,15 @@
 #include "pipeline/io/manifest.hpp"
 
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/json_schema.hpp"
+#include "pipeline/io/byte_reader.hpp"
 
 namespace roomtrace::io {
 namespace fs = std::filesystem;
@@ -88,8 +91,8 @@ std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manif
   return out;
 }
 
-void for_each_input(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base,
-                    const std::function<void(Scan&&)>& each) {
+namespace {
+std::vector<ScanEntry> entries_of(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base) {
   std::vector<ScanEntry> entries;
   if (manifest) entries = manifest->scans;
   for (const auto& f : files) {
@@ -99,10 +102,55 @@ void for_each_input(const std::vector<std::string>& files, const Manifest* manif
     e.columns = base.columns;
     entries.push_back(e);
   }
+  return entries;
+}
+
+std::uint64_t size_of(const std::string& path) {
+  std::error_code ec;
+  const auto n = std::filesystem::file_size(path, ec);
+  return ec ? 0 : static_cast<std::uint64_t>(n);
+}
+
+// A text scan's points: its size over the mean line length of its first 64 KiB.
+std::uint64_t estimate_text_points(const std::string& path) {
+  FilePtr f = open_input(path);
+  std::vector<char> head(64u << 10);
+  const std::size_t n = std::fread(head.data(), 1, head.size(), f.get());
+  const auto lines = std::count(head.begin(), head.begin() + static_cast<std::ptrdiff_t>(n), '\n');
+  if (lines == 0) return n > 0 ? 1 : 0;
+  return static_cast<std::uint64_t>(static_cast<double>(size_of(path)) * static_cast<double>(lines) / static_cast<double>(n));
+}
+}  // namespace
+
+std::vector<InputCount> count_inputs(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base) {
+  std::vector<InputCount> out;
+  for (const auto& e : entries_of(files, manifest, base)) {
+    ReadOptions o = base;
+    o.format = e.format.empty() ? detect_format(e.file) : e.format;
+    o.columns = e.columns;
+    o.scan = e.scan;
+    o.pose_file = e.pose_file;
+    o.header_only = true;
+    bool counted = false;
+    o.on_header = [&](std::uint64_t n) { out.push_back({e.file, n, size_of(e.file), true}), counted = true; };
+    read_scans(e.file, o);
+    if (!counted) out.push_back({e.file, estimate_text_points(e.file), size_of(e.file), false});
+  }
+  return out;
+}
+
+void for_each_input(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base,
+                    const std::function<void(Scan&&)>& each, const std::function<void(double)>& progress) {
+  const std::vector<ScanEntry> entries = entries_of(files, manifest, base);
+  std::uint64_t total = 0, done = 0;
+  for (const auto& e : entries) total += size_of(e.file);
   const double scale = manifest ? manifest->unit_scale : 1.0;
   std::optional<Vec3d> offset = base.offset;
   for (const auto& entry : entries) {
     ReadOptions o = base;
+    const std::uint64_t size = size_of(entry.file);
+    if (progress && total > 0)
+      o.on_bytes = [&, size](std::uint64_t b) { progress(static_cast<double>(done + std::min(b, size)) / static_cast<double>(total)); };
     o.format = entry.format;
     o.columns = entry.columns;
     o.pose_file = entry.pose_file;
@@ -147,6 +195,7 @@ void for_each_input(const std::vector<std::string>& files, const Manifest* manif
       if (!offset) offset = s.cloud.offset();
       each(std::move(s));
     }
+    done += size;
   }
 }
 

@@ -37,8 +37,20 @@ Manifest load_manifest(const std::string& path);
 // a manifest pose on an E57 entry replaces the scan's own pose.
 // The same, handing each scan to `each` as soon as it is read (a job keeps one scan at a
 // time beside what it has merged, not every scan twice).
+// `progress` (optional) gets the share of the inputs' bytes read so far, 0-1, once per read window.
 void for_each_input(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base,
-                    const std::function<void(Scan&&)>& each);
+                    const std::function<void(Scan&&)>& each, const std::function<void(double)>& progress = {});
+
+// The points each scan of the inputs promises, from the headers alone (nothing else is read):
+// a job's size known before heavy work. A header that promises more than its file holds is
+// refused here (InputError naming file, count and bytes). Text formats have no count: theirs
+// is estimated from the file size and the lines of its first 64 KiB (exact = false).
+struct InputCount {
+  std::string file;
+  std::uint64_t points = 0, bytes = 0;  // bytes: the file's size
+  bool exact = true;
+};
+std::vector<InputCount> count_inputs(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base = {});
 std::vector<Scan> read_inputs(const std::vector<std::string>& files, const Manifest* manifest,
                               const ReadOptions& base = {});
 

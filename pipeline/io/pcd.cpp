@@ -46,6 +46,7 @@ double decode(const char* p, const Field& f) {
 
 PointCloud read_pcd(std::FILE* file, const std::string& name, const ReadOptions& opt) {
   ByteReader r(file, name);
+  r.on_read = opt.on_bytes;
   std::vector<Field> fields;
   std::uint64_t width = 0, height = 1, points = 0;
   bool have_points = false, have_viewpoint = false;
@@ -177,6 +178,16 @@ PointCloud read_pcd(std::FILE* file, const std::string& name, const ReadOptions&
       }
     }
   };
+  // Refuse up front a header that promises more than the file holds (binary_compressed: its
+  // block's size is checked below, before it is read).
+  if (auto left = r.bytes_left(); left && data != "binary_compressed") {
+    const std::uint64_t per = data == "binary" ? step : 2 * fields.size();  // an ASCII value takes at least "0 "
+    if (per > 0 && points > (*left + (data == "ascii" ? 1 : 0)) / per)
+      r.fail_at_byte("truncated: header promises " + std::to_string(points) + " points (" + (data == "ascii" ? "at least " : "") +
+                     std::to_string(points * per) + " bytes) but only " + std::to_string(*left) + " bytes follow the header");
+  }
+  if (opt.on_header) opt.on_header(points);
+  if (opt.header_only) return cloud;
   cloud.reserve(r.reserve_hint(points, data == "binary" ? step : data == "ascii" ? 2 * fields.size() : 1));
 
   if (data == "ascii") {

@@ -85,12 +85,15 @@ struct Target {
 
 class PlyReader {
  public:
-  PlyReader(std::FILE* f, const std::string& name, const ReadOptions& opt) : r_(f, name), opt_(opt) {}
+  PlyReader(std::FILE* f, const std::string& name, const ReadOptions& opt) : r_(f, name), opt_(opt) { r_.on_read = opt.on_bytes; }
 
   PointCloud run() {
     header();
     for (auto& e : elements_) {
       if (e.name == "vertex") {
+        check_fits(e);
+        if (opt_.on_header) opt_.on_header(e.count);
+        if (opt_.header_only) return std::move(cloud_);
         vertices(e);
         return std::move(cloud_);
       }
@@ -145,6 +148,18 @@ class PlyReader {
       }
     }
     if (!have_format) r_.fail("header has no format line");
+  }
+
+  // Refuses up front a header that promises more vertices than the rest of the file holds:
+  // binary records have a fixed size; an ASCII vertex takes at least "0 " per property.
+  void check_fits(const Element& e) {
+    const auto left = r_.bytes_left();
+    if (!left || e.has_list()) return;
+    const std::uint64_t per = fmt_ == Fmt::ascii ? 2 * e.props.size() : e.stride();
+    const std::uint64_t room = *left + (fmt_ == Fmt::ascii ? 1 : 0);  // the last line may lack its newline
+    if (per == 0 || e.count <= room / per) return;
+    r_.fail_at_byte("truncated: header promises " + std::to_string(e.count) + " vertices (" + (fmt_ == Fmt::ascii ? "at least " : "") +
+                    std::to_string(e.count * per) + " bytes) but only " + std::to_string(*left) + " bytes follow the header");
   }
 
   void skip_element(const Element& e) {
@@ -229,14 +244,7 @@ class PlyReader {
         }
     };
 
-    if (fmt_ != Fmt::ascii && !e.has_list()) {
-      // Refuse up front a header that promises more than the file holds.
-      auto left = r_.bytes_left();
-      if (left && e.count > *left / std::max<std::size_t>(1, e.stride()))
-        r_.fail_at_byte("truncated: header promises " + std::to_string(e.count) + " vertices (" +
-                        std::to_string(e.count * e.stride()) + " bytes) but only " + std::to_string(*left) +
-                        " bytes follow the header");
-    }
+    check_fits(e);
     const std::size_t min_bytes = fmt_ == Fmt::ascii ? 2 * np : std::max<std::size_t>(1, e.stride());
     cloud_.reserve(r_.reserve_hint(e.count, min_bytes));
 

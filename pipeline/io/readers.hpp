@@ -1,7 +1,9 @@
 #pragma once
 // Scan readers. Every reader streams, drops NaN/Inf points (counted in
 // PointCloud::dropped_nonfinite) and throws InputError naming file and line or byte offset.
+#include <cstdint>
 #include <cstdio>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -18,6 +20,14 @@ struct ReadOptions {
   std::size_t max_line = 1u << 20;  // longest accepted text line (bytes)
   std::string scan;                 // E57: one scan by index ("0") or guid; "" = every scan
   bool e57_apply_pose = true;       // E57: false = points stay in each scan's own frame
+  // Called once per scan as soon as its header is read, with the points it promises (after
+  // the check that the file can hold them), before the body; may throw to refuse the scan.
+  // Text formats (xyz, pts, 3DTK) have no count and do not call it.
+  std::function<void(std::uint64_t points)> on_header;
+  // Stop after the header: every scan comes back with no points (a job's points counted up front).
+  bool header_only = false;
+  // Bytes of this file read so far, called once per read window (1 MiB): the job's progress.
+  std::function<void(std::uint64_t bytes)> on_bytes;
 };
 
 // Known format names: ply, xyz (also .txt/.pts text columns), pts, pcd, uos (3DTK .3d),

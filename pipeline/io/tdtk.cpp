@@ -66,6 +66,7 @@ PointCloud read_3dtk(std::FILE* f, const std::string& name, const ReadOptions& o
   const Eigen::Vector3d t = pose.block<3, 1>(0, 3);
 
   ByteReader r(f, name);
+  r.on_read = opt.on_bytes;
   PointCloud cloud;
   if (opt.offset) cloud.set_offset(*opt.offset);
   std::string_view line;

@@ -56,6 +56,7 @@ std::vector<std::string> header_columns(std::string_view comment) {
 
 PointCloud read_text(std::FILE* f, const std::string& name, const ReadOptions& opt, bool pts) {
   ByteReader r(f, name);
+  r.on_read = opt.on_bytes;
   PointCloud cloud;
   if (opt.offset) cloud.set_offset(*opt.offset);
   std::vector<std::string> cols = names_from(opt.columns);
