@@ -2,9 +2,11 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <unistd.h>
 
 #include "cli/commands.hpp"
 #include "cli/inputs.hpp"
+#include "cli/progress_bar.hpp"
 #include "pipeline/job/job.hpp"
 
 namespace roomtrace::cli {
@@ -36,13 +38,25 @@ Run add_reconstruct(CLI::App& app) {
     o.debug_images = a->debug;
     o.job_id = std::filesystem::absolute(a->out).lexically_normal().filename().string();
     if (sub->count("--seed")) o.seed = a->seed, o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = a->seed;
+    const JobInputs in{a->in.inputs, a->in.manifest, a->in.format, a->in.columns};
+    // The input's points from the headers (what points/s counts); the job itself refuses bad headers.
+    std::uint64_t points = 0;
+    try {
+      for (auto& c : count_job_inputs(in)) points += c.points;
+    } catch (const std::exception&) {
+    }
+    ProgressBar bar("reconstruct: ", points, isatty(2));
     Context ctx;
-    std::string last;
-    ctx.on_progress = [&](const std::string& stage, double pct) {
-      if (stage != last) std::cerr << "reconstruct: " << stage << "...\n", last = stage;
-      (void)pct;
-    };
-    JobResult r = run_job({a->in.inputs, a->in.manifest, a->in.format, a->in.columns}, o, a->out, ctx);
+    ctx.on_progress = [&](const std::string& stage, double pct) { bar(stage, pct); };
+    JobResult r = [&] {
+      try {
+        return run_job(in, o, a->out, ctx);
+      } catch (...) {
+        bar.end_line();  // the error goes on a line of its own
+        throw;
+      }
+    }();
+    bar.end_line();
     for (auto& w : r.model["warnings"]) std::cerr << "reconstruct: warning: " << w.get<std::string>() << "\n";
     std::size_t surfaces = 0, openings = 0;
     for (const auto& room : r.model["rooms"])

@@ -6,13 +6,14 @@
 #include <csignal>
 #include <filesystem>
 #include <iostream>
-#include <map>
+#include <mutex>
 #include <memory>
 #include <new>
 
 #include "cli/commands.hpp"
 #include "pipeline/core/error.hpp"
 #include "pipeline/job/job.hpp"
+#include "pipeline/job/progress.hpp"
 
 namespace roomtrace::cli {
 namespace {
@@ -42,14 +43,14 @@ Run add_run_job(CLI::App& app) {
       o.job_id = fs::absolute(d).filename().string();
       Context ctx;
       ctx.cancel = &g_cancel;
-      // The job's percent: each stage owns a share of 0-100 (roughly its usual cost).
+      // The job's percent (job_percent), a few lines a second at most: the pipe is read by the
+      // daemon's worker, which writes each to the store.
+      std::mutex m;
+      ProgressThrottle throttle(0.25);
       ctx.on_progress = [&](const std::string& stage, double pct) {
-        static const std::map<std::string, std::pair<double, double>> share = {
-            {"io", {0, 15}}, {"preprocess.voxel", {15, 20}}, {"planes.rht", {20, 50}}, {"planes.ransac", {20, 50}},
-            {"room", {50, 58}}, {"occlusion.raytrace", {58, 85}}, {"openings.svm", {85, 90}}, {"export.images", {90, 93}}, {"reconstruct.inpaint", {93, 97}},
-            {"export.glb", {97, 98}}, {"export.obj", {98, 98.5}}, {"export.ifc", {98.5, 99}}};
-        auto it = share.find(stage);
-        const double total = it == share.end() ? pct : it->second.first + (it->second.second - it->second.first) * pct / 100;
+        const double total = job_percent(stage, pct);
+        std::lock_guard<std::mutex> l(m);
+        if (!throttle.due(stage, pct, total)) return;
         char buf[32];
         std::snprintf(buf, sizeof buf, "%.1f", total);
         say("progress " + stage + " " + buf);

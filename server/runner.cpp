@@ -261,7 +261,9 @@ void Runner::run(const Job& j) {
           std::string st;
           double pct = 0;
           ss >> st >> pct;
-          if (st != stage || pct - last_pct >= 5 || pct >= 100) {
+          // The child sends a few lines a second, never going back (ProgressThrottle); each
+          // whole percent reaches the store, and each stage's start.
+          if (pct >= last_pct && (st != stage || pct - last_pct >= 1 || pct >= 100)) {
             try {
               store_.progress(j.id, j.lease_token, st, pct);  // a stale token writes nothing; the heartbeat stops the run
             } catch (const std::exception&) {

@@ -27,7 +27,8 @@ add_executable(roomtrace_unit_tests
   pipeline/room/test_storey.cpp
   pipeline/occlusion/test_occlusion.cpp
   pipeline/openings/test_openings.cpp
-  pipeline/reconstruct/test_inpaint.cpp)
+  pipeline/reconstruct/test_inpaint.cpp
+  pipeline/job/test_job_progress.cpp)
 target_compile_definitions(roomtrace_unit_tests PRIVATE ${RT_TEST_DEFS})
 target_include_directories(roomtrace_unit_tests PRIVATE ${LZF_INCLUDE_DIR})
 target_link_libraries(roomtrace_unit_tests PRIVATE roomtrace_io roomtrace_preprocess roomtrace_synth roomtrace_eval roomtrace_planes roomtrace_room roomtrace_occlusion roomtrace_openings roomtrace_reconstruct roomtrace_job Eigen3::Eigen

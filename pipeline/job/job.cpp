@@ -158,16 +158,28 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
 }
 
 namespace {
-void each_input(const JobInputs& a, const std::function<void(io::Scan&&)>& each) {
+// The manifest and read options of a job's inputs, handed to fn.
+void with_inputs(const JobInputs& a, const std::function<void(const io::Manifest*, const io::ReadOptions&)>& fn) {
   if (a.files.empty() && a.manifest.empty()) throw InputError("give at least one INPUT file or --manifest");
   std::unique_ptr<io::Manifest> m;
   if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
   io::ReadOptions ro;
   ro.format = a.format;
   ro.columns = a.columns;
-  io::for_each_input(a.files, m.get(), ro, each);
+  fn(m.get(), ro);
+}
+void each_input(const JobInputs& a, const std::function<void(io::Scan&&)>& each, const Context& ctx = {}) {
+  with_inputs(a, [&](const io::Manifest* m, const io::ReadOptions& ro) {
+    io::for_each_input(a.files, m, ro, each, [&](double f) { ctx.progress("io", 100 * f); });
+  });
 }
 }  // namespace
+
+std::vector<io::InputCount> count_job_inputs(const JobInputs& a) {
+  std::vector<io::InputCount> c;
+  with_inputs(a, [&](const io::Manifest* m, const io::ReadOptions& ro) { c = io::count_inputs(a.files, m, ro); });
+  return c;
+}
 
 std::vector<io::Scan> load_inputs(const JobInputs& a) {
   std::vector<io::Scan> out;
@@ -175,7 +187,7 @@ std::vector<io::Scan> load_inputs(const JobInputs& a) {
   return out;
 }
 
-LoadedInputs load_merged(const JobInputs& a) {
+LoadedInputs load_merged(const JobInputs& a, const Context& ctx) {
   LoadedInputs r;
   std::vector<PointCloud> parts;
   bool normals = false;
@@ -190,7 +202,7 @@ LoadedInputs load_merged(const JobInputs& a) {
     s.cloud.attributes_mut() = std::move(keep);
     parts.push_back(std::move(s.cloud));
     malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
-  });
+  }, ctx);
   std::size_t n = 0;
   for (auto& p : parts) n += p.size();
   PointCloud& all = r.cloud;
@@ -264,7 +276,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     ctx.progress(name, 100);
     return r;
   };
-  LoadedInputs loaded = stage("io", [&] { return load_merged(in); });
+  LoadedInputs loaded = stage("io", [&] { return load_merged(in, ctx); });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
   for (std::size_t k = 0; k < scan_origins.size(); ++k)
@@ -308,10 +320,10 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       jprofile["picked"] = given.profile;
     }
   }
-  PointCloud cloud = stage("preprocess.voxel", [&] { return voxel_reduce(all, opt.voxel); });
+  PointCloud cloud = stage("preprocess.voxel", [&] { return voxel_reduce(all, opt.voxel, ctx); });
   const bool rht = opt.method == "rht";
   PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
-                          [&] { return rht ? detect_planes_rht(cloud, opt.rht) : detect_planes_ransac(cloud, opt.ransac); });
+                          [&] { return rht ? detect_planes_rht(cloud, opt.rht, ctx) : detect_planes_ransac(cloud, opt.ransac, ctx); });
   for (auto& w : pr.summary.warnings) warnings.push_back(w);
   Storey storey = stage("room", [&] { return build_storey(cloud, pr, scan_origins, opt.room); });
   for (auto& w : storey.summary.warnings) warnings.push_back(w);
@@ -322,7 +334,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   stage("occlusion.raytrace", [&] {
     for (const RoomModel& room : storey.rooms) {
       ctx.check_cancel();
-      OcclusionResult r = label_occlusion(all, room, scan_origins, opt.occlusion, ctx);
+      const double n = static_cast<double>(storey.rooms.size()), k = static_cast<double>(room_first.size());
+      OcclusionResult r = label_occlusion(all, room, scan_origins, opt.occlusion, ctx.part(100 * k / n, 100 * (k + 1) / n));
       room_first.push_back(occ.surfaces.size());
       for (auto& s : r.surfaces) occ.surfaces.push_back(std::move(s));
       OcclusionSummary& a = occ.summary;
@@ -346,7 +359,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       OcclusionResult part;
       const std::size_t b = room_first[r], e = r + 1 < room_first.size() ? room_first[r + 1] : occ.surfaces.size();
       part.surfaces.assign(std::make_move_iterator(occ.surfaces.begin() + b), std::make_move_iterator(occ.surfaces.begin() + e));
-      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx, &all);
+      const double n = static_cast<double>(storey.rooms.size());
+      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx.part(100 * r / n, 100 * (r + 1) / n), &all);
       for (WallOpenings& w : o.walls)  // ids unique over the storey
         for (Opening& op : w.openings) op.id = "O" + std::to_string(++opening_no);
       for (const WallOpenings& w : o.walls)
@@ -380,6 +394,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   stage("export.images", [&] {
     for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
       ctx.check_cancel();
+      ctx.progress("export.images", 100.0 * k / occ.surfaces.size());
       const SurfaceLabels& s = occ.surfaces[k];
       write_surface_images(s, (fs::path(out_dir) / "surfaces").string());
       json& js = surface_json(k);

@@ -66,6 +66,8 @@ std::vector<std::string> scale_to_extent(const std::array<double, 3>& extent, Jo
 // "occlusion": {...}, "openings": {...}, "inpaint": {...}} over the defaults; OptionError naming `where` and the field.
 void read_job_options(const nlohmann::json& j, const std::string& where, JobOptions& o);
 
+// The points each scan promises, from the headers alone (io::count_inputs).
+std::vector<io::InputCount> count_job_inputs(const JobInputs& in);
 // Reads every scan (one shared offset); InputError when nothing is given.
 std::vector<io::Scan> load_inputs(const JobInputs& in);
 // All scans in one cloud (attribute scan_id added), offsets shared.
@@ -78,7 +80,8 @@ struct LoadedInputs {
   std::vector<std::optional<Vec3d>> origins;  // per scan
   std::vector<std::string> files, warnings;   // per scan; the readers' warnings
 };
-LoadedInputs load_merged(const JobInputs& in);
+// Progress of stage "io" (the share of the inputs' bytes read) through ctx.
+LoadedInputs load_merged(const JobInputs& in, const Context& ctx = {});
 // A JSON file; InputError naming the file when it cannot be read or parsed.
 nlohmann::json load_json_file(const std::string& path);
 

@@ -5,6 +5,7 @@
 #include <opencv2/ml.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -533,6 +534,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
     if (occ.surfaces[k].kind == "wall") walls.push_back(k);
   res.walls.resize(walls.size());
   std::mutex svm_m;  // cv::ml::SVM::predict is const but not documented thread-safe
+  std::atomic<std::size_t> walls_done{0};
   parallel_for(walls.size(), 0, [&](std::size_t wi) {
     ctx.check_cancel();
     const double tw = now_seconds();
@@ -770,6 +772,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
       if (l == kEmpty) l = missing;
     if (!opt.debug_dir.empty()) debug_images(opt.debug_dir, s.id, w, lines, cands, finals);
     out.seconds = now_seconds() - tw;
+    ctx.progress("openings.svm", 100.0 * ++walls_done / static_cast<double>(walls.size()));  // from the workers: receivers serialize
   });
   // Floors and ceilings have no openings: their empty cells are missing data as well.
   for (auto& s : occ.surfaces)

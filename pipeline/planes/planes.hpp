@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/core/context.hpp"
 #include "pipeline/core/point_cloud.hpp"
 
 namespace roomtrace {
@@ -79,7 +80,8 @@ struct PlanesResult {
   PlanesSummary summary;
 };
 
-PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt);
-PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& opt);
+// Progress (the share of the points explained by planes) and cancellation through ctx.
+PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, const Context& ctx = {});
+PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& opt, const Context& ctx = {});
 
 }  // namespace roomtrace

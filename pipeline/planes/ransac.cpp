@@ -6,7 +6,7 @@
 
 namespace roomtrace {
 
-PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& opt) {
+PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& opt, const Context& ctx) {
   opt.check();
   const double t0 = now_seconds();
   PlanesSummary sum;
@@ -28,6 +28,8 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     if (failures >= opt.max_failures) { sum.stop_reason = "max_failures"; break; }
     if (static_cast<int>(pool.alive.size()) < opt.fit.min_inliers || pool.voters.size() < 3) { sum.stop_reason = "few points left"; break; }
     const std::size_t na = pool.alive.size();
+    ctx.check_cancel();  // once per plane tried: the share of the points explained so far
+    ctx.progress("planes.ransac", 100.0 * (1.0 - static_cast<double>(na) / static_cast<double>(cloud.size())));
     sample.clear();
     for (int k = 0; k < opt.score_samples; ++k) sample.push_back(pool.alive[rng() % na]);
     int best = -1;

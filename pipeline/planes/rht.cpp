@@ -63,7 +63,7 @@ class BallAccumulator {
 
 }  // namespace
 
-PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
+PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, const Context& ctx) {
   opt.check();
   const double t0 = now_seconds();
   PlanesSummary sum;
@@ -97,6 +97,11 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt) {
     if (static_cast<int>(out.size()) >= opt.fit.max_planes) { sum.stop_reason = "max_planes"; break; }
     if (static_cast<int>(pool.alive.size()) < opt.fit.min_inliers || pool.voters.size() < 3) { sum.stop_reason = "few points left"; break; }
     ++sum.iterations, ++since_plane;
+    // Progress: the share of the points explained by planes so far (the run stops before all are).
+    if ((sum.iterations & 0x3ff) == 0) {
+      ctx.check_cancel();
+      ctx.progress("planes.rht", 100.0 * (1.0 - static_cast<double>(pool.alive.size()) / static_cast<double>(cloud.size())));
+    }
     const std::uint32_t i1 = pool.voters[rng() % pool.voters.size()];
     const std::int64_t i2 = grid.sample_near(i1, rng, pool), i3 = grid.sample_near(i1, rng, pool);
     if (i2 < 0 || i3 < 0 || i2 == i3) continue;

@@ -96,7 +96,7 @@ void VoxelOptions::check() const {
     throw OptionError("VoxelOptions.voxel_size = " + std::to_string(voxel_size) + ": must be a positive number of metres");
 }
 
-std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& opt) {
+std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& opt, const Context& ctx) {
   opt.check();
   const std::size_t n = c.size();
   if (n == 0) return {};
@@ -104,7 +104,13 @@ std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& o
   BlockMap blocks;
   std::vector<std::uint32_t> count;
   std::int64_t v[3];
+  // Three passes over the points: a third of the stage each, reported every 2^20 points.
+  auto report = [&](int pass, std::size_t i) {
+    ctx.check_cancel();
+    ctx.progress("preprocess.voxel", (pass + static_cast<double>(i) / static_cast<double>(n)) * 100.0 / 3);
+  };
   for (std::size_t i = 0; i < n; ++i) {  // pass 1: count points per block
+    if ((i & 0xfffff) == 0) report(0, i);
     L.voxel(c.local(i), v);
     std::uint32_t b = blocks.id(Lattice::block_key(v));
     if (b >= count.size()) count.push_back(0);
@@ -117,6 +123,7 @@ std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& o
     std::vector<std::uint64_t> fill(start.begin(), start.end() - 1);
     blocks.reset_cache();
     for (std::size_t i = 0; i < n; ++i) {
+      if ((i & 0xfffff) == 0) report(1, i);
       L.voxel(c.local(i), v);
       order[fill[blocks.id(Lattice::block_key(v))]++] = static_cast<std::uint32_t>(i);
     }
@@ -130,6 +137,7 @@ std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& o
   touched.reserve(best.size());
   const std::uint64_t salt = splitmix64(opt.random_seed);
   for (std::size_t b = 0; b + 1 < start.size(); ++b) {
+    if (((start[b + 1] ^ start[b]) >> 20) != 0) report(2, start[b]);  // a 2^20 boundary passed
     for (std::uint64_t k = start[b]; k < start[b + 1]; ++k) {
       const std::uint32_t i = order[k];
       L.voxel(c.local(i), v);
@@ -151,8 +159,8 @@ std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& o
   return out;
 }
 
-PointCloud voxel_reduce(const PointCloud& c, const VoxelOptions& opt) {
-  PointCloud out = c.subset(voxel_select(c, opt));
+PointCloud voxel_reduce(const PointCloud& c, const VoxelOptions& opt, const Context& ctx) {
+  PointCloud out = c.subset(voxel_select(c, opt, ctx));
   if (opt.pick == VoxelOptions::Pick::centre && !out.empty()) {
     const Lattice L = lattice_of(c, opt.voxel_size);
     std::int64_t v[3];

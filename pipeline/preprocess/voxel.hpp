@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/core/context.hpp"
 #include "pipeline/core/point_cloud.hpp"
 
 namespace roomtrace {
@@ -21,9 +22,10 @@ struct VoxelOptions {
 };
 
 // Indices (ascending) of the points kept by Pick::random.
-std::vector<std::size_t> voxel_select(const PointCloud& cloud, const VoxelOptions& opt);
+// Progress (stage "preprocess.voxel") and cancellation through ctx.
+std::vector<std::size_t> voxel_select(const PointCloud& cloud, const VoxelOptions& opt, const Context& ctx = {});
 // The reduced cloud (attributes kept; Pick::centre snaps positions to voxel centres).
-PointCloud voxel_reduce(const PointCloud& cloud, const VoxelOptions& opt);
+PointCloud voxel_reduce(const PointCloud& cloud, const VoxelOptions& opt, const Context& ctx = {});
 
 // A dense bitset over the cloud's bounds (local coordinates, padded by one voxel).
 class OccupancyGrid {

@@ -169,8 +169,9 @@ void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, co
   }
   // Measured points: near the plane, inside the surface, not in an opening, clutter gone.
   index(pad);
+  // Progress: the measured points' pass 0-30 %, then each surface's inpainting to 100 %.
   for (std::size_t i = 0; i < full.size(); ++i) {
-    if ((i & 0xfffff) == 0) ctx.check_cancel();
+    if ((i & 0xfffff) == 0) ctx.check_cancel(), ctx.progress("reconstruct.inpaint", 30.0 * i / full.size());
     const Vec3d p = full.world(i);
     for (auto k : near_of(p)) {
       std::uint8_t l;
@@ -181,6 +182,7 @@ void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, co
   }
   for (std::size_t k = 0; k < ns; ++k) {
     ctx.check_cancel();
+    ctx.progress("reconstruct.inpaint", 30 + 70.0 * k / ns);
     const SurfaceLabels& s = occ.surfaces[k];
     const auto& g = s.grid;
     const int W = g.width, H = g.height;
