@@ -15,7 +15,7 @@ Run add_reconstruct(CLI::App& app) {
   struct Args {
     InputArgs in;
     std::string out, config, method, profile;
-    std::uint64_t seed = 0;
+    std::uint64_t seed = 0, memory_mb = 0;
     bool debug = false;
   };
   auto a = std::make_shared<Args>();
@@ -29,6 +29,8 @@ Run add_reconstruct(CLI::App& app) {
       ->check(CLI::IsMember({"auto", "laser", "rgbd", "sparse"}));
   sub->add_option("--method", a->method, "plane detection: rht or ransac (default rht)")->check(CLI::IsMember({"rht", "ransac"}));
   sub->add_option("--seed", a->seed, "random seed of every randomized stage (default 1)");
+  sub->add_option("--memory-mb", a->memory_mb, "memory budget of the job in MiB: a job estimated to need more is refused before "
+                  "the heavy work (README \"Memory budget\"); 0 = none (default; overrides the config's memory_mb)");
   sub->add_flag("--debug-images", a->debug, "write gray, edge, line and candidate images per wall into OUT/debug/");
   return [a, sub]() {
     JobOptions o;
@@ -38,6 +40,7 @@ Run add_reconstruct(CLI::App& app) {
     o.debug_images = a->debug;
     o.job_id = std::filesystem::absolute(a->out).lexically_normal().filename().string();
     if (sub->count("--seed")) o.seed = a->seed, o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = a->seed;
+    if (sub->count("--memory-mb")) o.memory_mb = a->memory_mb, o.memory_option = "--memory-mb";
     const JobInputs in{a->in.inputs, a->in.manifest, a->in.format, a->in.columns};
     // The input's points from the headers (what points/s counts); the job itself refuses bad headers.
     std::uint64_t points = 0;

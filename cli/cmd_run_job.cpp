@@ -2,7 +2,8 @@
 // workers). Reads DIR/job.json ({"options": {...}}) and DIR/input/scans.json, writes into
 // DIR/WORK (--work, default "work"; the daemon names each attempt's folder); reports on stdout, one line each: "progress STAGE PERCENT", then
 // "artifacts [names]" or "error MESSAGE". Exit 0 ok, 1 bad input, 2 bad options, 3 cancelled.
-// --threads N caps the pipeline's threads (the daemon's job_threads; 0 = all cores).
+// --threads N caps the pipeline's threads (the daemon's job_threads; 0 = all cores);
+// --memory-mb N is the daemon's job_memory_mb, the job's memory budget.
 #include <csignal>
 #include <filesystem>
 #include <iostream>
@@ -25,12 +26,14 @@ Run add_run_job(CLI::App& app) {
   auto dir = std::make_shared<std::string>();
   auto work = std::make_shared<std::string>("work");
   auto threads = std::make_shared<int>(0);
+  auto memory_mb = std::make_shared<std::uint64_t>(0);
   CLI::App* sub = app.add_subcommand("run-job", "Run one daemon job folder (used by `roomtrace serve`)");
   sub->group("");  // internal
   sub->add_option("dir", *dir, "job folder")->required();
   sub->add_option("--work", *work, "output folder inside DIR");
   sub->add_option("--threads", *threads, "threads of the pipeline's parallel stages (0 = all cores)")->check(CLI::NonNegativeNumber);
-  return [dir, work, threads]() {
+  sub->add_option("--memory-mb", *memory_mb, "the daemon's job_memory_mb: the job's memory budget when its options give none or a larger one");
+  return [dir, work, threads, memory_mb]() {
     std::signal(SIGTERM, on_term);
     set_job_threads(*threads);
     namespace fs = std::filesystem;
@@ -43,6 +46,10 @@ Run add_run_job(CLI::App& app) {
       o.job_id = fs::absolute(d).filename().string();
       Context ctx;
       ctx.cancel = &g_cancel;
+      // The daemon's limit is the job's budget too, so a job too large for it is refused up
+      // front instead of killed at the limit; a smaller budget of the job's own stays.
+      if (*memory_mb > 0 && (o.memory_mb == 0 || o.memory_mb > *memory_mb))
+        o.memory_mb = *memory_mb, o.memory_option = "server config job_memory_mb";
       // The job's percent (job_percent), a few lines a second at most: the pipe is read by the
       // daemon's worker, which writes each to the store.
       std::mutex m;

@@ -200,7 +200,8 @@ void Runner::run(const Job& j) {
   fs::create_directories(work);
   int pipefd[2];
   if (::pipe2(pipefd, O_CLOEXEC) != 0) throw std::runtime_error("pipe: " + std::string(std::strerror(errno)));
-  const std::string log = (dir / "job.log").string(), dir_s = dir.string(), threads_s = std::to_string(cfg_.job_threads);
+  const std::string log = (dir / "job.log").string(), dir_s = dir.string(), threads_s = std::to_string(cfg_.job_threads),
+                    memory_s = std::to_string(cfg_.job_memory_mb);
   const int logfd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   const double t0 = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
   const pid_t parent = ::getpid();
@@ -228,7 +229,7 @@ void Runner::run(const Job& j) {
     if (::getppid() != parent) ::_exit(127);
     ::dup2(pipefd[1], 1);
     if (logfd >= 0) ::dup2(logfd, 2);
-    const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), "--work", work_name.c_str(), "--threads", threads_s.c_str(), nullptr};
+    const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), "--work", work_name.c_str(), "--threads", threads_s.c_str(), "--memory-mb", memory_s.c_str(), nullptr};
     ::execv(binary_.c_str(), const_cast<char* const*>(argv));
     ::_exit(127);
   }

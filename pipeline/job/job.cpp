@@ -17,6 +17,7 @@
 #include "pipeline/core/parallel.hpp"
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/io/ply_writer.hpp"
+#include "pipeline/job/budget.hpp"
 #include "pipeline/occlusion/occlusion_json.hpp"
 #include "pipeline/openings/openings_json.hpp"
 #include "pipeline/planes/planes_json.hpp"
@@ -136,7 +137,7 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
   }
   for (auto& [k, v] : j.items())
     if (k != "profile") o.overrides[k] = v;
-  root.get("method", o.method).get("seed", o.seed);
+  root.get("method", o.method).get("seed", o.seed).get("memory_mb", o.memory_mb);
   root.object("ingest", [&](JsonFields& s) {
     s.get("samples", o.ingest.samples).get("level_min_deg", o.ingest.level_min_deg).get("level", o.ingest.level)
         .get("min_extent", o.ingest.min_extent).get("min_height", o.ingest.min_height).get("max_extent", o.ingest.max_extent)
@@ -276,6 +277,9 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     ctx.progress(name, 100);
     return r;
   };
+  // The job's size from the headers, against its budget, before any scan is read.
+  const MemoryBudget budget{opt.memory_mb, opt.memory_option};
+  const std::uint64_t promised = check_input_memory(count_job_inputs(in), budget);
   LoadedInputs loaded = stage("io", [&] { return load_merged(in, ctx); });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
@@ -320,6 +324,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       jprofile["picked"] = given.profile;
     }
   }
+  MemoryEstimate mem = check_grid_memory(std::max<std::uint64_t>(promised, n_in), ing.measures.extent,
+                                         std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); }), opt.occlusion, budget);
   PointCloud cloud = stage("preprocess.voxel", [&] { return voxel_reduce(all, opt.voxel, ctx); });
   const bool rht = opt.method == "rht";
   PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
@@ -327,6 +333,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   for (auto& w : pr.summary.warnings) warnings.push_back(w);
   Storey storey = stage("room", [&] { return build_storey(cloud, pr, scan_origins, opt.room); });
   for (auto& w : storey.summary.warnings) warnings.push_back(w);
+  check_surface_memory(mem, storey.rooms, opt.occlusion, budget);
   // Every room's surfaces, labelled with every scanner (rays pass through doors), then its openings.
   OcclusionResult occ;
   OpeningsResult ops;

@@ -42,6 +42,8 @@ struct JobOptions {
   double wall_thickness = 0.20;  // m, IFC walls (model.ifc)
   double slab_thickness = 0.20;  // m, IFC floor slab
   std::string job_id = "local";  // seeds the IFC GlobalIds (the daemon: the job id)
+  std::uint64_t memory_mb = 0;   // MiB the job may use (budget.hpp's estimate); a larger job is refused up front; 0 = no budget
+  std::string memory_option = "memory_mb";  // how a user changes it, named in the refusal (the daemon: its job_memory_mb)
   void check() const;
 };
 
@@ -62,7 +64,7 @@ std::vector<std::string> scale_to_spacing(double spacing, JobOptions& o);
 // Plane budget (max_planes) following the footprint (extent in m): a storey has more planes than a room.
 std::vector<std::string> scale_to_extent(const std::array<double, 3>& extent, JobOptions& o);
 
-// Reads {"profile" (applied first), "ingest": {...}, "method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
+// Reads {"profile" (applied first), "memory_mb", "ingest": {...}, "method", "seed", "voxel": {...}, "rht": {...}, "ransac": {...}, "room": {...},
 // "occlusion": {...}, "openings": {...}, "inpaint": {...}} over the defaults; OptionError naming `where` and the field.
 void read_job_options(const nlohmann::json& j, const std::string& where, JobOptions& o);
 

@@ -243,6 +243,15 @@ Vec3d estimate_origin(const RoomModel& room, double height) {
   return {best.x(), best.y(), std::max(z, room.floor_z + 0.1)};
 }
 
+std::uint64_t surface_cells(const RoomModel& room, const OcclusionOptions& opt) {
+  std::uint64_t n = 0;
+  for (const auto& s : room.surfaces) {
+    const Frame f = make_frame(s, opt.cell, opt.max_cells);
+    n += static_cast<std::uint64_t>(f.grid.width) * f.grid.height;
+  }
+  return n;
+}
+
 OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
                                 const OcclusionOptions& opt, const Context& ctx) {
   opt.check();

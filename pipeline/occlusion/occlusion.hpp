@@ -72,6 +72,11 @@ struct OcclusionResult {
   OcclusionSummary summary;
 };
 
+// Cells of the room's surface grids at opt.cell (the grids label_occlusion makes), known
+// before any ray is cast: a job's memory is checked against its budget with it. Throws the
+// OptionError of occlusion.max_cells for a surface past it.
+std::uint64_t surface_cells(const RoomModel& room, const OcclusionOptions& opt);
+
 // full: the full-resolution points (not the reduced set), attribute scan_id naming each
 // point's scan; scan_origins: each scan's scanner position (world), when known. With no
 // origin at all, a virtual viewpoint is placed (warning), and since nobody knows where the

@@ -490,12 +490,46 @@ TEST(Server, TimeoutAndMemoryGuardFailTheJobNotTheDaemon) {
   EXPECT_NE(j.value("error", "").find("timed out after 1 s"), std::string::npos) << j.dump();
   d.stop(SIGTERM);
 
+  // The daemon's limit is the job's budget: a job estimated past it is refused before it
+  // reads its scans, with the size, the limit and the config key (not killed at the limit).
   Daemon m(json{{"job_memory_mb", 40}});
   const std::string u2 = m.upload(scenes().big);
   j = m.wait(m.job(u2, scenes().big_origin), {"successful", "failed"});
   EXPECT_EQ(j["status"], "failed");
-  EXPECT_NE(j.value("error", "").find("memory limit of 40 MiB"), std::string::npos) << j.dump();
+  const std::string err = j.value("error", "");
+  EXPECT_NE(err.find("points), more than the memory budget of 40 MiB (server config job_memory_mb)"), std::string::npos) << j.dump();
+  EXPECT_NE(err.find("needs about "), std::string::npos) << j.dump();
   EXPECT_EQ(m.get("/healthz").status, 200);
+}
+
+// What a client polling a job sees: the percent only grows, ends at 100, and moves while a
+// stage runs, not only from one stage to the next.
+TEST(Server, ProgressPercentOnlyGrowsAndMovesWithinStages) {
+  Daemon d;
+  const std::string jid = d.job(d.upload(scenes().big), scenes().big_origin);
+  std::vector<std::pair<std::string, double>> seen;
+  json j;
+  for (int i = 0; i < 600 * 50; ++i) {
+    j = d.get("/v1/jobs/" + jid).js();
+    const json p = j.value("progress", json::object());
+    if (p.value("stage", json()).is_string()) seen.emplace_back(p["stage"].get<std::string>(), p.value("percent", 0.0));
+    if (j["status"] == "successful" || j["status"] == "failed") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_EQ(j["status"], "successful") << j.dump();
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.back().second, 100.0);
+  std::set<double> inside;
+  std::map<std::string, std::set<double>> per_stage;
+  for (std::size_t k = 0; k < seen.size(); ++k) {
+    if (k > 0) EXPECT_GE(seen[k].second, seen[k - 1].second) << seen[k - 1].first << " -> " << seen[k].first;
+    if (seen[k].second > 0 && seen[k].second < 100) inside.insert(seen[k].second);
+    per_stage[seen[k].first].insert(seen[k].second);
+  }
+  EXPECT_GE(inside.size(), 5u);
+  std::size_t moving = 0;  // stages seen at two or more percents
+  for (auto& [stage, v] : per_stage) moving += v.size() >= 2;
+  EXPECT_GE(moving, 2u);
 }
 
 TEST(Server, QueueFullIs503WithRetryAfter) {

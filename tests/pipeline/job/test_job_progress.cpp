@@ -1,4 +1,5 @@
-// What a user of a job sees of its progress: the percent the daemon and the CLI are given.
+// What a user of a job sees of its size and progress: the memory budget refusing a job up front,
+// and the percent the daemon and the CLI are given.
 #include <gtest/gtest.h>
 
 #include <map>
@@ -6,6 +7,7 @@
 #include <vector>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/job/budget.hpp"
 #include "pipeline/job/job.hpp"
 #include "pipeline/job/progress.hpp"
 #include "pipeline/synth/synth.hpp"
@@ -38,6 +40,54 @@ const std::string& office() {  // one generated office, shared by the tests
   return dir;
 }
 }  // namespace
+
+TEST(JobBudget, TooSmallABudgetIsRefusedBeforeAnyScanIsReadNamingSizeBudgetAndOption) {
+  rt_test::TempDir out;
+  JobInputs in;
+  in.manifest = office() + "/scans.json";
+  JobOptions o;
+  o.memory_mb = 60;
+  Reports r;
+  try {
+    run_job(in, o, out.file("out"), r.ctx());
+    FAIL() << "a job over its budget ran";
+  } catch (const OptionError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("scan_000.ply: needs about "), std::string::npos) << msg;
+    EXPECT_NE(msg.find(" points), more than the memory budget of 60 MiB (memory_mb); raise memory_mb"), std::string::npos) << msg;
+  }
+  EXPECT_TRUE(r.seen.empty()) << "refused after stage " << r.seen.front().first;  // before the io stage started
+}
+
+TEST(JobBudget, TheEstimateFollowsPointsGridAndCellsAndTheGridLimitIsCheckedUpFront) {
+  MemoryEstimate e;
+  const double base = e.mib();
+  e.points = 10'000'000;
+  EXPECT_NEAR(e.mib() - base, 10e6 * MemoryEstimate::kBytesPerPoint / 1048576, 1e-6);
+  MemoryBudget b{100000, "memory_mb"};
+  OcclusionOptions oc;
+  // A 100 x 100 x 10 m cloud at 2 cm voxels: 5000 x 5000 x 500 bits = 1.5 GB, past a 512 MiB grid limit.
+  oc.max_grid_mb = 512;
+  try {
+    check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+    FAIL();
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("more than occlusion.max_grid_mb = 512; raise occlusion.voxel or occlusion.max_grid_mb"), std::string::npos)
+        << e.what();
+  }
+  oc.max_grid_mb = 4096;
+  const MemoryEstimate g = check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+  EXPECT_GT(g.grid_bytes, 1500ull << 20);
+  b.mib = 1000;
+  b.option = "server config job_memory_mb";
+  try {
+    check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+    FAIL();
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("voxel occupancy grid"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("more than the memory budget of 1000 MiB (server config job_memory_mb)"), std::string::npos) << e.what();
+  }
+}
 
 // Every stage the job runs is placed in the job's percent, in pipeline order, and the long
 // stages report inside themselves, not only their 0 and 100.
