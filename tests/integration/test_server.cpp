@@ -390,7 +390,7 @@ TEST(Server, BadRequestsGetClearProblems) {
 
   // A malformed PLY: the job fails with the reader's message; the daemon keeps serving.
   const std::string bad = scenes().dir + "/bad.ply";
-  std::ofstream(bad) << "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 five 6\n";
+  std::ofstream(bad) << "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 five 6\n7 8 9\n";
   const std::string bid = d.upload(bad);
   const std::string jid = d.job(bid, json::array({0, 0, 1}), {}, json::object());
   json j = d.wait(jid, {"successful", "failed"});
@@ -490,16 +490,23 @@ TEST(Server, TimeoutAndMemoryGuardFailTheJobNotTheDaemon) {
   EXPECT_NE(j.value("error", "").find("timed out after 1 s"), std::string::npos) << j.dump();
   d.stop(SIGTERM);
 
-  // The daemon's limit is the job's budget: a job estimated past it is refused before it
-  // reads its scans, with the size, the limit and the config key (not killed at the limit).
+  // Past the limit's resident memory (the process alone is larger than 40 MiB) the job is killed.
   Daemon m(json{{"job_memory_mb", 40}});
   const std::string u2 = m.upload(scenes().big);
   j = m.wait(m.job(u2, scenes().big_origin), {"successful", "failed"});
   EXPECT_EQ(j["status"], "failed");
+  EXPECT_NE(j.value("error", "").find("memory limit of 40 MiB"), std::string::npos) << j.dump();
+  m.stop(SIGTERM);
+
+  // The limit is also the job's budget: a job estimated past it (the big office, 2.5 M points: about 138
+  // MiB) is refused before it reads its scans, with the size, the limit and the config key.
+  Daemon b(json{{"job_memory_mb", 100}});
+  j = b.wait(b.job(b.upload(scenes().big), scenes().big_origin), {"successful", "failed"});
+  EXPECT_EQ(j["status"], "failed");
   const std::string err = j.value("error", "");
-  EXPECT_NE(err.find("points), more than the memory budget of 40 MiB (server config job_memory_mb)"), std::string::npos) << j.dump();
+  EXPECT_NE(err.find("points), more than the memory budget of 100 MiB (server config job_memory_mb)"), std::string::npos) << j.dump();
   EXPECT_NE(err.find("needs about "), std::string::npos) << j.dump();
-  EXPECT_EQ(m.get("/healthz").status, 200);
+  EXPECT_EQ(b.get("/healthz").status, 200);
 }
 
 // What a client polling a job sees: the percent only grows, ends at 100, and moves while a
