@@ -56,7 +56,9 @@ void ProgressBar::draw(double pct, bool done) {
   else std::snprintf(tail, sizeof tail, " %3.0f%%", pct);
   std::string head = prefix_ + stage_;
   head.resize(std::max<std::size_t>(head.size(), prefix_.size() + 20), ' ');
-  const int width = std::clamp(cols - static_cast<int>(head.size()) - 42, 10, 30);  // the same width while drawing and when done
+  // The same width while drawing and when done; the longest tail (" 14%  11.1 M points/s  0:02
+  // left") still fits an 80-column terminal, where a wrapped line would not be redrawn.
+  const int width = std::clamp(cols - static_cast<int>(head.size()) - 40, 8, 30);
   const int fill = static_cast<int>(width * pct / 100 + 1e-9);
   std::string line = "\r" + head + " [" + std::string(fill, '#') + std::string(width - fill, '-') + "]" + tail + "\033[K";
   if (done) line += "\n";
