@@ -3,7 +3,6 @@
 // polls between and inside loops, and a progress callback. Stages never print or exit.
 // Parallel stages may report from their worker threads: a receiver serializes and keeps the
 // percent from going back (pipeline/job/progress.hpp's ProgressThrottle).
-#include <algorithm>
 #include <atomic>
 #include <functional>
 #include <stdexcept>
@@ -37,24 +36,6 @@ struct Context {
       c.on_progress = [f = on_progress, from, to](const std::string& s, double p) { f(s, from + (to - from) * p / 100); };
     return c;
   }
-};
-
-// Reports `done` of `total` as the stage's percent at most 200 times over the total, so a
-// loop may call it per item; the receivers throttle by time. Call it from one thread.
-class ProgressTicker {
- public:
-  ProgressTicker(const Context& ctx, std::string stage, double total)
-      : ctx_(ctx), stage_(std::move(stage)), total_(total > 0 ? total : 1), step_(total_ / 200) {}
-  void operator()(double done) {
-    if (done < next_ || !ctx_.on_progress) return;
-    next_ = done + step_;
-    ctx_.progress(stage_, std::min(100.0, 100 * done / total_));
-  }
-
- private:
-  const Context& ctx_;
-  std::string stage_;
-  double total_, step_, next_ = 0;
 };
 
 }  // namespace roomtrace
