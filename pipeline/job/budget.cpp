@@ -58,8 +58,12 @@ MemoryEstimate check_grid_memory(std::uint64_t points, const std::array<double, 
                       std::to_string(e.grid_dims[2]) + " voxels (the cloud's extent at occlusion.voxel = " + std::to_string(o.voxel) +
                       " m) needs " + std::to_string(e.grid_bytes >> 20) + " MiB, more than occlusion.max_grid_mb = " + std::to_string(o.max_grid_mb) +
                       "; raise occlusion.voxel or occlusion.max_grid_mb");
-  check_memory(e, b, "the occupancy grid");
-  return e;
+  // Occlusion holds the grid and, for scanners outside the room (every storey), a copy grown
+  // by a voxel (OccupancyGrid::dilated, main since 80faf11): counted twice in the budget.
+  MemoryEstimate both = e;
+  both.grid_bytes *= 2;
+  check_memory(both, b, "the occupancy grid");
+  return both;
 }
 
 void check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b) {

@@ -12,7 +12,7 @@
 
 namespace roomtrace {
 
-// Peak resident memory of a job (MiB): fixed + per input point + the occupancy grid + per
+// Peak resident memory of a job (MiB): fixed + per input point + the occupancy grids + per
 // surface cell. The constants are measured on the pipeline as it is (README "Memory budget");
 // when a stage holds less per point, change them here.
 struct MemoryEstimate {
