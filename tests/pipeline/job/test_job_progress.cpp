@@ -1,0 +1,131 @@
+// What a user of a job sees of its size and progress: the memory budget refusing a job up front,
+// and the percent the daemon and the CLI are given.
+#include <gtest/gtest.h>
+
+#include <map>
+#include <mutex>
+#include <vector>
+
+#include "pipeline/core/error.hpp"
+#include "pipeline/job/budget.hpp"
+#include "pipeline/job/job.hpp"
+#include "pipeline/job/progress.hpp"
+#include "pipeline/synth/synth.hpp"
+#include "tests/test_util.hpp"
+
+using namespace roomtrace;
+
+namespace {
+struct Reports {
+  std::mutex m;
+  std::vector<std::pair<std::string, double>> seen;
+  Context ctx() {
+    Context c;
+    c.on_progress = [this](const std::string& s, double p) {
+      std::lock_guard<std::mutex> l(m);
+      seen.emplace_back(s, p);
+    };
+    return c;
+  }
+};
+const std::string& office() {  // one generated office, shared by the tests
+  static rt_test::TempDir* tmp = new rt_test::TempDir;
+  static const std::string dir = [] {
+    SynthOptions so;
+    so.preset = "office", so.seed = 31, so.step_deg = 0.4;
+    const std::string d = tmp->file("office");
+    run_synth(so, d);
+    return d;
+  }();
+  return dir;
+}
+}  // namespace
+
+TEST(JobBudget, TooSmallABudgetIsRefusedBeforeAnyScanIsReadNamingSizeBudgetAndOption) {
+  rt_test::TempDir out;
+  JobInputs in;
+  in.manifest = office() + "/scans.json";
+  JobOptions o;
+  o.memory_mb = 60;
+  Reports r;
+  try {
+    run_job(in, o, out.file("out"), r.ctx());
+    FAIL() << "a job over its budget ran";
+  } catch (const OptionError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("scan_000.ply: needs about "), std::string::npos) << msg;
+    EXPECT_NE(msg.find(" points), more than the memory budget of 60 MiB (memory_mb); raise memory_mb"), std::string::npos) << msg;
+  }
+  EXPECT_TRUE(r.seen.empty()) << "refused after stage " << r.seen.front().first;  // before the io stage started
+}
+
+TEST(JobBudget, TheEstimateFollowsPointsGridAndCellsAndTheGridLimitIsCheckedUpFront) {
+  MemoryEstimate e;
+  const double base = e.mib();
+  e.points = 10'000'000;
+  EXPECT_NEAR(e.mib() - base, 10e6 * MemoryEstimate::kBytesPerPoint / 1048576, 1e-6);
+  MemoryBudget b{100000, "memory_mb"};
+  OcclusionOptions oc;
+  // A 100 x 100 x 10 m cloud at 2 cm voxels: 5000 x 5000 x 500 bits = 1.5 GB, past a 512 MiB grid limit.
+  oc.max_grid_mb = 512;
+  try {
+    check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+    FAIL();
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("more than occlusion.max_grid_mb = 512; raise occlusion.voxel or occlusion.max_grid_mb"), std::string::npos)
+        << e.what();
+  }
+  oc.max_grid_mb = 4096;
+  const MemoryEstimate g = check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+  EXPECT_GT(g.grid_bytes, 1500ull << 20);
+  b.mib = 1000;
+  b.option = "server config job_memory_mb";
+  try {
+    check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+    FAIL();
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("voxel occupancy grid"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("more than the memory budget of 1000 MiB (server config job_memory_mb)"), std::string::npos) << e.what();
+  }
+}
+
+// Every stage the job runs is placed in the job's percent, in pipeline order, and the long
+// stages report inside themselves, not only their 0 and 100.
+TEST(JobProgress, StagesReportWithinThemselvesAndTheJobPercentNeverGoesBack) {
+  rt_test::TempDir out;
+  JobInputs in;
+  in.manifest = office() + "/scans.json";
+  Reports r;
+  run_job(in, JobOptions{}, out.file("out"), r.ctx());
+  std::map<std::string, std::vector<double>> by_stage;
+  for (auto& [s, p] : r.seen) by_stage[s].push_back(p);
+  for (const char* s : {"io", "preprocess.voxel", "planes.rht", "occlusion.raytrace", "openings.svm", "export.images", "reconstruct.inpaint"}) {
+    const auto& v = by_stage[s];
+    ASSERT_FALSE(v.empty()) << s;
+    bool inside = false;
+    for (double p : v) inside = inside || (p > 0 && p < 100);
+    EXPECT_TRUE(inside) << s << " reported only its start and end";
+  }
+  // The daemon's view: through the throttle (no time limit here) the percent only grows,
+  // from 0 to 100, and every stage the job ran is known to job_percent.
+  ProgressThrottle t(0);
+  std::vector<double> passed;
+  for (auto& [s, p] : r.seen) {
+    const double j = job_percent(s, p);
+    EXPECT_GE(j, 0) << s << " has no share of the job's percent";
+    if (t.due(s, p, j)) passed.push_back(j);
+  }
+  ASSERT_GT(passed.size(), 20u);
+  EXPECT_EQ(passed.front(), 0);
+  EXPECT_DOUBLE_EQ(passed.back(), 100);
+  for (std::size_t k = 1; k < passed.size(); ++k) EXPECT_GE(passed[k], passed[k - 1]);
+  // Without the throttle the job's own reports are in order too, except where workers race
+  // within one stage (the receivers keep the maximum).
+  double last = 0;
+  for (auto& [s, p] : r.seen) {
+    const double j = job_percent(s, p);
+    if (s == "openings.svm" || s == "occlusion.raytrace") continue;
+    EXPECT_GE(j + 1e-9, last) << s << " " << p;
+    last = std::max(last, j);
+  }
+}
