@@ -46,62 +46,36 @@ std::uint64_t cell_key(const float* p, double inv) {
   return (c(0) << 42) | (c(1) << 21) | c(2);
 }
 
-// The points of every cell within one cell of a seed (cells of edge `cell`): the seeds'
-// neighbourhoods of radius `cell`, gathered in one pass over the cloud.
-struct Neighbours {
-  double cell;
-  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> cells;
-  Neighbours(const PointCloud& c, const std::vector<std::uint32_t>& seeds, double cell_) : cell(cell_) {
-    const double inv = 1 / cell;
-    std::unordered_set<std::uint64_t> want;
-    for (auto s : seeds) {
-      const float* p = c.local(s);
-      for (int dx = -1; dx <= 1; ++dx)
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dz = -1; dz <= 1; ++dz) {
-            const float q[3] = {static_cast<float>(p[0] + dx * cell), static_cast<float>(p[1] + dy * cell), static_cast<float>(p[2] + dz * cell)};
-            want.insert(cell_key(q, inv));
-          }
-    }
-    for (std::size_t i = 0; i < c.size(); ++i) {
-      const std::uint64_t k = cell_key(c.local(i), inv);
-      if (want.count(k)) cells[k].push_back(static_cast<std::uint32_t>(i));
-    }
-  }
-  template <class F>
-  void within(const PointCloud& c, std::uint32_t s, F&& f) const {
-    const float* p = c.local(s);
-    const double inv = 1 / cell;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const float q[3] = {static_cast<float>(p[0] + dx * cell), static_cast<float>(p[1] + dy * cell), static_cast<float>(p[2] + dz * cell)};
-          auto it = cells.find(cell_key(q, inv));
-          if (it == cells.end()) continue;
-          for (auto j : it->second) {
-            const float* r = c.local(j);
-            const double d2 = (double(r[0]) - p[0]) * (r[0] - p[0]) + (double(r[1]) - p[1]) * (r[1] - p[1]) + (double(r[2]) - p[2]) * (r[2] - p[2]);
-            if (d2 <= cell * cell) f(j, d2);
-          }
-        }
-  }
-};
+// Every point within `cell` of a seed: f(seed, point, squared distance), in one pass.
+template <class F>
+void around_seeds(const PointSource& src, const std::vector<float>& seeds, double cell, F&& f) {
+  for_each_near(src, seeds, cell, [&](std::uint32_t s, const float* r) {
+    const float* p = &seeds[3 * s];
+    const double d2 = (double(r[0]) - p[0]) * (r[0] - p[0]) + (double(r[1]) - p[1]) * (r[1] - p[1]) + (double(r[2]) - p[2]) * (r[2] - p[2]);
+    if (d2 <= cell * cell) f(s, r, d2);
+  });
+}
 
 // Median nearest-neighbour distance of the seeds (duplicates under 0.1 mm ignored); +inf
-// where none lies within the cells.
-double nn_spacing(const PointCloud& c, const std::vector<std::uint32_t>& seeds, const Neighbours& nb, int& found) {
+// where none lies within `cell`.
+double nn_spacing(const PointSource& src, const std::vector<float>& seeds, double cell, int& found) {
+  std::vector<double> best(seeds.size() / 3, 1e300);
+  around_seeds(src, seeds, cell, [&](std::uint32_t s, const float*, double d2) {
+    if (d2 > 1e-8 && d2 < best[s]) best[s] = d2;
+  });
   std::vector<double> d;
   found = 0;
-  for (auto s : seeds) {
-    double best = 1e300;
-    nb.within(c, s, [&](std::uint32_t j, double d2) {
-      if (j != s && d2 > 1e-8 && d2 < best) best = d2;
-    });
-    if (best < 1e300) ++found;
-    d.push_back(best < 1e300 ? std::sqrt(best) : std::numeric_limits<double>::infinity());
+  for (double b : best) {
+    if (b < 1e300) ++found;
+    d.push_back(b < 1e300 ? std::sqrt(b) : std::numeric_limits<double>::infinity());
   }
   std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
   return d[d.size() / 2];
+}
+
+void rotate(const Matrix3d& R, float* p) {
+  const Vector3d q = R * Vector3d(p[0], p[1], p[2]);
+  p[0] = static_cast<float>(q.x()), p[1] = static_cast<float>(q.y()), p[2] = static_cast<float>(q.z());
 }
 
 struct Sample {
@@ -180,25 +154,32 @@ std::optional<Pair> pair_along(const Vector3d& d, const std::vector<Sample>& s, 
 
 }  // namespace
 
-IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& origins, const std::string& name, const IngestOptions& opt) {
+IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<Vec3d>>& origins, const std::string& name,
+                           const IngestOptions& opt) {
   opt.check();
   const double t0 = now_seconds();
   IngestResult r;
   CloudMeasures& m = r.measures;
   m.points = cloud.size();
   if (cloud.size() < 100) throw InputError(name + ": only " + std::to_string(cloud.size()) + " points: too few to hold a room");
-  std::mt19937_64 rng(opt.random_seed);
-  std::uniform_int_distribution<std::size_t> pick(0, cloud.size() - 1);
+  // The random points drawn below, fetched in one pass: 20000 for the extent, then the
+  // candidate seeds (drawn whether taken or not, as the seed loop draws them).
+  std::vector<std::size_t> drawn;
+  {
+    std::mt19937_64 g(opt.random_seed + 7);
+    std::uniform_int_distribution<std::size_t> u(0, cloud.size() - 1);
+    for (int i = 0; i < 20000; ++i) drawn.push_back(u(g));
+    std::mt19937_64 rng(opt.random_seed);
+    std::uniform_int_distribution<std::size_t> pick(0, cloud.size() - 1);
+    for (int i = 0; i < 12 * opt.samples; ++i) drawn.push_back(pick(rng));
+  }
+  std::vector<float> at = cloud.fetch(drawn);
 
   // Extent of the bulk (1-99 % of a sample): far outliers seen through windows do not count.
   auto robust_extent = [&](std::array<double, 3>& ext) {
     std::array<std::vector<float>, 3> v;
-    std::mt19937_64 g(opt.random_seed + 7);
-    std::uniform_int_distribution<std::size_t> u(0, cloud.size() - 1);
-    for (int i = 0; i < 20000; ++i) {
-      const float* p = cloud.local(u(g));
-      for (int k = 0; k < 3; ++k) v[k].push_back(p[k]);
-    }
+    for (int i = 0; i < 20000; ++i)
+      for (int k = 0; k < 3; ++k) v[k].push_back(at[3 * i + k]);
     for (int k = 0; k < 3; ++k) {
       std::sort(v[k].begin(), v[k].end());
       ext[k] = v[k][v[k].size() * 99 / 100] - v[k][v[k].size() / 100];
@@ -215,24 +196,17 @@ IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& 
   // Spacing: nearest neighbours of random seeds, within 5 cm, else 40 cm.
   // Seeds spread by area, not by density (a laser samples the floor under it hundreds of
   // times denser than a far wall): random points, one per 15 cm voxel.
-  std::vector<std::uint32_t> seeds;
+  std::vector<float> seeds;  // 3 per seed
   {
     std::unordered_set<std::uint64_t> taken;
-    for (int i = 0; i < 12 * opt.samples && static_cast<int>(seeds.size()) < opt.samples; ++i) {
-      const auto k = static_cast<std::uint32_t>(pick(rng));
-      if (taken.insert(cell_key(cloud.local(k), 1 / 0.15)).second) seeds.push_back(k);
+    for (int i = 0; i < 12 * opt.samples && static_cast<int>(seeds.size() / 3) < opt.samples; ++i) {
+      const float* p = &at[3 * (20000 + i)];
+      if (taken.insert(cell_key(p, 1 / 0.15)).second) seeds.insert(seeds.end(), p, p + 3);
     }
   }
   int found = 0;
-  double spacing;
-  {
-    Neighbours nb(cloud, seeds, 0.05);
-    spacing = nn_spacing(cloud, seeds, nb, found);
-  }
-  if (!(spacing < 0.03)) {
-    Neighbours nb(cloud, seeds, 0.4);
-    spacing = nn_spacing(cloud, seeds, nb, found);
-  }
+  double spacing = nn_spacing(cloud, seeds, 0.05, found);
+  if (!(spacing < 0.03)) spacing = nn_spacing(cloud, seeds, 0.4, found);
   m.spacing = std::isfinite(spacing) ? spacing : 0.4;
   if (!(spacing <= opt.max_spacing))
     throw InputError(name + ": too sparse to hold a room: measured point spacing " + (std::isfinite(spacing) ? fmt(spacing, 3) + " m" : "over 0.4 m") +
@@ -243,23 +217,23 @@ IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& 
   std::vector<Sample> samples;
   std::vector<double> rms;
   {
-    Neighbours nb(cloud, seeds, m.neighbourhood);
-    for (auto s : seeds) {
-      Vector3d sum = Vector3d::Zero();
-      Matrix3d sq = Matrix3d::Zero();
-      int n = 0;
-      nb.within(cloud, s, [&](std::uint32_t j, double) {
-        const float* q = cloud.local(j);
-        const Vector3d v(q[0], q[1], q[2]);
-        sum += v, sq += v * v.transpose(), ++n;
-      });
+    const std::size_t ns = seeds.size() / 3;
+    std::vector<Vector3d> sum(ns, Vector3d::Zero());
+    std::vector<Matrix3d> sq(ns, Matrix3d::Zero());
+    std::vector<int> cnt(ns, 0);
+    around_seeds(cloud, seeds, m.neighbourhood, [&](std::uint32_t s, const float* q, double) {
+      const Vector3d v(q[0], q[1], q[2]);
+      sum[s] += v, sq[s] += v * v.transpose(), ++cnt[s];
+    });
+    for (std::size_t s = 0; s < ns; ++s) {
+      const int n = cnt[s];
       if (n < 8) continue;
-      const Vector3d mean = sum / n;
-      const Matrix3d cov = sq / n - mean * mean.transpose();
+      const Vector3d mean = sum[s] / n;
+      const Matrix3d cov = sq[s] / n - mean * mean.transpose();
       Eigen::SelfAdjointEigenSolver<Matrix3d> es(cov);
       const Vector3d l = es.eigenvalues().cwiseMax(0);
       if (l[1] < 0.1 * l[2]) continue;  // a line (an edge, a pipe, a scan line), no surface
-      const float* p = cloud.local(s);
+      const float* p = &seeds[3 * s];
       Sample x{Vector3d(p[0], p[1], p[2]), es.eigenvectors().col(0), l[0] < 0.2 * l[1]};
       samples.push_back(x);
       rms.push_back(std::sqrt(l[0]));
@@ -375,23 +349,13 @@ IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& 
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) f.rotation[i][j] = R(i, j);
     f.leveled = true;
-    auto rot = [&](float* p) {
-      const Vector3d q = R * Vector3d(p[0], p[1], p[2]);
-      p[0] = static_cast<float>(q.x()), p[1] = static_cast<float>(q.y()), p[2] = static_cast<float>(q.z());
-    };
-    for (std::size_t i = 0; i < cloud.size(); ++i) rot(cloud.local_mut(i));
-    if (Attribute* n = cloud.find("normal"); n && n->components == 3)
-      for (std::size_t i = 0; i + 2 < n->data.size(); i += 3) rot(&n->data[i]);
+    for (int i = 0; i < 20000; ++i) rotate(R, &at[3 * i]);  // the extent's sample, leveled
     const Vec3d& off = cloud.offset();
     for (auto& o : origins)
       if (o) {
         const Vector3d q = R * Vector3d((*o)[0] - off[0], (*o)[1] - off[1], (*o)[2] - off[2]);
         o = Vec3d{off[0] + q.x(), off[1] + q.y(), off[2] + q.z()};
       }
-    if (cloud.origin) {
-      const Vector3d q = R * Vector3d((*cloud.origin)[0] - off[0], (*cloud.origin)[1] - off[1], (*cloud.origin)[2] - off[2]);
-      cloud.origin = Vec3d{off[0] + q.x(), off[1] + q.y(), off[2] + q.z()};
-    }
     r.warnings.push_back(name + ": not z-up: up found along (" + fmt(up.x()) + ", " + fmt(up.y()) + ", " + fmt(up.z()) + ") of the input, " +
                          fmt(f.tilt_deg, 1) + "° from +z (floor and ceiling " + fmt(f.separation, 2) + " m apart; sign from " + f.how +
                          "); the cloud was leveled and every output is in the leveled frame (model.json \"frame\")");
@@ -403,6 +367,23 @@ IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& 
     throw InputError(name + ": too small to hold a room: the points span " + ext2 + " (1-99 % of them; a room needs " + fmt(opt.min_extent, 1) +
                      " m across and " + fmt(opt.min_height, 1) + " m high), measured point spacing " + fmt(m.spacing, 3) + " m");
   r.seconds = now_seconds() - t0;
+  return r;
+}
+
+IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& origins, const std::string& name, const IngestOptions& opt) {
+  IngestResult r = ingest_points(CloudPoints(cloud), origins, name, opt);
+  if (!r.frame.leveled) return r;
+  Matrix3d R;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) R(i, j) = r.frame.rotation[i][j];
+  for (std::size_t i = 0; i < cloud.size(); ++i) rotate(R, cloud.local_mut(i));
+  if (Attribute* n = cloud.find("normal"); n && n->components == 3)
+    for (std::size_t i = 0; i + 2 < n->data.size(); i += 3) rotate(R, &n->data[i]);
+  if (cloud.origin) {
+    const Vec3d& off = cloud.offset();
+    const Vector3d q = R * Vector3d((*cloud.origin)[0] - off[0], (*cloud.origin)[1] - off[1], (*cloud.origin)[2] - off[2]);
+    cloud.origin = Vec3d{off[0] + q.x(), off[1] + q.y(), off[2] + q.z()};
+  }
   return r;
 }
 

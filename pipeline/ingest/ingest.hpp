@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "pipeline/core/point_cloud.hpp"
+#include "pipeline/core/point_source.hpp"
 
 namespace roomtrace {
 
@@ -59,5 +60,11 @@ struct IngestResult {
 // too sparse or too large for a room.
 IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& origins, const std::string& name,
                           const IngestOptions& opt);
+
+// The same over a stream (a few passes: the sampled points, then their neighbourhoods); the
+// points are not touched: when frame.leveled, the caller applies frame.rotation to them
+// (about the local origin). The origins are leveled here.
+IngestResult ingest_points(const PointSource& points, std::vector<std::optional<Vec3d>>& origins, const std::string& name,
+                           const IngestOptions& opt);
 
 }  // namespace roomtrace

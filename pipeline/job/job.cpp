@@ -4,7 +4,6 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
-#include <deque>
 #include <malloc.h>
 #include <memory>
 #include <opencv2/core/utility.hpp>
@@ -175,46 +174,26 @@ std::vector<io::Scan> load_inputs(const JobInputs& a) {
   return out;
 }
 
-LoadedInputs load_merged(const JobInputs& a) {
-  LoadedInputs r;
-  std::vector<PointCloud> parts;
-  bool normals = false;
+SpilledInputs spill_inputs(const JobInputs& a, const std::string& path) {
+  SpilledInputs r;
   each_input(a, [&](io::Scan&& s) {
     for (auto& w : s.warnings) r.warnings.push_back(w);
     r.origins.push_back(s.cloud.origin);
     r.files.push_back(s.file);
-    // Only the normals are read downstream (ingest); labels, colours, intensity go now.
-    std::deque<Attribute> keep;
-    for (auto& at : s.cloud.attributes_mut())
-      if (at.name == "normal" && at.components == 3) keep.push_back(std::move(at)), normals = true;
-    s.cloud.attributes_mut() = std::move(keep);
-    parts.push_back(std::move(s.cloud));
+    if (!r.points) r.points = std::make_unique<SpilledPoints>(path, s.cloud.offset());
+    // Re-based to the first scan's offset in place: the scan is ours and goes next.
+    const auto& o = s.cloud.offset();
+    const Vec3d& base = r.points->offset();
+    const double d[3] = {o[0] - base[0], o[1] - base[1], o[2] - base[2]};
+    std::vector<float>& xyz = s.cloud.xyz_mut();
+    if (d[0] != 0 || d[1] != 0 || d[2] != 0)
+      for (std::size_t i = 0; i < xyz.size(); ++i) xyz[i] = static_cast<float>(xyz[i] + d[i % 3]);
+    r.points->add_scan(xyz.data(), s.cloud.size());
+    s.cloud = PointCloud();
     malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
   });
-  std::size_t n = 0;
-  for (auto& p : parts) n += p.size();
-  PointCloud& all = r.cloud;
-  if (!parts.empty()) all.set_offset(parts[0].offset());
-  Attribute* nrm = normals ? &all.attribute("normal", 3) : nullptr;
-  all.reserve(n);  // once: pages are touched as scans are copied in and freed
-  for (std::size_t k = 0; k < parts.size(); ++k) {
-    PointCloud& p = parts[k];
-    const std::size_t n0 = all.size(), n1 = p.size();
-    const auto& o = p.offset();
-    const double d[3] = {o[0] - all.offset()[0], o[1] - all.offset()[1], o[2] - all.offset()[2]};
-    float* dst = all.grow(n1);
-    const float* src = p.xyz().data();
-    for (std::size_t i = 0; i < 3 * n1; ++i) dst[i] = static_cast<float>(src[i] + d[i % 3]);
-    all.scan_starts.push_back(n0);
-    if (nrm) {
-      const Attribute* pn = p.find("normal");
-      if (pn) nrm->data.insert(nrm->data.end(), pn->data.begin(), pn->data.end());
-      else nrm->data.resize(3 * (n0 + n1), 0.f);
-    }
-    all.dropped_nonfinite += p.dropped_nonfinite;
-    p = PointCloud();  // freed before the next scan is copied
-    malloc_trim(0);
-  }
+  if (!r.points) r.points = std::make_unique<SpilledPoints>(path, Vec3d{0, 0, 0});
+  r.points->finish();
   return r;
 }
 
@@ -264,17 +243,23 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     ctx.progress(name, 100);
     return r;
   };
-  LoadedInputs loaded = stage("io", [&] { return load_merged(in); });
+  // The raw points are read once, spilled to a file in the output folder and replayed by
+  // each stage that needs them at full resolution (removed when the job ends, however).
+  SpilledInputs loaded = stage("io", [&] { return spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string()); });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
   for (std::size_t k = 0; k < scan_origins.size(); ++k)
     if (!scan_origins[k]) warnings.push_back(loaded.files[k] + ": no scanner origin known");
-  PointCloud all = std::move(loaded.cloud);
+  SpilledPoints& all = *loaded.points;
   const std::size_t n_scans = scan_origins.size();
   const std::string name = n_scans == 1 ? loaded.files[0] : !in.manifest.empty() ? in.manifest : std::to_string(n_scans) + " scans";
   const std::size_t n_in = all.size();
   // Measure the cloud, level it when it is not z-up, and pick the profile it needs.
-  IngestResult ing = stage("ingest", [&] { return ingest_cloud(all, scan_origins, name, opt.ingest); });
+  IngestResult ing = stage("ingest", [&] {
+    IngestResult r = ingest_points(all, scan_origins, name, opt.ingest);
+    if (r.frame.leveled) all.set_rotation(r.frame.rotation);  // every later pass sees the leveled points
+    return r;
+  });
   for (auto& w : ing.warnings) warnings.push_back(w);
   json jprofile = {{"requested", given.profile}};
   {
@@ -308,21 +293,24 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       jprofile["picked"] = given.profile;
     }
   }
-  PointCloud cloud = stage("preprocess.voxel", [&] { return voxel_reduce(all, opt.voxel); });
+  PointCloud cloud = stage("preprocess.voxel", [&] { return reduced_cloud(all, voxel_reduce_stream(all, opt.voxel)); });
   const bool rht = opt.method == "rht";
   PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
                           [&] { return rht ? detect_planes_rht(cloud, opt.rht) : detect_planes_ransac(cloud, opt.ransac); });
   for (auto& w : pr.summary.warnings) warnings.push_back(w);
   Storey storey = stage("room", [&] { return build_storey(cloud, pr, scan_origins, opt.room); });
   for (auto& w : storey.summary.warnings) warnings.push_back(w);
-  // Every room's surfaces, labelled with every scanner (rays pass through doors), then its openings.
+  // Every room's surfaces, labelled with every scanner (rays pass through doors), from one
+  // pass over the points, which also samples them for the surfaces' spread (inpainting).
   OcclusionResult occ;
   OpeningsResult ops;
   std::vector<std::size_t> room_first;  // index of each room's first surface in occ.surfaces
+  PointCloud spread;
+  spread.set_offset(all.offset());
   stage("occlusion.raytrace", [&] {
-    for (const RoomModel& room : storey.rooms) {
-      ctx.check_cancel();
-      OcclusionResult r = label_occlusion(all, room, scan_origins, opt.occlusion, ctx);
+    const std::size_t step = spread_step(all.size());
+    std::vector<OcclusionResult> per = label_occlusion(all, storey.rooms, scan_origins, opt.occlusion, ctx, [&](const PointChunk& c) { add_strided(c, step, spread); });
+    for (OcclusionResult& r : per) {
       room_first.push_back(occ.surfaces.size());
       for (auto& s : r.surfaces) occ.surfaces.push_back(std::move(s));
       OcclusionSummary& a = occ.summary;
@@ -337,39 +325,52 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     return 0;
   });
   for (auto& w : occ.summary.warnings) warnings.push_back(w);
+  auto room_of = [&](std::size_t k) {
+    std::size_t r = 0;
+    while (r + 1 < room_first.size() && room_first[r + 1] <= k) ++r;
+    return r;
+  };
   OpeningOptions oo = opt.openings;
   if (opt.debug_images && oo.debug_dir.empty()) oo.debug_dir = (fs::path(out_dir) / "debug").string();
   std::vector<DoorSeen> doors;
-  int opening_no = 0;
   stage("openings.svm", [&] {
-    for (std::size_t r = 0; r < storey.rooms.size(); ++r) {
-      OcclusionResult part;
-      const std::size_t b = room_first[r], e = r + 1 < room_first.size() ? room_first[r + 1] : occ.surfaces.size();
-      part.surfaces.assign(std::make_move_iterator(occ.surfaces.begin() + b), std::make_move_iterator(occ.surfaces.begin() + e));
-      OpeningsResult o = detect_openings(part, storey.rooms[r], oo, ctx, &all);
-      for (WallOpenings& w : o.walls)  // ids unique over the storey
-        for (Opening& op : w.openings) op.id = "O" + std::to_string(++opening_no);
-      for (const WallOpenings& w : o.walls)
-        for (const Opening& op : w.openings) {
-          if (op.kind != "door") continue;
-          for (const RoomSurface& s : storey.rooms[r].surfaces)
-            if (s.id == w.surface) {
-              DoorSeen d{storey.rooms[r].id, s.id, op.id, {0, 0, 0}, s.normal, op.width};
-              for (auto& c : op.corners)
-                for (int k = 0; k < 3; ++k) d.centre[k] += c[k] / op.corners.size();
-              doors.push_back(d);
-            }
-        }
-      std::move(part.surfaces.begin(), part.surfaces.end(), occ.surfaces.begin() + b);
-      for (auto& w : o.walls) ops.walls.push_back(std::move(w));
-      ops.summary.candidates += o.summary.candidates, ops.summary.accepted += o.summary.accepted, ops.summary.openings += o.summary.openings;
-      ops.summary.model = o.summary.model, ops.summary.seconds += o.summary.seconds;
-    }
+    std::vector<double> floor_z(occ.surfaces.size());
+    for (std::size_t k = 0; k < floor_z.size(); ++k) floor_z[k] = storey.rooms[room_of(k)].floor_z;
+    ops = detect_openings(occ, floor_z, oo, ctx, &all);  // ids O1, O2, ... over the storey, room by room
+    for (const WallOpenings& w : ops.walls)
+      for (const Opening& op : w.openings) {
+        if (op.kind != "door") continue;
+        for (std::size_t k = 0; k < occ.surfaces.size(); ++k)
+          if (occ.surfaces[k].id == w.surface) {
+            const std::size_t r = room_of(k);
+            const RoomSurface& s = storey.rooms[r].surfaces[k - room_first[r]];
+            DoorSeen d{storey.rooms[r].id, s.id, op.id, {0, 0, 0}, s.normal, op.width};
+            for (auto& c : op.corners)
+              for (int i = 0; i < 3; ++i) d.centre[i] += c[i] / op.corners.size();
+            doors.push_back(d);
+          }
+      }
+    return 0;
+  });
+  // The last pass: the measured surface points into reconstructed.ply, and the points beside
+  // the doors for their leaves.
+  JobResult res;
+  InpaintSummary isum;
+  stage("reconstruct.inpaint", [&] {
+    DoorLeaves leaves(ops, occ, oo, all.offset());
+    // Written as the points are made: the reconstructed cloud is about as large as the input.
+    io::write_ply_streamed((fs::path(out_dir) / "reconstructed.ply").string(), all.offset(), {"label", "surface", "source"},
+                           [&](io::PlyPointSink& out) {
+                             reconstruct_surfaces(all, occ, opt.inpaint, isum, [&](const Vec3d& w, const float* v) { out.add(w, v); }, ctx, &spread,
+                                                  [&](const PointChunk& c) { leaves.add(c); });
+                           });
+    leaves.apply(ops);
+    res.artifacts.push_back("reconstructed.ply");
+    spread = PointCloud();
     return 0;
   });
 
   link_doors(storey, doors, opt.room.max_wall_thickness);
-  JobResult res;
   json jrooms = json::array();
   for (const RoomModel& room : storey.rooms) jrooms.push_back(to_json(room));
   auto surface_json = [&](std::size_t k) -> json& {
@@ -399,16 +400,6 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       res.artifacts.push_back(js["labels_image"]);
       res.artifacts.push_back(js["depth_image"]);
     }
-    return 0;
-  });
-  InpaintSummary isum;
-  stage("reconstruct.inpaint", [&] {
-    // Written as the points are made: the reconstructed cloud is about as large as the input.
-    io::write_ply_streamed((fs::path(out_dir) / "reconstructed.ply").string(), all.offset(), {"label", "surface", "source"},
-                           [&](io::PlyPointSink& out) {
-                             reconstruct_surfaces(all, occ, opt.inpaint, isum, [&](const Vec3d& w, const float* v) { out.add(w, v); }, ctx);
-                           });
-    res.artifacts.push_back("reconstructed.ply");
     return 0;
   });
   json sig = json::object();

@@ -70,15 +70,15 @@ void read_job_options(const nlohmann::json& j, const std::string& where, JobOpti
 std::vector<io::Scan> load_inputs(const JobInputs& in);
 // All scans in one cloud (attribute scan_id added), offsets shared.
 PointCloud merge_scans(const std::vector<io::Scan>& scans);
-// What a job keeps of its inputs: every scan's points in one cloud with scan_starts (and the
-// normals when the file has them; the other attributes are not used and not kept), read one
-// scan at a time so no scan is held twice.
-struct LoadedInputs {
-  PointCloud cloud;
+// What a job keeps of its inputs: every scan's positions spilled to the file `path` (float
+// xyz at the first scan's offset; attributes are not used and not kept), read one scan at a
+// time, so memory holds one scan, never the job.
+struct SpilledInputs {
+  std::unique_ptr<SpilledPoints> points;
   std::vector<std::optional<Vec3d>> origins;  // per scan
   std::vector<std::string> files, warnings;   // per scan; the readers' warnings
 };
-LoadedInputs load_merged(const JobInputs& in);
+SpilledInputs spill_inputs(const JobInputs& in, const std::string& path);
 // A JSON file; InputError naming the file when it cannot be read or parsed.
 nlohmann::json load_json_file(const std::string& path);
 

@@ -8,6 +8,7 @@
 #include <limits>
 #include <optional>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/integral.hpp"
@@ -180,41 +181,38 @@ bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double 
 
 }  // namespace
 
-double point_spacing(const PointCloud& cloud, std::size_t samples) {
+double point_spacing(const PointSource& cloud, std::size_t samples) {
   const std::size_t n = cloud.size();
   if (n < 2) return 0;
-  // Hash cells sized so that a cell holds a few dozen points, then the nearest neighbour
-  // of evenly strided samples among the 27 cells around each.
+  // Cells sized so that a cell holds a few dozen points (a pass per size tried, one set of
+  // cells held at a time), then the nearest neighbour of evenly strided samples among the 27
+  // cells around each.
   double h = 0.2;
-  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> cells;
-  auto key = [&](const float* p, int dx, int dy, int dz) {
-    const auto c = [&](float v, int d) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v / h)) + d + (1 << 20)) & 0x1fffff; };
-    return (c(p[0], dx) << 42) | (c(p[1], dy) << 21) | c(p[2], dz);
-  };
   for (int round = 0; round < 5; ++round) {
-    cells.clear();
-    for (std::size_t i = 0; i < n; ++i) cells[key(cloud.local(i), 0, 0, 0)].push_back(static_cast<std::uint32_t>(i));
+    std::unordered_set<std::uint64_t> cells;
+    cloud.for_each([&](const PointChunk& c) {
+      for (std::size_t j = 0; j < c.n; ++j) {
+        const float* p = c.xyz + 3 * j;
+        auto k = [&](float v) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * (1 / h))) + (1 << 20)) & 0x1fffff; };
+        cells.insert((k(p[0]) << 42) | (k(p[1]) << 21) | k(p[2]));
+      }
+    });
     if (static_cast<double>(n) / cells.size() <= 64 || h <= 0.0125) break;
     h /= 2;
   }
-  std::vector<double> nn;
   const std::size_t stride = std::max<std::size_t>(1, n / std::max<std::size_t>(1, samples));
-  for (std::size_t i = 0; i < n; i += stride) {
-    const float* p = cloud.local(i);
-    double best = 1e300;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          auto it = cells.find(key(p, dx, dy, dz));
-          if (it == cells.end()) continue;
-          for (auto j : it->second) {
-            const float* q = cloud.local(j);
-            const double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
-            if (d2 > 1e-12 && d2 < best) best = d2;
-          }
-        }
-    if (best < h * h) nn.push_back(std::sqrt(best));
-  }
+  std::vector<std::size_t> idx;
+  for (std::size_t i = 0; i < n; i += stride) idx.push_back(i);
+  const std::vector<float> at = cloud.fetch(idx);
+  std::vector<double> best(idx.size(), 1e300);
+  for_each_near(cloud, at, h, [&](std::uint32_t s, const float* q) {
+    const float* p = &at[3 * s];
+    const double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
+    if (d2 > 1e-12 && d2 < best[s]) best[s] = d2;
+  });
+  std::vector<double> nn;
+  for (double b : best)
+    if (b < h * h) nn.push_back(std::sqrt(b));
   if (nn.empty()) return h;
   std::nth_element(nn.begin(), nn.begin() + nn.size() / 2, nn.end());
   return nn[nn.size() / 2];
@@ -243,17 +241,24 @@ Vec3d estimate_origin(const RoomModel& room, double height) {
   return {best.x(), best.y(), std::max(z, room.floor_z + 0.1)};
 }
 
-OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
-                                const OcclusionOptions& opt, const Context& ctx) {
-  opt.check();
-  const double t_start = now_seconds();
-  OcclusionResult res;
-  OcclusionSummary& sum = res.summary;
-  const Vec3d& off = full.offset();
-  const Vector3d offv = v3(off);
-  const int nt = thread_count(opt.threads);
+namespace {
 
-  std::vector<Vec3d> origins;
+// One room's share of the pass: its surfaces' frames, scanners and what the points gave.
+struct RoomPass {
+  std::vector<Frame> frames;
+  std::vector<Vec3d> origins;  // world
+  Vector3d lo, hi, room_mid;   // world, the surfaces' corners
+  Vector3f a, b;               // local, the box a point must lie in to touch a surface
+  bool need_behind = false;
+  double t_start = 0;
+  OcclusionResult res;
+};
+
+RoomPass start_room(const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins, const OcclusionOptions& opt) {
+  RoomPass rp;
+  rp.t_start = now_seconds();
+  OcclusionSummary& sum = rp.res.summary;
+  std::vector<Vec3d>& origins = rp.origins;
   for (auto& o : scan_origins)
     if (o) origins.push_back(*o);
   if (origins.empty()) {
@@ -286,95 +291,24 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   }
   sum.scanners = static_cast<int>(origins.size());
 
-  std::vector<Frame> frames;
   Vector3d lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
   for (const auto& s : room.surfaces) {
-    frames.push_back(make_frame(s, opt.cell, opt.max_cells));
+    rp.frames.push_back(make_frame(s, opt.cell, opt.max_cells));
     for (auto& c : s.corners) lo = lo.cwiseMin(v3(c)), hi = hi.cwiseMax(v3(c));
   }
-  // The points near the room's surfaces, found in one pass: each surface then looks at
-  // these, not at the whole storey's cloud (15 rooms × 6 surfaces passes over 25 M points
-  // took 50 s on the storey benchmark).
-  std::vector<std::uint32_t> near;
-  {
-    const Vector3f a = (lo - offv).cast<float>() - Vector3f::Constant(static_cast<float>(opt.distance + 0.01));
-    const Vector3f b = (hi - offv).cast<float>() + Vector3f::Constant(static_cast<float>(opt.distance + 0.01));
-    for (std::size_t i = 0; i < full.size(); ++i) {
-      const float* p = full.local(i);
-      if (p[0] >= a.x() && p[0] <= b.x() && p[1] >= a.y() && p[1] <= b.y() && p[2] >= a.z() && p[2] <= b.z()) near.push_back(static_cast<std::uint32_t>(i));
-    }
-  }
-  const Vector3d room_mid = 0.5 * (lo + hi);  // world
-  for (auto& o : origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
-  const bool need_behind = sum.origin_estimated && opt.see_through > 0;
-  // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
-  // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve.
-  double voxel = opt.voxel;
-  if (sum.origin_estimated) {
-    sum.spacing = point_spacing(full, 4000);
-    voxel = std::clamp(1.25 * sum.spacing, opt.voxel, std::max(opt.voxel, 0.8 * opt.distance));
-  }
-  sum.voxel = voxel;
-  const Vector3d pad = Vector3d::Constant(opt.distance + voxel + (need_behind ? opt.see_through : 0.0));
-  lo = lo - pad - offv, hi = hi + pad - offv;
-  ctx.check_cancel();
-  const OccupancyGrid grid = OccupancyGrid::build(full, voxel, a3(lo), a3(hi), opt.max_grid_mb << 20);
-  ctx.check_cancel();
+  rp.lo = lo, rp.hi = hi, rp.room_mid = 0.5 * (lo + hi);
+  rp.need_behind = sum.origin_estimated && opt.see_through > 0;
+  return rp;
+}
 
-  // Occupied: the nearest point within `distance` of each cell (full-resolution points).
-  // scan_id tells which scanner saw each point (merge_scans sets it); a single scan needs none.
-  const Attribute* sid_attr = full.find("scan_id");
-  const bool sid = sid_attr || !full.scan_starts.empty();
-  const std::vector<std::size_t>& starts = full.scan_starts;
-  std::vector<std::optional<Vector3d>> local_origin;
-  for (auto& o : scan_origins) local_origin.push_back(o ? std::optional<Vector3d>(v3(*o) - offv) : std::nullopt);
-  const bool one_scan = !sid && local_origin.size() == 1 && local_origin[0];
-  res.surfaces.resize(frames.size());
-  parallel_for(frames.size(), nt, [&](std::size_t k) {
-    const Frame& f = frames[k];
-    SurfaceLabels& out = res.surfaces[k];
-    out.id = room.surfaces[k].id, out.kind = room.surfaces[k].kind, out.grid = f.grid, out.normal = a3(f.n);
-    const int W = f.grid.width, H = f.grid.height;
-    out.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::none));
-    out.depth = Image<float>(W, H, std::numeric_limits<float>::quiet_NaN());
-    const Vector3d u = v3(f.grid.u), v = v3(f.grid.v), o = v3(f.grid.origin) - offv;
-    const double dl = f.d + f.n.dot(offv), inv = 1.0 / f.grid.cell, dist = opt.distance;
-    const float nx = f.n.x(), ny = f.n.y(), nz = f.n.z();
-    std::size_t scan = 0;  // near is ascending: the scan of its points only moves forward
-    for (std::size_t n = 0; n < near.size(); ++n) {
-      if ((n & 0xfffff) == 0) ctx.check_cancel();
-      const std::size_t i = near[n];
-      const float* p = full.local(i);
-      const double e = nx * p[0] + ny * p[1] + nz * p[2] + dl;
-      if (std::fabs(e) > dist) continue;
-      Vector3d q = Vector3d(p[0], p[1], p[2]);
-      // A point off the plane (a window reveal, a frame) occupies the cell its scanner saw it
-      // through: where the ray to it crosses the plane, not the foot of its normal.
-      if (!sid_attr)
-        while (scan + 1 < starts.size() && starts[scan + 1] <= i) ++scan;
-      const std::size_t k = sid_attr ? static_cast<std::size_t>(sid_attr->data[i]) : scan;
-      if ((sid || one_scan) && k < local_origin.size() && local_origin[k]) {
-        {
-          const Vector3d ray = q - *local_origin[k];
-          const double dn = ray.dot(f.n);
-          if (std::fabs(dn) > 1e-6 * ray.norm()) q -= ray * (e / dn);
-        }
-      }
-      q -= o;
-      const double s = q.dot(u) * inv, t = q.dot(v) * inv;
-      if (s < 0 || t < 0 || s >= W || t >= H) continue;
-      const int ci = static_cast<int>(s), cj = static_cast<int>(t);
-      if (!f.mask[static_cast<std::size_t>(cj) * W + ci]) continue;
-      float& dd = out.depth.at(ci, H - 1 - cj);
-      if (!(std::fabs(dd) <= std::fabs(e))) dd = static_cast<float>(e);
-    }
-    for (int j = 0; j < H; ++j)
-      for (int i = 0; i < W; ++i)
-        if (f.mask[static_cast<std::size_t>(j) * W + i])
-          out.labels.at(i, H - 1 - j) = static_cast<std::uint8_t>(std::isnan(out.depth.at(i, H - 1 - j)) ? CellLabel::empty : CellLabel::occupied);
-  });
-  ctx.progress("occlusion.raytrace", 20);
-
+// Rays and sampling gaps, once the points have been through (depth and the occupancy grid).
+void finish_room(RoomPass& rp, const OccupancyGrid& grid, const Vector3d& offv, const OcclusionOptions& opt, const Context& ctx, int nt) {
+  const std::vector<Frame>& frames = rp.frames;
+  OcclusionResult& res = rp.res;
+  OcclusionSummary& sum = res.summary;
+  const std::vector<Vec3d>& origins = rp.origins;
+  const bool need_behind = rp.need_behind;
+  const Vector3d room_mid = rp.room_mid;
   // Empty or occluded: rays from each scanner to every cell without points.
   std::vector<std::pair<int, int>> rows;  // (surface, row)
   for (std::size_t k = 0; k < frames.size(); ++k)
@@ -547,9 +481,138 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
   sum.cells = 0;
   for (auto& s : res.surfaces)
     for (auto l : s.labels.data) sum.cells += l != static_cast<std::uint8_t>(CellLabel::none);
-  sum.seconds = now_seconds() - t_start;
+  sum.seconds = now_seconds() - rp.t_start;
+}
+
+}  // namespace
+
+std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std::vector<RoomModel>& rooms,
+                                             const std::vector<std::optional<Vec3d>>& scan_origins, const OcclusionOptions& opt,
+                                             const Context& ctx, const std::function<void(const PointChunk&)>& also) {
+  opt.check();
+  const Vec3d& off = full.offset();
+  const Vector3d offv = v3(off);
+  const int nt = thread_count(opt.threads);
+  std::vector<RoomPass> rps;
+  for (const RoomModel& room : rooms) rps.push_back(start_room(room, scan_origins, opt));
+  // One occupancy grid over every room and scanner: a ray from a scanner to a cell stays in
+  // the box of both, so each room sees the voxels its own grid would hold.
+  const bool estimated = std::any_of(rps.begin(), rps.end(), [](const RoomPass& r) { return r.res.summary.origin_estimated; });
+  // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
+  // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve.
+  double voxel = opt.voxel, spacing = 0;
+  if (estimated) {
+    spacing = point_spacing(full, 4000);
+    voxel = std::clamp(1.25 * spacing, opt.voxel, std::max(opt.voxel, 0.8 * opt.distance));
+  }
+  Vector3d glo(1e300, 1e300, 1e300), ghi(-1e300, -1e300, -1e300);
+  for (RoomPass& rp : rps) {
+    OcclusionSummary& sum = rp.res.summary;
+    if (sum.origin_estimated) sum.spacing = spacing;
+    sum.voxel = voxel;
+    // The points near the room's surfaces: its box, padded by the occupancy distance.
+    rp.a = (rp.lo - offv).cast<float>() - Vector3f::Constant(static_cast<float>(opt.distance + 0.01));
+    rp.b = (rp.hi - offv).cast<float>() + Vector3f::Constant(static_cast<float>(opt.distance + 0.01));
+    Vector3d lo = rp.lo, hi = rp.hi;
+    for (auto& o : rp.origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
+    const Vector3d pad = Vector3d::Constant(opt.distance + voxel + (rp.need_behind ? opt.see_through : 0.0));
+    glo = glo.cwiseMin(lo - pad - offv), ghi = ghi.cwiseMax(hi + pad - offv);
+  }
+  ctx.check_cancel();
+  OccupancyGrid grid = rps.empty() ? OccupancyGrid() : OccupancyGrid::empty(voxel, a3(glo), a3(ghi), opt.max_grid_mb << 20);
+
+  // Per surface what the pass needs: the nearest point within `distance` of each cell
+  // (full-resolution points), seen through the cell its scanner's ray crossed.
+  struct Surf {
+    const Frame* f;
+    RoomPass* room;
+    SurfaceLabels* out;
+    Vector3d u, v, o;
+    double dl, inv;
+    float nx, ny, nz;
+  };
+  std::vector<std::vector<Surf>> surfs(rps.size());
+  for (std::size_t r = 0; r < rps.size(); ++r) {
+    RoomPass& rp = rps[r];
+    rp.res.surfaces.resize(rp.frames.size());
+    for (std::size_t k = 0; k < rp.frames.size(); ++k) {
+      const Frame& f = rp.frames[k];
+      SurfaceLabels& out = rp.res.surfaces[k];
+      out.id = rooms[r].surfaces[k].id, out.kind = rooms[r].surfaces[k].kind, out.grid = f.grid, out.normal = a3(f.n);
+      out.labels = Image<std::uint8_t>(f.grid.width, f.grid.height, static_cast<std::uint8_t>(CellLabel::none));
+      out.depth = Image<float>(f.grid.width, f.grid.height, std::numeric_limits<float>::quiet_NaN());
+      surfs[r].push_back({&f, &rp, &out, v3(f.grid.u), v3(f.grid.v), v3(f.grid.origin) - offv, f.d + f.n.dot(offv), 1.0 / f.grid.cell,
+                          static_cast<float>(f.n.x()), static_cast<float>(f.n.y()), static_cast<float>(f.n.z())});
+    }
+  }
+  std::vector<std::optional<Vector3d>> local_origin;
+  for (auto& o : scan_origins) local_origin.push_back(o ? std::optional<Vector3d>(v3(*o) - offv) : std::nullopt);
+  // Without any scan information a single known scanner saw every point.
+  const bool scans = !full.scan_starts().empty();
+  const bool one_scan = !scans && local_origin.size() == 1 && local_origin[0];
+  const double dist = opt.distance;
+  std::size_t seen = 0;
+  full.for_each([&](const PointChunk& c) {
+    ctx.check_cancel();
+    ctx.progress("occlusion.raytrace", 20.0 * seen / std::max<std::size_t>(1, full.size()));
+    seen += c.n;
+    if (also) also(c);
+    const std::optional<Vector3d>* so = nullptr;
+    if (one_scan) so = &local_origin[0];
+    else if (scans && c.scan >= 0 && static_cast<std::size_t>(c.scan) < local_origin.size() && local_origin[c.scan]) so = &local_origin[c.scan];
+    for (std::size_t j = 0; j < c.n; ++j) {
+      const float* p = c.xyz + 3 * j;
+      grid.add(p);
+      for (std::size_t r = 0; r < rps.size(); ++r) {
+        const RoomPass& rp = rps[r];
+        if (!(p[0] >= rp.a.x() && p[0] <= rp.b.x() && p[1] >= rp.a.y() && p[1] <= rp.b.y() && p[2] >= rp.a.z() && p[2] <= rp.b.z())) continue;
+        for (const Surf& sf : surfs[r]) {
+          const double e = sf.nx * p[0] + sf.ny * p[1] + sf.nz * p[2] + sf.dl;
+          if (std::fabs(e) > dist) continue;
+          Vector3d q = Vector3d(p[0], p[1], p[2]);
+          // A point off the plane (a window reveal, a frame) occupies the cell its scanner saw it
+          // through: where the ray to it crosses the plane, not the foot of its normal.
+          if (so) {
+            const Vector3d ray = q - **so;
+            const double dn = ray.dot(sf.f->n);
+            if (std::fabs(dn) > 1e-6 * ray.norm()) q -= ray * (e / dn);
+          }
+          q -= sf.o;
+          const int W = sf.f->grid.width, H = sf.f->grid.height;
+          const double s = q.dot(sf.u) * sf.inv, t = q.dot(sf.v) * sf.inv;
+          if (s < 0 || t < 0 || s >= W || t >= H) continue;
+          const int ci = static_cast<int>(s), cj = static_cast<int>(t);
+          if (!sf.f->mask[static_cast<std::size_t>(cj) * W + ci]) continue;
+          float& dd = sf.out->depth.at(ci, H - 1 - cj);
+          if (!(std::fabs(dd) <= std::fabs(e))) dd = static_cast<float>(e);
+        }
+      }
+    }
+  });
+  grid.finish();
+  ctx.check_cancel();
+  std::vector<OcclusionResult> out;
+  for (RoomPass& rp : rps) {
+    for (std::size_t k = 0; k < rp.frames.size(); ++k) {
+      const Frame& f = rp.frames[k];
+      SurfaceLabels& o = rp.res.surfaces[k];
+      const int W = f.grid.width, H = f.grid.height;
+      for (int j = 0; j < H; ++j)
+        for (int i = 0; i < W; ++i)
+          if (f.mask[static_cast<std::size_t>(j) * W + i])
+            o.labels.at(i, H - 1 - j) = static_cast<std::uint8_t>(std::isnan(o.depth.at(i, H - 1 - j)) ? CellLabel::empty : CellLabel::occupied);
+    }
+    ctx.progress("occlusion.raytrace", 20);
+    finish_room(rp, grid, offv, opt, ctx, nt);
+    out.push_back(std::move(rp.res));
+  }
   ctx.progress("occlusion.raytrace", 100);
-  return res;
+  return out;
+}
+
+OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
+                                const OcclusionOptions& opt, const Context& ctx) {
+  return std::move(label_occlusion(CloudPoints(full), std::vector<RoomModel>{room}, scan_origins, opt, ctx).front());
 }
 
 void update_fractions(SurfaceLabels& s) {

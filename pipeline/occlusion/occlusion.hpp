@@ -4,6 +4,7 @@
 // and by rays from each scanner position through a voxel occupancy grid.
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -11,6 +12,7 @@
 #include "pipeline/core/context.hpp"
 #include "pipeline/core/labels.hpp"
 #include "pipeline/core/point_cloud.hpp"
+#include "pipeline/core/point_source.hpp"
 #include "pipeline/imageio/png.hpp"
 #include "pipeline/room/room.hpp"
 
@@ -82,9 +84,18 @@ struct OcclusionResult {
 OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, const std::vector<std::optional<Vec3d>>& scan_origins,
                                 const OcclusionOptions& opt, const Context& ctx = {});
 
+// Every room of a storey from one streaming pass over `full` (scan of each point from its
+// chunk): one occupancy grid over all rooms and scanners, each surface cell's nearest point;
+// then rays per room. `also` sees every chunk of that pass too (the job's other
+// accumulators). One result per room, in order.
+std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std::vector<RoomModel>& rooms,
+                                             const std::vector<std::optional<Vec3d>>& scan_origins, const OcclusionOptions& opt,
+                                             const Context& ctx = {}, const std::function<void(const PointChunk&)>& also = {});
+
 // Median nearest-neighbour distance of about `samples` evenly strided points (m; 0 for fewer
 // than two points).
-double point_spacing(const PointCloud& cloud, std::size_t samples);
+double point_spacing(const PointSource& cloud, std::size_t samples);
+inline double point_spacing(const PointCloud& cloud, std::size_t samples) { return point_spacing(CloudPoints(cloud), samples); }
 
 // A scanner position for scans without one: the interior point of the floor polygon farthest
 // from its edges, origin_height above the floor (below the ceiling).

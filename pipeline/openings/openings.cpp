@@ -472,24 +472,78 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
 struct WallPoint {
   float u, v, e;
 };
-// keep: when given, only points whose u lies in one of these intervals.
-std::vector<WallPoint> wall_points(const PointCloud& cloud, const SurfaceLabels& s, double reach,
-                                   const std::vector<std::pair<double, double>>* keep = nullptr) {
-  std::vector<WallPoint> out;
-  const auto& g = s.grid;
-  const double U = g.width * g.cell, V = g.height * g.cell;
-  const Vec3d& off = cloud.offset();
-  const double o[3] = {g.origin[0] - off[0], g.origin[1] - off[1], g.origin[2] - off[2]};
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    const float* p = cloud.local(i);
-    const double q[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]};
-    const double e = q[0] * s.normal[0] + q[1] * s.normal[1] + q[2] * s.normal[2];
-    if (e < 0.02 || e > reach) continue;
-    const double u = q[0] * g.u[0] + q[1] * g.u[1] + q[2] * g.u[2], v = q[0] * g.v[0] + q[1] * g.v[1] + q[2] * g.v[2];
-    if (u < -0.2 || u > U + 0.2 || v < 0 || v > V) continue;
-    if (keep && std::none_of(keep->begin(), keep->end(), [&](const auto& k) { return u >= k.first && u <= k.second; })) continue;
-    out.push_back({static_cast<float>(u), static_cast<float>(v), static_cast<float>(e)});
+// What wall_points gathers for one wall: the points in front of it up to `reach`; when
+// `keep` is given, only those whose u lies in one of its intervals.
+struct WallQuery {
+  const SurfaceLabels* s;
+  double reach;
+  std::vector<std::pair<double, double>> keep;
+  bool all = true;  // keep ignored
+};
+
+// Every query's points in one pass; points are tested only against the queries whose box
+// (in plan, 1 m cells) they fall in.
+std::vector<std::vector<WallPoint>> wall_points(const PointSource& src, const std::vector<WallQuery>& qs) {
+  std::vector<std::vector<WallPoint>> out(qs.size());
+  if (qs.empty()) return out;
+  const Vec3d& off = src.offset();
+  struct Box {
+    double x0, y0, x1, y1;
+    std::size_t q;
+  };
+  std::vector<Box> boxes;
+  for (std::size_t k = 0; k < qs.size(); ++k) {
+    const auto& g = qs[k].s->grid;
+    const auto& n = qs[k].s->normal;
+    std::vector<std::pair<double, double>> us = qs[k].all ? std::vector<std::pair<double, double>>{{-0.2, g.width * g.cell + 0.2}} : qs[k].keep;
+    for (auto [u0, u1] : us) {
+      Box b{1e300, 1e300, -1e300, -1e300, k};
+      for (int c = 0; c < 8; ++c) {
+        const double u = c & 1 ? u1 : u0, v = c & 2 ? g.height * g.cell : 0.0, e = c & 4 ? qs[k].reach : 0.0;
+        const double x = g.origin[0] + u * g.u[0] + v * g.v[0] + e * n[0], y = g.origin[1] + u * g.u[1] + v * g.v[1] + e * n[1];
+        b.x0 = std::min(b.x0, x), b.y0 = std::min(b.y0, y), b.x1 = std::max(b.x1, x), b.y1 = std::max(b.y1, y);
+      }
+      boxes.push_back(b);
+    }
   }
+  double X0 = 1e300, Y0 = 1e300, X1 = -1e300, Y1 = -1e300;
+  for (auto& b : boxes) X0 = std::min(X0, b.x0), Y0 = std::min(Y0, b.y0), X1 = std::max(X1, b.x1), Y1 = std::max(Y1, b.y1);
+  const int gw = static_cast<int>(std::ceil(X1 - X0)) + 3, gh = static_cast<int>(std::ceil(Y1 - Y0)) + 3;
+  std::vector<std::vector<std::uint32_t>> cells(static_cast<std::size_t>(gw) * gh);
+  for (auto& b : boxes)
+    for (int j = static_cast<int>(std::floor(b.y0 - Y0)) + 1; j <= static_cast<int>(std::floor(b.y1 - Y0)) + 1; ++j)
+      for (int i = static_cast<int>(std::floor(b.x0 - X0)) + 1; i <= static_cast<int>(std::floor(b.x1 - X0)) + 1; ++i) {
+        auto& c = cells[static_cast<std::size_t>(j) * gw + i];
+        if (std::find(c.begin(), c.end(), b.q) == c.end()) c.push_back(static_cast<std::uint32_t>(b.q));
+      }
+  struct Local {
+    double o[3], U, V;
+  };
+  std::vector<Local> loc;
+  for (auto& q : qs) {
+    const auto& g = q.s->grid;
+    loc.push_back({{g.origin[0] - off[0], g.origin[1] - off[1], g.origin[2] - off[2]}, g.width * g.cell, g.height * g.cell});
+  }
+  src.for_each([&](const PointChunk& c) {
+    for (std::size_t j = 0; j < c.n; ++j) {
+      const float* p = c.xyz + 3 * j;
+      const int ci = static_cast<int>(std::floor(off[0] + p[0] - X0)) + 1, cj = static_cast<int>(std::floor(off[1] + p[1] - Y0)) + 1;
+      if (ci < 0 || cj < 0 || ci >= gw || cj >= gh) continue;
+      for (auto k : cells[static_cast<std::size_t>(cj) * gw + ci]) {
+        const WallQuery& w = qs[k];
+        const SurfaceLabels& s = *w.s;
+        const auto& g = s.grid;
+        const double* o = loc[k].o;
+        const double q[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]};
+        const double e = q[0] * s.normal[0] + q[1] * s.normal[1] + q[2] * s.normal[2];
+        if (e < 0.02 || e > w.reach) continue;
+        const double u = q[0] * g.u[0] + q[1] * g.u[1] + q[2] * g.u[2], v = q[0] * g.v[0] + q[1] * g.v[1] + q[2] * g.v[2];
+        if (u < -0.2 || u > loc[k].U + 0.2 || v < 0 || v > loc[k].V) continue;
+        if (!w.all && std::none_of(w.keep.begin(), w.keep.end(), [&](const auto& r) { return u >= r.first && u <= r.second; })) continue;
+        out[k].push_back({static_cast<float>(u), static_cast<float>(v), static_cast<float>(e)});
+      }
+    }
+  });
   return out;
 }
 
@@ -521,8 +575,8 @@ std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOpti
   return candidates_of(w, opt, stats, nullptr);
 }
 
-OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx,
-                               const PointCloud* cloud) {
+OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& floor_z, const OpeningOptions& opt, const Context& ctx,
+                               const PointSource* cloud) {
   opt.check();
   const double t0 = now_seconds();
   OpeningsResult res;
@@ -532,6 +586,18 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
   for (std::size_t k = 0; k < occ.surfaces.size(); ++k)
     if (occ.surfaces[k].kind == "wall") walls.push_back(k);
   res.walls.resize(walls.size());
+  const double reach = std::min(opt.max_width * 2.2, 4.0);
+  // Walls seen from no known origin need the points in front of them before detection
+  // (shadows, leaves of rejected gaps): one pass for all of them.
+  std::vector<std::vector<WallPoint>> front_points(walls.size());
+  if (cloud) {
+    std::vector<WallQuery> qs;
+    std::vector<std::size_t> of;
+    for (std::size_t wi = 0; wi < walls.size(); ++wi)
+      if (!occ.surfaces[walls[wi]].blocked.data.empty()) qs.push_back({&occ.surfaces[walls[wi]], reach, {}, true}), of.push_back(wi);
+    auto got = wall_points(*cloud, qs);
+    for (std::size_t k = 0; k < of.size(); ++k) front_points[of[k]] = std::move(got[k]);
+  }
   std::mutex svm_m;  // cv::ml::SVM::predict is const but not documented thread-safe
   parallel_for(walls.size(), 0, [&](std::size_t wi) {
     ctx.check_cancel();
@@ -561,10 +627,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
     // Door leaves: a rejected floor-reaching gap without points (opening-like, or hidden from
     // the virtual viewpoint: an open leaf shadows its own gap), edged on its sides, with an
     // open leaf at one side is a door; the leaf is recorded on finals too.
-    std::vector<WallPoint> wpts;
-    const double reach = std::min(opt.max_width * 2.2, 4.0);
-    const bool no_origin = !s.blocked.data.empty();
-    if (cloud && no_origin) wpts = wall_points(*cloud, s, reach);
+    std::vector<WallPoint> wpts = std::move(front_points[wi]);
     std::map<std::pair<int, int>, std::pair<bool, bool>> leaf_memo;  // (x0, x1, height bucket) -> leaf left / right
     auto leaves = [&](const Candidate& c) {
       auto key = std::make_pair(c.x0 * 4096 + c.x1, c.y1 / 10);
@@ -697,15 +760,6 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
     }
     std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.x0 < b.x0; });
     const double c = w.cell;
-    // With origins the points in front only name a door's leaf: those near the finals' sides
-    // (which grow by up to 3 cells below) are enough. All of a corridor wall's 4 m in front
-    // held 250 MB on the storey benchmark.
-    if (cloud && !no_origin && !finals.empty()) {
-      std::vector<std::pair<double, double>> keep;
-      const double m = 0.06 + 4 * c;
-      for (auto& f : finals) keep.push_back({f.x0 * c - m, f.x0 * c + m}), keep.push_back({f.x1 * c - m, f.x1 * c + m});
-      wpts = wall_points(*cloud, s, reach, &keep);
-    }
     auto world = [&](double u, double v) {
       return std::array<double, 3>{s.grid.origin[0] + u * s.grid.u[0] + v * s.grid.v[0], s.grid.origin[1] + u * s.grid.u[1] + v * s.grid.v[1],
                                    s.grid.origin[2] + u * s.grid.u[2] + v * s.grid.v[2]};
@@ -721,7 +775,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
       for (int k = 0; k < 3 && strip_empty(f.x1, f.y0, f.x1 + 1, f.y1); ++k) ++f.x1;
       for (int k = 0; k < 3 && f.y0 > 0 && strip_empty(f.x0, f.y0 - 1, f.x1, f.y0); ++k) --f.y0;
       for (int k = 0; k < 3 && strip_empty(f.x0, f.y1, f.x1, f.y1 + 1); ++k) ++f.y1;
-      const double floor_at_grid = room.floor_z - s.grid.origin[2];  // the grid starts at the wall's floor corner
+      const double floor_at_grid = floor_z[walls[wi]] - s.grid.origin[2];  // the grid starts at the wall's floor corner
       // A door seen from scanners above it: the floor on both sides of the wall, seen through
       // the gap within the occupancy distance of the face, fills the opening's bottom 10-15 cm,
       // which then looks like a sill. Those points lie off the plane (or only rays' hits past
@@ -786,6 +840,95 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
   for (auto& s : occ.surfaces) update_fractions(s);
   res.summary.seconds = now_seconds() - t0;
   return res;
+}
+
+OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx,
+                               const PointCloud* cloud) {
+  std::unique_ptr<CloudPoints> pts(cloud ? new CloudPoints(*cloud) : nullptr);
+  OpeningsResult r = detect_openings(occ, std::vector<double>(occ.surfaces.size(), room.floor_z), opt, ctx, pts.get());
+  if (pts) {
+    DoorLeaves leaves(r, occ, opt, pts->offset());
+    if (!leaves.empty()) pts->for_each([&](const PointChunk& c) { leaves.add(c); });
+    leaves.apply(r);
+  }
+  return r;
+}
+
+// With origins the points in front only name a door's leaf: those near the doors' sides are
+// enough. All of a corridor wall's 4 m in front held 250 MB on the storey benchmark.
+struct DoorLeaves::Impl {
+  struct Door {
+    std::size_t wall, opening, query;
+    int x0, x1, y1;
+    double cell;
+  };
+  std::vector<Door> doors;
+  std::vector<WallQuery> qs;
+  std::vector<std::vector<WallPoint>> pts;
+  double coverage = 0.5;
+  Vec3d offset;
+};
+
+DoorLeaves::DoorLeaves(const OpeningsResult& ops, const OcclusionResult& occ, const OpeningOptions& opt, const Vec3d& offset) : d_(new Impl) {
+  d_->coverage = opt.leaf_coverage, d_->offset = offset;
+  const double reach = std::min(opt.max_width * 2.2, 4.0);
+  for (std::size_t w = 0; w < ops.walls.size(); ++w) {
+    const SurfaceLabels* s = nullptr;
+    for (auto& x : occ.surfaces)
+      if (x.id == ops.walls[w].surface) s = &x;
+    if (!s || !s->blocked.data.empty()) continue;  // no origin: detect_openings had the points
+    const double c = s->grid.cell;
+    std::vector<std::pair<double, double>> keep;
+    for (std::size_t o = 0; o < ops.walls[w].openings.size(); ++o) {
+      const Opening& op = ops.walls[w].openings[o];
+      if (op.kind != "door") continue;
+      const int x0 = static_cast<int>(std::lround(op.u0 / c)), x1 = static_cast<int>(std::lround(op.u1 / c)), y1 = static_cast<int>(std::lround(op.v1 / c));
+      d_->doors.push_back({w, o, d_->qs.size(), x0, x1, y1, c});
+      keep.push_back({x0 * c - 0.07, x0 * c + 0.07}), keep.push_back({x1 * c - 0.07, x1 * c + 0.07});
+    }
+    if (!keep.empty()) d_->qs.push_back({s, reach, keep, false});
+  }
+}
+
+DoorLeaves::~DoorLeaves() = default;
+bool DoorLeaves::empty() const { return d_->qs.empty(); }
+
+namespace {
+// A source of one chunk: the gatherer's pass over what the caller's pass hands in.
+class OneChunk : public PointSource {
+ public:
+  OneChunk(const PointChunk& c, const Vec3d& off) : c_(c), off_(off) {}
+  std::size_t size() const override { return c_.n; }
+  const Vec3d& offset() const override { return off_; }
+  const std::vector<std::size_t>& scan_starts() const override { return none_; }
+  void for_each(const std::function<void(const PointChunk&)>& f) const override { f(c_); }
+  std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const override { return {}; }
+
+ private:
+  const PointChunk& c_;
+  Vec3d off_;
+  std::vector<std::size_t> none_;
+};
+}  // namespace
+
+void DoorLeaves::add(const PointChunk& c) {
+  if (d_->qs.empty()) return;
+  auto got = wall_points(OneChunk(c, d_->offset), d_->qs);
+  d_->pts.resize(d_->qs.size());
+  for (std::size_t k = 0; k < got.size(); ++k) d_->pts[k].insert(d_->pts[k].end(), got[k].begin(), got[k].end());
+}
+
+void DoorLeaves::apply(OpeningsResult& ops) const {
+  d_->pts.resize(d_->qs.size());
+  for (const auto& d : d_->doors) {
+    const std::vector<WallPoint>& pts = d_->pts[d.query];
+    if (pts.empty()) continue;
+    Opening& o = ops.walls[d.wall].openings[d.opening];
+    const double wd = (d.x1 - d.x0) * d.cell, h = d.y1 * d.cell;
+    const bool l = leaf_at(pts, d.x0 * d.cell, wd, h, d_->coverage), r = leaf_at(pts, d.x1 * d.cell, wd, h, d_->coverage);
+    o.leaf = l ? "left" : r ? "right" : "";
+    if (!o.leaf.empty()) o.confidence = std::max(o.confidence, 0.9);
+  }
 }
 
 TrainReport train_opening_svm(const std::vector<std::array<float, kOpeningFeatures>>& x, const std::vector<int>& y, std::uint64_t seed,

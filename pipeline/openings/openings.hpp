@@ -4,6 +4,7 @@
 // best candidate per cluster, window or door.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -82,6 +83,27 @@ std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOpti
 // gap is accepted even where the SVM hesitated.
 OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, const OpeningOptions& opt, const Context& ctx = {},
                                const PointCloud* cloud = nullptr);
+// A storey's walls at once: floor_z per surface of `occ`. `points` serve the walls seen from
+// no known origin only (one pass, before detection); the doors of the others get their leaves
+// from DoorLeaves, which can share a later pass.
+OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& floor_z, const OpeningOptions& opt, const Context& ctx,
+                               const PointSource* points);
+
+// The open leaves of the doors found on walls seen from known origins: add() every chunk of
+// one pass over the points (their offset given), then apply() sets each door's `leaf` (and
+// raises its confidence) as detect_openings does with the points at hand.
+class DoorLeaves {
+ public:
+  DoorLeaves(const OpeningsResult& ops, const OcclusionResult& occ, const OpeningOptions& opt, const Vec3d& offset);
+  ~DoorLeaves();
+  void add(const PointChunk& c);
+  void apply(OpeningsResult& ops) const;
+  bool empty() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> d_;
+};
 
 // Training: features and labels -> an RBF SVM with C and gamma by k-fold cross-validation;
 // the scaling is stored in the file. Same inputs and seed, same file.

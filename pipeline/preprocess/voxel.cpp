@@ -74,19 +74,22 @@ struct Lattice {
   }
 };
 
-Lattice lattice_of(const PointCloud& c, double voxel) {
+Lattice lattice_of(const std::array<float, 3>& lo, const std::array<float, 3>& hi, double voxel) {
   Lattice L;
-  auto [lo, hi] = c.bounds();
-  const auto& o = c.offset();
   L.inv = 1.0 / voxel;
   for (int k = 0; k < 3; ++k) {
-    L.min[k] = static_cast<float>(lo[k] - o[k]);
-    double cells = (hi[k] - lo[k]) * L.inv;
+    L.min[k] = lo[k];
+    double cells = (static_cast<double>(hi[k]) - lo[k]) * L.inv;
     if (cells >= static_cast<double>(1ull << (21 + kBlockBits)))
-      throw OptionError("voxel_size = " + std::to_string(voxel) + " m: the cloud spans " + std::to_string(hi[k] - lo[k]) +
+      throw OptionError("voxel_size = " + std::to_string(voxel) + " m: the cloud spans " + std::to_string(static_cast<double>(hi[k]) - lo[k]) +
                         " m, too many voxels along one axis; use a larger voxel_size or crop the far outliers");
   }
   return L;
+}
+
+Lattice lattice_of(const PointCloud& c, double voxel) {
+  const auto [lo, hi] = CloudPoints(c).bounds_local();
+  return lattice_of(lo, hi, voxel);
 }
 
 }  // namespace
@@ -96,60 +99,81 @@ void VoxelOptions::check() const {
     throw OptionError("VoxelOptions.voxel_size = " + std::to_string(voxel_size) + ": must be a positive number of metres");
 }
 
-std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& opt) {
+ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& opt) {
   opt.check();
-  const std::size_t n = c.size();
-  if (n == 0) return {};
-  const Lattice L = lattice_of(c, opt.voxel_size);
+  ReducedPoints out;
+  if (src.size() == 0) return out;
+  const auto [lo, hi] = src.bounds_local();
+  const Lattice L = lattice_of(lo, hi, opt.voxel_size);
+  // Block (16^3 voxels, found through a cached map: consecutive points are near each other)
+  // -> a small open-addressing table of its occupied voxels: entry (cell + 1) << 32 | slot.
   BlockMap blocks;
-  std::vector<std::uint32_t> count;
-  std::int64_t v[3];
-  for (std::size_t i = 0; i < n; ++i) {  // pass 1: count points per block
-    L.voxel(c.local(i), v);
-    std::uint32_t b = blocks.id(Lattice::block_key(v));
-    if (b >= count.size()) count.push_back(0);
-    ++count[b];
-  }
-  std::vector<std::uint64_t> start(count.size() + 1, 0);
-  for (std::size_t b = 0; b < count.size(); ++b) start[b + 1] = start[b] + count[b];
-  std::vector<std::uint32_t> order(n);  // pass 2: point indices grouped by block
-  {
-    std::vector<std::uint64_t> fill(start.begin(), start.end() - 1);
-    blocks.reset_cache();
-    for (std::size_t i = 0; i < n; ++i) {
-      L.voxel(c.local(i), v);
-      order[fill[blocks.id(Lattice::block_key(v))]++] = static_cast<std::uint32_t>(i);
-    }
-  }
-  // pass 3: per block, the point with the smallest hash(seed, index) wins its voxel — a
-  // uniform random pick that does not depend on the order of the points.
-  std::vector<std::uint64_t> keep((n + 63) / 64, 0);
-  std::vector<std::uint64_t> best(kBlock * kBlock * kBlock, ~0ull);
-  std::vector<std::uint32_t> best_i(best.size());
-  std::vector<std::uint16_t> touched;
-  touched.reserve(best.size());
+  std::vector<std::vector<std::uint64_t>> tables;
+  std::vector<std::uint32_t> filled;
+  std::vector<std::uint64_t> best;  // per slot: the winning point's index
+  std::vector<float> xyz;
+  std::vector<int> scan;
   const std::uint64_t salt = splitmix64(opt.random_seed);
-  for (std::size_t b = 0; b + 1 < start.size(); ++b) {
-    for (std::uint64_t k = start[b]; k < start[b + 1]; ++k) {
-      const std::uint32_t i = order[k];
-      L.voxel(c.local(i), v);
-      const std::uint16_t cell = static_cast<std::uint16_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
-                                                            ((v[2] & (kBlock - 1)) << (2 * kBlockBits)));
-      const std::uint64_t pri = splitmix64(salt ^ i);
-      if (best[cell] == ~0ull) touched.push_back(cell);
-      if (pri < best[cell]) best[cell] = pri, best_i[cell] = i;
+  auto insert = [](std::vector<std::uint64_t>& t, std::uint64_t e) {
+    const std::size_t mask = t.size() - 1;
+    std::size_t h = ((e >> 32) * 0x9e3779b97f4a7c15ull >> 40) & mask;
+    while (t[h]) h = (h + 1) & mask;
+    t[h] = e;
+  };
+  std::int64_t v[3];
+  src.for_each([&](const PointChunk& c) {
+    for (std::size_t j = 0; j < c.n; ++j) {
+      const float* p = c.xyz + 3 * j;
+      L.voxel(p, v);
+      const std::uint32_t b = blocks.id(Lattice::block_key(v));
+      if (b >= tables.size()) tables.emplace_back(16, 0), filled.push_back(0);
+      std::vector<std::uint64_t>& t = tables[b];
+      const std::uint64_t cell = static_cast<std::uint64_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
+                                                            ((v[2] & (kBlock - 1)) << (2 * kBlockBits))) + 1;
+      const std::size_t mask = t.size() - 1;
+      std::size_t h = (cell * 0x9e3779b97f4a7c15ull >> 40) & mask;
+      while (t[h] && (t[h] >> 32) != cell) h = (h + 1) & mask;
+      const std::uint64_t i = c.first + j;
+      if (t[h]) {
+        const std::uint32_t s = static_cast<std::uint32_t>(t[h]);
+        if (splitmix64(salt ^ i) < splitmix64(salt ^ best[s])) best[s] = i, std::copy_n(p, 3, &xyz[3 * s]), scan[s] = c.scan;
+        continue;
+      }
+      const std::uint64_t s = best.size();
+      best.push_back(i), xyz.insert(xyz.end(), p, p + 3), scan.push_back(c.scan);
+      t[h] = cell << 32 | s;
+      if (2 * ++filled[b] > t.size()) {
+        std::vector<std::uint64_t> g(2 * t.size(), 0);
+        for (auto e : t)
+          if (e) insert(g, e);
+        t.swap(g);
+      }
     }
-    for (std::uint16_t cell : touched) {
-      keep[best_i[cell] >> 6] |= 1ull << (best_i[cell] & 63);
-      best[cell] = ~0ull;
-    }
-    touched.clear();
+  });
+  std::vector<std::uint32_t> order(best.size());
+  for (std::size_t s = 0; s < order.size(); ++s) order[s] = static_cast<std::uint32_t>(s);
+  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return best[a] < best[b]; });
+  out.index.reserve(order.size()), out.xyz.reserve(3 * order.size()), out.scan.reserve(order.size());
+  for (auto s : order) {
+    out.index.push_back(best[s]);
+    out.xyz.insert(out.xyz.end(), &xyz[3 * s], &xyz[3 * s] + 3);
+    out.scan.push_back(scan[s]);
   }
-  std::vector<std::size_t> out;
-  for (std::size_t w = 0; w < keep.size(); ++w)
-    for (std::uint64_t bits = keep[w]; bits; bits &= bits - 1) out.push_back(w * 64 + __builtin_ctzll(bits));
   return out;
 }
+
+PointCloud reduced_cloud(const PointSource& src, const ReducedPoints& r) {
+  PointCloud c;
+  c.set_offset(src.offset());
+  c.xyz_mut() = r.xyz;
+  if (!src.scan_starts().empty()) {
+    Attribute& a = c.attribute("scan_id");
+    for (std::size_t k = 0; k < r.scan.size(); ++k) a.data[k] = static_cast<float>(r.scan[k]);
+  }
+  return c;
+}
+
+std::vector<std::size_t> voxel_select(const PointCloud& c, const VoxelOptions& opt) { return voxel_reduce_stream(CloudPoints(c), opt).index; }
 
 PointCloud voxel_reduce(const PointCloud& c, const VoxelOptions& opt) {
   PointCloud out = c.subset(voxel_select(c, opt));
@@ -173,6 +197,12 @@ OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, std::uint6
 }
 
 OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, const Vec3d& lo, const Vec3d& hi, std::uint64_t max_bytes) {
+  OccupancyGrid g = empty(voxel, lo, hi, max_bytes);
+  for (std::size_t i = 0; i < c.size(); ++i) g.add(c.local(i));
+  return g;
+}
+
+OccupancyGrid OccupancyGrid::empty(double voxel, const Vec3d& lo, const Vec3d& hi, std::uint64_t max_bytes) {
   if (!(voxel > 0)) throw OptionError("voxel_size = " + std::to_string(voxel) + ": must be positive");
   OccupancyGrid g;
   g.voxel_ = voxel;
@@ -192,15 +222,6 @@ OccupancyGrid OccupancyGrid::build(const PointCloud& c, double voxel, const Vec3
   g.bits_.assign((static_cast<std::uint64_t>(g.nx_) * g.ny_ * g.nz_ + 63) / 64, 0);
   g.cnx_ = (g.nx_ + kCoarse - 1) >> kCoarseBits, g.cny_ = (g.ny_ + kCoarse - 1) >> kCoarseBits, g.cnz_ = (g.nz_ + kCoarse - 1) >> kCoarseBits;
   g.coarse_.assign((static_cast<std::uint64_t>(g.cnx_) * g.cny_ * g.cnz_ + 63) / 64, 0);
-  for (std::size_t i = 0; i < c.size(); ++i) {
-    const float* p = c.local(i);
-    const std::int64_t ix = g.index(p[0], 0), iy = g.index(p[1], 1), iz = g.index(p[2], 2);
-    if (ix < 0 || iy < 0 || iz < 0 || ix >= g.nx_ || iy >= g.ny_ || iz >= g.nz_) continue;
-    std::uint64_t k = (static_cast<std::uint64_t>(iz) * g.ny_ + iy) * g.nx_ + ix;
-    g.bits_[k >> 6] |= 1ull << (k & 63);
-    k = (static_cast<std::uint64_t>(iz >> kCoarseBits) * g.cny_ + (iy >> kCoarseBits)) * g.cnx_ + (ix >> kCoarseBits);
-    g.coarse_[k >> 6] |= 1ull << (k & 63);
-  }
   return g;
 }
 

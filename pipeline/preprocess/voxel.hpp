@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "pipeline/core/point_cloud.hpp"
+#include "pipeline/core/point_source.hpp"
 
 namespace roomtrace {
 
@@ -19,6 +20,18 @@ struct VoxelOptions {
   enum class Pick { random, centre } pick = Pick::random;
   void check() const;                // throws OptionError naming the field
 };
+
+// Pick::random over a stream, in one pass: per voxel the point with the smallest
+// hash(seed, index) wins, a uniform pick that does not depend on the order points come in.
+// The lattice is anchored at the source's lower bounds. Kept points ascending by index.
+struct ReducedPoints {
+  std::vector<std::size_t> index;
+  std::vector<float> xyz;  // 3 per point, local frame of the source
+  std::vector<int> scan;   // the chunk's scan (-1: not known)
+};
+ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& opt);
+// As a cloud at the source's offset; attribute scan_id when the source knows scans.
+PointCloud reduced_cloud(const PointSource& src, const ReducedPoints& r);
 
 // Indices (ascending) of the points kept by Pick::random.
 std::vector<std::size_t> voxel_select(const PointCloud& cloud, const VoxelOptions& opt);
@@ -33,6 +46,18 @@ class OccupancyGrid {
   // Only over [lo, hi] (local frame), padded by one voxel; points outside are left out.
   static OccupancyGrid build(const PointCloud& cloud, double voxel_size, const Vec3d& lo, const Vec3d& hi,
                              std::uint64_t max_bytes = 2ull << 30);
+  // An empty grid over [lo, hi] (local frame) padded by one voxel, filled by add().
+  static OccupancyGrid empty(double voxel_size, const Vec3d& lo, const Vec3d& hi, std::uint64_t max_bytes = 2ull << 30);
+  // Marks the voxel of a local position; positions outside the grid are left out.
+  void add(const float* p) {
+    const std::int64_t ix = index(p[0], 0), iy = index(p[1], 1), iz = index(p[2], 2);
+    if (ix < 0 || iy < 0 || iz < 0 || ix >= nx_ || iy >= ny_ || iz >= nz_) return;
+    std::uint64_t k = (static_cast<std::uint64_t>(iz) * ny_ + iy) * nx_ + ix;
+    bits_[k >> 6] |= 1ull << (k & 63);
+    k = (static_cast<std::uint64_t>(iz >> kCoarseBits) * cny_ + (iy >> kCoarseBits)) * cnx_ + (ix >> kCoarseBits);
+    coarse_[k >> 6] |= 1ull << (k & 63);
+  }
+  void finish() {}
   // Raw bit of a voxel inside the grid (no bounds check; the ray walker's hot path).
   bool bit(std::uint64_t k) const { return (bits_[k >> 6] >> (k & 63)) & 1u; }
   // Blocks of kCoarse^3 voxels with any voxel occupied: a ray walker skips empty blocks

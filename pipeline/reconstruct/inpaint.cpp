@@ -80,6 +80,21 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
 
 void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                           const ReconstructEmit& emit, const Context& ctx) {
+  reconstruct_surfaces(CloudPoints(full), occ, opt, sum, emit, ctx, nullptr);
+}
+
+std::size_t spread_step(std::size_t points) { return std::max<std::size_t>(1, points / 2000000); }
+
+void add_strided(const PointChunk& c, std::size_t step, PointCloud& sample) {
+  for (std::size_t i = (c.first + step - 1) / step * step; i < c.first + c.n; i += step) {
+    const float* p = c.xyz + 3 * (i - c.first);
+    std::copy_n(p, 3, sample.grow(1));
+  }
+}
+
+void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
+                          const ReconstructEmit& emit, const Context& ctx, const PointCloud* spread_sample,
+                          const std::function<void(const PointChunk&)>& also) {
   opt.check();
   const double t0 = now_seconds();
   auto add = [&](const Vec3d& world, float l, float s, float so) {
@@ -142,9 +157,14 @@ void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, co
   // would understate it).
   std::vector<std::vector<float>> ds(ns);
   index(0.03);
-  const std::size_t step = std::max<std::size_t>(1, full.size() / 2000000);
-  for (std::size_t i = 0; i < full.size(); i += step) {
-    const Vec3d p = full.world(i);
+  PointCloud own;
+  if (!spread_sample) {
+    own.set_offset(full.offset());
+    full.for_each([&](const PointChunk& c) { add_strided(c, spread_step(full.size()), own); });
+    spread_sample = &own;
+  }
+  for (std::size_t i = 0; i < spread_sample->size(); ++i) {
+    const Vec3d p = spread_sample->world(i);
     for (auto k : near_of(p)) {
       const double e = plane_dist(k, p);
       std::uint8_t l;
@@ -169,16 +189,21 @@ void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, co
   }
   // Measured points: near the plane, inside the surface, not in an opening, clutter gone.
   index(pad);
-  for (std::size_t i = 0; i < full.size(); ++i) {
-    if ((i & 0xfffff) == 0) ctx.check_cancel();
-    const Vec3d p = full.world(i);
-    for (auto k : near_of(p)) {
-      std::uint8_t l;
-      if (std::fabs(plane_dist(k, p)) > band[k] || !in_surface(k, p, l)) continue;
-      add(p, kind_label(occ.surfaces[k].kind), static_cast<float>(k), 0.f);
-      ++sum.measured;
+  const Vec3d& off = full.offset();
+  full.for_each([&](const PointChunk& c) {
+    ctx.check_cancel();
+    if (also) also(c);
+    for (std::size_t j = 0; j < c.n; ++j) {
+      const float* q = c.xyz + 3 * j;
+      const Vec3d p{off[0] + q[0], off[1] + q[1], off[2] + q[2]};
+      for (auto k : near_of(p)) {
+        std::uint8_t l;
+        if (std::fabs(plane_dist(k, p)) > band[k] || !in_surface(k, p, l)) continue;
+        add(p, kind_label(occ.surfaces[k].kind), static_cast<float>(k), 0.f);
+        ++sum.measured;
+      }
     }
-  }
+  });
   for (std::size_t k = 0; k < ns; ++k) {
     ctx.check_cancel();
     const SurfaceLabels& s = occ.surfaces[k];

@@ -37,5 +37,14 @@ PointCloud reconstruct_surfaces(const PointCloud& full, const OcclusionResult& o
 using ReconstructEmit = std::function<void(const Vec3d& world, const float* values)>;
 void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                           const ReconstructEmit& emit, const Context& ctx = {});
+// Over a stream, in one pass (`also` sees its chunks too). The surfaces' spread is measured
+// on every spread_step(full.size())-th point: `spread_sample` when the caller gathered those
+// in an earlier pass, else gathered here (one more pass).
+std::size_t spread_step(std::size_t points);
+void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
+                          const ReconstructEmit& emit, const Context& ctx, const PointCloud* spread_sample,
+                          const std::function<void(const PointChunk&)>& also = {});
+// Appends the chunk's points whose index is a multiple of `step` to `sample` (its offset set by the caller).
+void add_strided(const PointChunk& c, std::size_t step, PointCloud& sample);
 
 }  // namespace roomtrace

@@ -1,0 +1,165 @@
+#include "pipeline/core/point_source.hpp"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <unordered_map>
+#include <numeric>
+#include <unistd.h>
+
+#include "pipeline/core/error.hpp"
+
+namespace roomtrace {
+
+std::vector<float> PointSource::fetch(const std::vector<std::size_t>& idx) const {
+  std::vector<std::size_t> order(idx.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return idx[a] < idx[b]; });
+  std::vector<float> out(3 * idx.size());
+  std::size_t k = 0;
+  for_each([&](const PointChunk& c) {
+    for (; k < order.size() && idx[order[k]] < c.first + c.n; ++k)
+      std::copy_n(c.xyz + 3 * (idx[order[k]] - c.first), 3, &out[3 * order[k]]);
+  });
+  return out;
+}
+
+CloudPoints::CloudPoints(const PointCloud& c) : c_(c) {
+  if (!c.scan_starts.empty()) starts_ = c.scan_starts;
+  else if (const Attribute* s = c.find("scan_id")) {
+    // Runs of one scan id; a scan seen in two runs gets two entries (scan_of goes by run).
+    for (std::size_t i = 0; i < c.size(); ++i)
+      if (i == 0 || s->data[i] != s->data[i - 1]) starts_.push_back(i);
+  }
+}
+
+void CloudPoints::for_each(const std::function<void(const PointChunk&)>& f) const {
+  const std::size_t n = c_.size();
+  const Attribute* sid = c_.scan_starts.empty() ? c_.find("scan_id") : nullptr;
+  for (std::size_t k = 0; k < std::max<std::size_t>(1, starts_.size()); ++k) {
+    const std::size_t b = starts_.empty() ? 0 : starts_[k], e = k + 1 < starts_.size() ? starts_[k + 1] : n;
+    const int scan = starts_.empty() ? -1 : sid ? static_cast<int>(sid->data[b]) : static_cast<int>(k);
+    for (std::size_t i = b; i < e; i += SpilledPoints::kChunk)
+      f(PointChunk{i, std::min(e - i, SpilledPoints::kChunk), scan, c_.local(i)});
+  }
+}
+
+std::pair<std::array<float, 3>, std::array<float, 3>> CloudPoints::bounds_local() const {
+  std::array<float, 3> lo{0, 0, 0}, hi{0, 0, 0};
+  if (c_.empty()) return {lo, hi};
+  const auto [a, b] = c_.bounds();
+  for (int k = 0; k < 3; ++k) lo[k] = static_cast<float>(a[k] - c_.offset()[k]), hi[k] = static_cast<float>(b[k] - c_.offset()[k]);
+  return {lo, hi};
+}
+
+SpilledPoints::SpilledPoints(const std::string& path, const Vec3d& offset) : path_(path), offset_(offset) {
+  f_ = std::fopen(path.c_str(), "wb");
+  if (!f_) throw InputError(path + ": cannot create the points' spill file: " + std::strerror(errno));
+}
+
+SpilledPoints::~SpilledPoints() {
+  if (f_) std::fclose(f_);
+  ::unlink(path_.c_str());
+}
+
+void SpilledPoints::add_scan(const float* xyz, std::size_t n) {
+  starts_.push_back(n_);
+  for (std::size_t i = 0; i < n; ++i)
+    for (int k = 0; k < 3; ++k) {
+      const float v = xyz[3 * i + k];
+      if (n_ == 0 && i == 0) lo_[k] = hi_[k] = v;
+      lo_[k] = std::min(lo_[k], v), hi_[k] = std::max(hi_[k], v);
+    }
+  if (n && std::fwrite(xyz, 12, n, f_) != n) throw InputError(path_ + ": cannot write the points' spill file (disk full?): " + std::strerror(errno));
+  n_ += n;
+}
+
+void SpilledPoints::finish() {
+  if (f_ && std::fclose(f_) != 0) {
+    f_ = nullptr;
+    throw InputError(path_ + ": cannot write the points' spill file (disk full?)");
+  }
+  f_ = nullptr;
+}
+
+void SpilledPoints::set_rotation(const std::array<std::array<double, 3>, 3>& R) {
+  R_ = R, rotated_ = true, bounds_stale_ = true;
+}
+
+void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) const {
+  std::FILE* in = std::fopen(path_.c_str(), "rb");
+  if (!in) throw InputError(path_ + ": cannot reopen the points' spill file: " + std::strerror(errno));
+  std::vector<float> buf(3 * kChunk);
+  std::size_t i = 0;
+  try {
+    for (std::size_t k = 0; k < starts_.size(); ++k) {
+      const std::size_t e = k + 1 < starts_.size() ? starts_[k + 1] : n_;
+      while (i < e) {
+        const std::size_t m = std::min(e - i, kChunk);
+        if (std::fread(buf.data(), 12, m, in) != m) throw InputError(path_ + ": the points' spill file is shorter than written");
+        if (rotated_)
+          for (std::size_t j = 0; j < m; ++j) {
+            float* p = &buf[3 * j];
+            const double x = p[0], y = p[1], z = p[2];
+            for (int r = 0; r < 3; ++r) p[r] = static_cast<float>(R_[r][0] * x + R_[r][1] * y + R_[r][2] * z);
+          }
+        f(PointChunk{i, m, static_cast<int>(k), buf.data()});
+        i += m;
+      }
+    }
+  } catch (...) {
+    std::fclose(in);
+    throw;
+  }
+  std::fclose(in);
+}
+
+std::pair<std::array<float, 3>, std::array<float, 3>> SpilledPoints::bounds_local() const {
+  if (bounds_stale_) {
+    // Leveled: the rotated points' bounds, one more pass (inputs that are not z-up only).
+    auto& lo = const_cast<std::array<float, 3>&>(lo_);
+    auto& hi = const_cast<std::array<float, 3>&>(hi_);
+    bool first = true;
+    for_each([&](const PointChunk& c) {
+      for (std::size_t j = 0; j < c.n; ++j) {
+        if (first) lo = hi = {c.xyz[3 * j], c.xyz[3 * j + 1], c.xyz[3 * j + 2]}, first = false;
+        for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], c.xyz[3 * j + k]), hi[k] = std::max(hi[k], c.xyz[3 * j + k]);
+      }
+    });
+    bounds_stale_ = false;
+  }
+  return {lo_, hi_};
+}
+
+void for_each_near(const PointSource& src, const std::vector<float>& seeds, double cell,
+                   const std::function<void(std::uint32_t, const float*)>& f) {
+  const double inv = 1 / cell;
+  auto key = [&](const float* p, int dx, int dy, int dz) {
+    auto c = [&](float v, int d) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * inv)) + d + (1 << 20)) & 0x1fffff; };
+    return (c(p[0], dx) << 42) | (c(p[1], dy) << 21) | c(p[2], dz);
+  };
+  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> want;
+  std::vector<std::uint64_t> filter(1 << 18, 0);  // 2^24 bits
+  auto bit = [](std::uint64_t k) { return (k * 0x9e3779b97f4a7c15ull) >> 40; };
+  for (std::uint32_t s = 0; 3 * static_cast<std::size_t>(s) < seeds.size(); ++s)
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const std::uint64_t k = key(&seeds[3 * s], dx, dy, dz);
+          want[k].push_back(s);
+          filter[bit(k) >> 6] |= 1ull << (bit(k) & 63);
+        }
+  src.for_each([&](const PointChunk& c) {
+    for (std::size_t j = 0; j < c.n; ++j) {
+      const float* r = c.xyz + 3 * j;
+      const std::uint64_t k = key(r, 0, 0, 0);
+      if (!((filter[bit(k) >> 6] >> (bit(k) & 63)) & 1)) continue;
+      auto it = want.find(k);
+      if (it != want.end())
+        for (auto s : it->second) f(s, r);
+    }
+  });
+}
+
+}  // namespace roomtrace

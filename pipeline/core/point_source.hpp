@@ -1,0 +1,94 @@
+#pragma once
+// Full-resolution points as a job holds them: replayed in order, a chunk at a time, never all
+// in memory (a storey is hundreds of millions of points). Stages that need every point take
+// a PointSource and make one streaming pass; a cloud in memory is one too (tests, tools).
+#include <array>
+#include <cstdint>
+#include <cstdio>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/point_cloud.hpp"
+
+namespace roomtrace {
+
+struct PointChunk {
+  std::size_t first = 0;       // index of xyz[0] in the whole sequence
+  std::size_t n = 0;
+  int scan = -1;               // every point of a chunk is from this scan; -1: not known
+  const float* xyz = nullptr;  // 3 n floats, local frame (offset())
+};
+
+class PointSource {
+ public:
+  virtual ~PointSource() = default;
+  virtual std::size_t size() const = 0;
+  virtual const Vec3d& offset() const = 0;
+  // Scan k holds points [scan_starts[k], scan_starts[k + 1]); empty: no scan is known.
+  virtual const std::vector<std::size_t>& scan_starts() const = 0;
+  // f(chunk) for every chunk, in order; chunks never span two scans.
+  virtual void for_each(const std::function<void(const PointChunk&)>& f) const = 0;
+  // Axis-aligned bounds, local frame (lo, hi); zeros when empty.
+  virtual std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const = 0;
+  // Positions (3 floats each) of the points at the given indices (any order, repeats allowed), in one pass.
+  std::vector<float> fetch(const std::vector<std::size_t>& idx) const;
+};
+
+// A cloud in memory: chunks follow scan_starts or a scan_id attribute.
+class CloudPoints : public PointSource {
+ public:
+  explicit CloudPoints(const PointCloud& c);
+  std::size_t size() const override { return c_.size(); }
+  const Vec3d& offset() const override { return c_.offset(); }
+  const std::vector<std::size_t>& scan_starts() const override { return starts_; }
+  void for_each(const std::function<void(const PointChunk&)>& f) const override;
+  std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const override;
+
+ private:
+  const PointCloud& c_;
+  std::vector<std::size_t> starts_;
+};
+
+// Points spilled to a file of float xyz while the inputs are read (each input parsed once,
+// E57 and text being slow to parse), replayed by buffered sequential reads (not mmap: the
+// pages would count in the job's RSS). A rotation set later (a leveled cloud) is applied to
+// every point as it is replayed. The file is removed with the object.
+class SpilledPoints : public PointSource {
+ public:
+  SpilledPoints(const std::string& path, const Vec3d& offset);
+  ~SpilledPoints() override;
+  SpilledPoints(const SpilledPoints&) = delete;
+  SpilledPoints& operator=(const SpilledPoints&) = delete;
+  // Appends the next scan's points (local frame of offset()).
+  void add_scan(const float* xyz, std::size_t n);
+  void finish();  // no more scans: the file is flushed and replayed from here on
+  // model = R · input (rows of R), about the local origin, as ingest levels.
+  void set_rotation(const std::array<std::array<double, 3>, 3>& R);
+  std::size_t size() const override { return n_; }
+  const Vec3d& offset() const override { return offset_; }
+  const std::vector<std::size_t>& scan_starts() const override { return starts_; }
+  void for_each(const std::function<void(const PointChunk&)>& f) const override;
+  std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const override;
+  static constexpr std::size_t kChunk = 1 << 20;  // points per read
+
+ private:
+  std::string path_;
+  Vec3d offset_;
+  std::FILE* f_ = nullptr;
+  std::size_t n_ = 0;
+  std::vector<std::size_t> starts_;
+  std::array<float, 3> lo_{}, hi_{};
+  bool rotated_ = false;
+  std::array<std::array<double, 3>, 3> R_{};
+  mutable bool bounds_stale_ = false;
+};
+
+// Every point in the 27 cells (edge `cell`, lattice at the local origin) around each seed
+// (3 floats each), in one pass: f(seed, point). A bit filter skips most points far from
+// every seed cheaply.
+void for_each_near(const PointSource& src, const std::vector<float>& seeds, double cell,
+                   const std::function<void(std::uint32_t seed, const float* p)>& f);
+
+}  // namespace roomtrace
