@@ -495,8 +495,9 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
   const int nt = thread_count(opt.threads);
   std::vector<RoomPass> rps;
   for (const RoomModel& room : rooms) rps.push_back(start_room(room, scan_origins, opt));
-  // One occupancy grid over every room and scanner: a ray from a scanner to a cell stays in
-  // the box of both, so each room sees the voxels its own grid would hold.
+  // Each room's occupancy grid over its box and its scanners' (a ray from a scanner to a cell
+  // stays inside both), anchored there as when rooms were labelled one at a time: all filled
+  // by the one pass; rooms whose grids share an anchor share one grid.
   const bool estimated = std::any_of(rps.begin(), rps.end(), [](const RoomPass& r) { return r.res.summary.origin_estimated; });
   // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
   // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve.
@@ -505,7 +506,8 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     spacing = point_spacing(full, 4000);
     voxel = std::clamp(1.25 * spacing, opt.voxel, std::max(opt.voxel, 0.8 * opt.distance));
   }
-  Vector3d glo(1e300, 1e300, 1e300), ghi(-1e300, -1e300, -1e300);
+  std::vector<std::pair<Vector3d, Vector3d>> boxes;  // per grid, local
+  std::vector<std::size_t> grid_of;
   for (RoomPass& rp : rps) {
     OcclusionSummary& sum = rp.res.summary;
     if (sum.origin_estimated) sum.spacing = spacing;
@@ -516,10 +518,16 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     Vector3d lo = rp.lo, hi = rp.hi;
     for (auto& o : rp.origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
     const Vector3d pad = Vector3d::Constant(opt.distance + voxel + (rp.need_behind ? opt.see_through : 0.0));
-    glo = glo.cwiseMin(lo - pad - offv), ghi = ghi.cwiseMax(hi + pad - offv);
+    lo = lo - pad - offv, hi = hi + pad - offv;
+    std::size_t g = 0;
+    while (g < boxes.size() && boxes[g].first != lo) ++g;
+    if (g == boxes.size()) boxes.push_back({lo, hi});
+    boxes[g].second = boxes[g].second.cwiseMax(hi);
+    grid_of.push_back(g);
   }
   ctx.check_cancel();
-  OccupancyGrid grid = rps.empty() ? OccupancyGrid() : OccupancyGrid::empty(voxel, a3(glo), a3(ghi), opt.max_grid_mb << 20);
+  std::vector<OccupancyGrid> grids;
+  for (auto& [lo, hi] : boxes) grids.push_back(OccupancyGrid::empty(voxel, a3(lo), a3(hi), opt.max_grid_mb << 20));
 
   // Per surface what the pass needs: the nearest point within `distance` of each cell
   // (full-resolution points), seen through the cell its scanner's ray crossed.
@@ -562,7 +570,7 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     else if (scans && c.scan >= 0 && static_cast<std::size_t>(c.scan) < local_origin.size() && local_origin[c.scan]) so = &local_origin[c.scan];
     for (std::size_t j = 0; j < c.n; ++j) {
       const float* p = c.xyz + 3 * j;
-      grid.add(p);
+      for (OccupancyGrid& g : grids) g.add(p);
       for (std::size_t r = 0; r < rps.size(); ++r) {
         const RoomPass& rp = rps[r];
         if (!(p[0] >= rp.a.x() && p[0] <= rp.b.x() && p[1] >= rp.a.y() && p[1] <= rp.b.y() && p[2] >= rp.a.z() && p[2] <= rp.b.z())) continue;
@@ -589,10 +597,10 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
       }
     }
   });
-  grid.finish();
   ctx.check_cancel();
   std::vector<OcclusionResult> out;
-  for (RoomPass& rp : rps) {
+  for (std::size_t r = 0; r < rps.size(); ++r) {
+    RoomPass& rp = rps[r];
     for (std::size_t k = 0; k < rp.frames.size(); ++k) {
       const Frame& f = rp.frames[k];
       SurfaceLabels& o = rp.res.surfaces[k];
@@ -603,8 +611,10 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
             o.labels.at(i, H - 1 - j) = static_cast<std::uint8_t>(std::isnan(o.depth.at(i, H - 1 - j)) ? CellLabel::empty : CellLabel::occupied);
     }
     ctx.progress("occlusion.raytrace", 20);
-    finish_room(rp, grid, offv, opt, ctx, nt);
+    finish_room(rp, grids[grid_of[r]], offv, opt, ctx, nt);
     out.push_back(std::move(rp.res));
+    // The last room of a grid frees it.
+    if (std::find(grid_of.begin() + r + 1, grid_of.end(), grid_of[r]) == grid_of.end()) grids[grid_of[r]] = OccupancyGrid();
   }
   ctx.progress("occlusion.raytrace", 100);
   return out;

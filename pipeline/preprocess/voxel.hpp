@@ -57,7 +57,6 @@ class OccupancyGrid {
     k = (static_cast<std::uint64_t>(iz >> kCoarseBits) * cny_ + (iy >> kCoarseBits)) * cnx_ + (ix >> kCoarseBits);
     coarse_[k >> 6] |= 1ull << (k & 63);
   }
-  void finish() {}
   // Raw bit of a voxel inside the grid (no bounds check; the ray walker's hot path).
   bool bit(std::uint64_t k) const { return (bits_[k >> 6] >> (k & 63)) & 1u; }
   // Blocks of kCoarse^3 voxels with any voxel occupied: a ray walker skips empty blocks
