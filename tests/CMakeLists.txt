@@ -10,6 +10,7 @@ set(RT_TEST_DEFS
 
 add_executable(roomtrace_unit_tests
   pipeline/core/test_point_cloud.cpp
+  pipeline/core/test_point_source.cpp
   pipeline/core/test_json_schema.cpp
   pipeline/io/test_ply.cpp
   pipeline/io/test_text.cpp

@@ -559,6 +559,7 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
   const bool scans = !full.scan_starts().empty();
   const bool one_scan = !scans && local_origin.size() == 1 && local_origin[0];
   const double dist = opt.distance;
+  const std::size_t depth_jobs = std::min<std::size_t>(rps.size(), 2 * static_cast<std::size_t>(nt));
   std::size_t seen = 0;
   full.for_each([&](const PointChunk& c) {
     ctx.check_cancel();
@@ -568,34 +569,41 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     const std::optional<Vector3d>* so = nullptr;
     if (one_scan) so = &local_origin[0];
     else if (scans && c.scan >= 0 && static_cast<std::size_t>(c.scan) < local_origin.size() && local_origin[c.scan]) so = &local_origin[c.scan];
-    for (std::size_t j = 0; j < c.n; ++j) {
-      const float* p = c.xyz + 3 * j;
-      for (OccupancyGrid& g : grids) g.add(p);
-      for (std::size_t r = 0; r < rps.size(); ++r) {
-        const RoomPass& rp = rps[r];
-        if (!(p[0] >= rp.a.x() && p[0] <= rp.b.x() && p[1] >= rp.a.y() && p[1] <= rp.b.y() && p[2] >= rp.a.z() && p[2] <= rp.b.z())) continue;
-        for (const Surf& sf : surfs[r]) {
-          const double e = sf.nx * p[0] + sf.ny * p[1] + sf.nz * p[2] + sf.dl;
-          if (std::fabs(e) > dist) continue;
-          Vector3d q = Vector3d(p[0], p[1], p[2]);
-          // A point off the plane (a window reveal, a frame) occupies the cell its scanner saw it
-          // through: where the ray to it crosses the plane, not the foot of its normal.
-          if (so) {
-            const Vector3d ray = q - **so;
-            const double dn = ray.dot(sf.f->n);
-            if (std::fabs(dn) > 1e-6 * ray.norm()) q -= ray * (e / dn);
+    // Jobs over the chunk: each grid's bits, then the surfaces' depth in groups of rooms
+    // (each room's images are its own), on every core.
+    parallel_for(grids.size() + depth_jobs, nt, [&](std::size_t job) {
+      if (job < grids.size()) {
+        for (std::size_t j = 0; j < c.n; ++j) grids[job].add(c.xyz + 3 * j);
+        return;
+      }
+      for (std::size_t j = 0; j < c.n; ++j) {
+        const float* p = c.xyz + 3 * j;
+        for (std::size_t r = job - grids.size(); r < rps.size(); r += depth_jobs) {
+          const RoomPass& rp = rps[r];
+          if (!(p[0] >= rp.a.x() && p[0] <= rp.b.x() && p[1] >= rp.a.y() && p[1] <= rp.b.y() && p[2] >= rp.a.z() && p[2] <= rp.b.z())) continue;
+          for (const Surf& sf : surfs[r]) {
+            const double e = sf.nx * p[0] + sf.ny * p[1] + sf.nz * p[2] + sf.dl;
+            if (std::fabs(e) > dist) continue;
+            Vector3d q = Vector3d(p[0], p[1], p[2]);
+            // A point off the plane (a window reveal, a frame) occupies the cell its scanner saw it
+            // through: where the ray to it crosses the plane, not the foot of its normal.
+            if (so) {
+              const Vector3d ray = q - **so;
+              const double dn = ray.dot(sf.f->n);
+              if (std::fabs(dn) > 1e-6 * ray.norm()) q -= ray * (e / dn);
+            }
+            q -= sf.o;
+            const int W = sf.f->grid.width, H = sf.f->grid.height;
+            const double s = q.dot(sf.u) * sf.inv, t = q.dot(sf.v) * sf.inv;
+            if (s < 0 || t < 0 || s >= W || t >= H) continue;
+            const int ci = static_cast<int>(s), cj = static_cast<int>(t);
+            if (!sf.f->mask[static_cast<std::size_t>(cj) * W + ci]) continue;
+            float& dd = sf.out->depth.at(ci, H - 1 - cj);
+            if (!(std::fabs(dd) <= std::fabs(e))) dd = static_cast<float>(e);
           }
-          q -= sf.o;
-          const int W = sf.f->grid.width, H = sf.f->grid.height;
-          const double s = q.dot(sf.u) * sf.inv, t = q.dot(sf.v) * sf.inv;
-          if (s < 0 || t < 0 || s >= W || t >= H) continue;
-          const int ci = static_cast<int>(s), cj = static_cast<int>(t);
-          if (!sf.f->mask[static_cast<std::size_t>(cj) * W + ci]) continue;
-          float& dd = sf.out->depth.at(ci, H - 1 - cj);
-          if (!(std::fabs(dd) <= std::fabs(e))) dd = static_cast<float>(e);
         }
       }
-    }
+    });
   });
   ctx.check_cancel();
   std::vector<OcclusionResult> out;

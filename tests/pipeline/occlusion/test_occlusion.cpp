@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -160,6 +162,40 @@ TEST(Occlusion, SecondScannerTurnsOccludedIntoOccupiedOrEmpty) {
   EXPECT_LT(surface(two, "R1.W1").occluded, surface(one, "R1.W1").occluded);
 }
 
+TEST(Occlusion, RoomsLabelledInOnePassAsOneAtATime) {
+  // Two box rooms side by side, each with its own scanner and clutter: one pass over both
+  // rooms' points gives each room what labelling it alone gives (its own occupancy grid).
+  PointCloud a = box_points({1.0, 2.0, 1.0, 2.0}, {{1.0, 1.1, 0.0, 3.0, 1.3, 2.2}});
+  PointCloud b = box_points({0.5, 1.5, 0.0, 2.0}, {{2.5, 0.8, 0.0, 3.2, 1.4, 1.0}});
+  PointCloud all = a;
+  for (std::size_t i = 0; i < b.size(); ++i) {
+    const Vec3d w = b.world(i);
+    all.add_world(w[0] + 4.2, w[1], w[2]);
+  }
+  all.scan_starts = {0, a.size()};
+  RoomModel r1 = box_room(), r2 = box_room();
+  for (auto& s : r2.surfaces) {
+    s.id[1] = '2';
+    for (auto& c : s.corners) c[0] += 4.2;
+    s.d -= s.normal[0] * 4.2;
+  }
+  for (auto& p : r2.polygon) p[0] += 4.2;
+  const std::vector<std::optional<Vec3d>> origins = {Vec3d{2, 2.5, 1.5}, Vec3d{6.2, 0.6, 1.5}};
+  const std::vector<OcclusionResult> both = label_occlusion(CloudPoints(all), {r1, r2}, origins, {});
+  ASSERT_EQ(both.size(), 2u);
+  for (int k = 0; k < 2; ++k) {
+    const OcclusionResult alone = label_occlusion(all, k == 0 ? r1 : r2, origins, {});
+    ASSERT_EQ(alone.surfaces.size(), both[k].surfaces.size());
+    for (std::size_t s = 0; s < alone.surfaces.size(); ++s) {
+      EXPECT_EQ(alone.surfaces[s].labels.data, both[k].surfaces[s].labels.data) << alone.surfaces[s].id;
+      EXPECT_EQ(0, std::memcmp(alone.surfaces[s].depth.data.data(), both[k].surfaces[s].depth.data.data(), alone.surfaces[s].depth.data.size() * 4))
+          << alone.surfaces[s].id;
+    }
+  }
+  EXPECT_EQ(label_at(surface(both[0], "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);  // behind the screen
+  EXPECT_EQ(label_at(surface(both[1], "R2.W1"), {5.2, 0, 1.0}), CellLabel::empty);     // the second room's hole
+}
+
 TEST(Occlusion, CellsOutsideTheFieldOfViewAreNotEmpty) {
   // Only the hole region of the floor under the scanner... here: a hole straight below it.
   PointCloud pts = box_points({1.0, 2.0, 1.0, 2.0});
@@ -240,6 +276,7 @@ json labels_report(const std::string& preset, std::uint64_t seed, const rt_test:
   JobInputs in;
   in.manifest = scene + "/scans.json";
   JobResult r = run_job(in, JobOptions{}, out);
+  EXPECT_FALSE(std::filesystem::exists(out + "/points.spill.tmp"));  // the job's replayed points go with it
   if (model) *model = r.model;
   return run_eval(scene + "/truth.json", out + "/model.json");
 }
