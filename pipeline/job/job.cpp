@@ -316,6 +316,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       OcclusionSummary& a = occ.summary;
       a.cells += r.summary.cells, a.rays += r.summary.rays, a.voxel_steps += r.summary.voxel_steps;
       a.scanners = r.summary.scanners, a.origin_estimated = a.origin_estimated || r.summary.origin_estimated;
+      a.voxel = r.summary.voxel, a.spacing = r.summary.spacing;  // the same for every room
       a.seconds += r.summary.seconds, a.ray_seconds += r.summary.ray_seconds;
       for (auto& w : r.summary.warnings)
         // With several rooms a scanner in the next room is expected, not a mistake.

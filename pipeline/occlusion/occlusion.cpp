@@ -619,6 +619,8 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
             o.labels.at(i, H - 1 - j) = static_cast<std::uint8_t>(std::isnan(o.depth.at(i, H - 1 - j)) ? CellLabel::empty : CellLabel::occupied);
     }
     ctx.progress("occlusion.raytrace", 20);
+    // A room's seconds are its rays; the shared pass (and the setup) count in the first's.
+    rp.t_start = r == 0 ? rps[0].t_start : now_seconds();
     finish_room(rp, grids[grid_of[r]], offv, opt, ctx, nt);
     out.push_back(std::move(rp.res));
     // The last room of a grid frees it.

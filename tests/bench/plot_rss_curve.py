@@ -92,7 +92,10 @@ def main():
     W, H, L, R, T, B = 900, 560, 110, 40, 70, 90
     c = Canvas(W, H)
     xmax = max(r["points"] for r in runs) / 1e6 * 1.08
-    ymax = max(max(r["peak_rss_mib"] for r in runs), data.get("budget_mib", 0)) * 1.15
+    held = []  # holding every point: the measured baseline, in proportion to the points
+    for b in data.get("baseline", []):
+        held = [(r["points"] / 1e6, b["peak_rss_mib"] * r["points"] / b["points"]) for r in runs]
+    ymax = max([r["peak_rss_mib"] for r in runs] + [data.get("budget_mib", 0)] + [v for _, v in held]) * 1.12
     X = lambda v: L + v / xmax * (W - L - R)
     Y = lambda v: H - B - v / ymax * (H - T - B)
     grey, ink = (220, 220, 220), (0, 0, 0)
@@ -110,18 +113,24 @@ def main():
         for x in range(L, W - R, 12):
             c.line(x, Y(data["budget_mib"]), min(x + 6, W - R), Y(data["budget_mib"]), (200, 60, 60), 2)
         c.text(W - R - 4, Y(data["budget_mib"]) - 20, "target %d MIB" % data["budget_mib"], (200, 60, 60), anchor="right")
-    if "baseline" in data:  # the job that held every point, where measured
-        for b in data["baseline"]:
-            c.rect(X(b["points"] / 1e6) - 5, Y(b["peak_rss_mib"]) - 5, X(b["points"] / 1e6) + 5, Y(b["peak_rss_mib"]) + 5, (150, 150, 150))
-            c.text(X(b["points"] / 1e6) + 10, Y(b["peak_rss_mib"]) + 4, "HELD IN MEMORY: %d" % b["peak_rss_mib"], (120, 120, 120))
+    grey2 = (140, 140, 140)
+    for (x0, y0), (x1, y1) in zip(held, held[1:]):
+        for k in range(0, 40, 2):
+            c.line(X(x0 + (x1 - x0) * k / 40), Y(y0 + (y1 - y0) * k / 40), X(x0 + (x1 - x0) * (k + 1) / 40), Y(y0 + (y1 - y0) * (k + 1) / 40), grey2, 2)
+    for b in data.get("baseline", []):  # measured
+        c.rect(X(b["points"] / 1e6) - 5, Y(b["peak_rss_mib"]) - 5, X(b["points"] / 1e6) + 5, Y(b["peak_rss_mib"]) + 5, grey2)
+    if held:
+        c.text(X(held[-1][0]) - 10, Y(held[-1][1]) - 50, "EVERY POINT HELD (%d MIB MEASURED," % data["baseline"][0]["peak_rss_mib"], grey2, anchor="right")
+        c.text(X(held[-1][0]) - 10, Y(held[-1][1]) - 32, "IN PROPORTION BEYOND)", grey2, anchor="right")
     blue = (30, 90, 200)
     for a, b in zip(runs, runs[1:]):
         c.line(X(a["points"] / 1e6), Y(a["peak_rss_mib"]), X(b["points"] / 1e6), Y(b["peak_rss_mib"]), blue, 3)
-    for r in runs:
+    for k, r in enumerate(runs):
         x, y = X(r["points"] / 1e6), Y(r["peak_rss_mib"])
         c.rect(x - 5, y - 5, x + 5, y + 5, blue)
-        c.text(x, y - 42, "%d MIB" % r["peak_rss_mib"], blue, anchor="center")
-        c.text(x, y - 24, "%.1f M/S" % (r["points"] / r["seconds"] / 1e6), (90, 90, 90), anchor="center")
+        dy = -42 if k % 2 == 0 else -80  # staggered: neighbours do not overlap
+        c.text(x, y + dy, "%d MIB" % r["peak_rss_mib"], blue, anchor="center")
+        c.text(x, y + dy + 18, "%.1f M PTS/S" % (r["points"] / r["seconds"] / 1e6), (90, 90, 90), anchor="center")
     c.text(W // 2, 20, data.get("title", "PEAK RSS AGAINST INPUT SIZE"), anchor="center")
     c.text(W // 2, H - 40, "INPUT POINTS (MILLIONS)", anchor="center")
     c.text(14, T - 30, "PEAK RSS (MIB)")
