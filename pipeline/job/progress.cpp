@@ -11,8 +11,8 @@ namespace {
 // benchmark"); `large` has the same order with inpainting longer. Shares follow these.
 constexpr std::pair<const char*, double> kStageSeconds[] = {
     {"io", 1.8},           {"ingest", 1.0},      {"preprocess.voxel", 1.1},   {"planes", 2.4},
-    {"room", 0.8},         {"occlusion.raytrace", 6.3}, {"openings.svm", 1.4}, {"export.images", 1.5},
-    {"reconstruct.inpaint", 2.0}, {"export.plan", 0.1}, {"export.glb", 0.1}, {"export.obj", 0.1}, {"export.ifc", 0.1}};
+    {"room", 0.8},         {"occlusion.raytrace", 6.3}, {"openings.svm", 1.4}, {"reconstruct.inpaint", 2.0},
+    {"export.images", 1.5}, {"export.plan", 0.1}, {"export.glb", 0.1}, {"export.obj", 0.1}, {"export.ifc", 0.1}};
 }  // namespace
 
 double job_percent(const std::string& stage, double stage_percent) {
