@@ -671,6 +671,19 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   std::vector<int> parent(nf);
   std::iota(parent.begin(), parent.end(), 0);
   std::function<int(int)> root = [&](int a) { return parent[a] == a ? a : parent[a] = root(parent[a]); };
+  // A weak strip along one wall whose other long side is a line drawn on from a wall
+  // elsewhere (another wing's outer face 13 cm in front of an office wall, storey seed 5006;
+  // the office wall across the corridor, 20 cm, seed 5001) is the room's floor, its evidence
+  // low only because floor points next to walls and under a cabinet do not count: about half
+  // its outline is wall. The inside of a wall has both faces (or, at a door, neither).
+  std::vector<double> perim(nf, 0), walled(nf, 0);
+  for (std::size_t k = 0; k < cx.edges.size(); ++k)
+    for (int f : {cx.edges[k].left, cx.edges[k].right})
+      if (f >= 0) perim[f] += elen[k], walled[f] += support[k] >= 0.5 ? elen[k] : 0.0;
+  auto strip = [&](int f) {
+    const double w = perim[f] > 0 ? walled[f] / perim[f] : 0;
+    return evidence[f] >= 0.25 && w >= 0.3 && w <= 0.6;
+  };
   for (std::size_t k = 0; k < cx.edges.size(); ++k) {
     const plan::Edge& e = cx.edges[k];
     if (e.left < 0 || e.right < 0 || !in[e.left] || !in[e.right]) continue;
@@ -679,7 +692,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     // inside of a wall by a door), joins no room.
     // (A sliver with no cell centre in it has no evidence of its own and joins.)
     auto weak = [&](int f) { return cells[f] > 0 && evidence[f] < 0.5 && cx.face_area[f] < opt.min_room_area; };
-    if (weak(e.left) || weak(e.right)) continue;
+    if ((weak(e.left) && !strip(e.left)) || (weak(e.right) && !strip(e.right))) continue;
     parent[root(e.left)] = root(e.right);
   }
   std::map<int, std::vector<int>> comps;
