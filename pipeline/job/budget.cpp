@@ -8,7 +8,7 @@
 namespace roomtrace {
 
 double MemoryEstimate::mib() const {
-  return kBaseMiB + (static_cast<double>(points) * kBytesPerPoint + static_cast<double>(grid_bytes) +
+  return kBaseMiB + (static_cast<double>(held_points) * kBytesPerHeldPoint + static_cast<double>(grid_copies) * static_cast<double>(grid_bytes) +
                      static_cast<double>(surface_cells) * kBytesPerCell) / 1048576.0;
 }
 
@@ -32,20 +32,21 @@ void check_memory(const MemoryEstimate& e, const MemoryBudget& b, const std::str
                     "); raise " + b.option + " or give fewer points");
 }
 
-std::uint64_t check_input_memory(const std::vector<io::InputCount>& counts, const MemoryBudget& b) {
+MemoryEstimate check_input_memory(const std::vector<io::InputCount>& counts, const MemoryBudget& b) {
   MemoryEstimate e;
-  for (const auto& c : counts) e.points += c.points;
+  for (const auto& c : counts) e.points += c.points, e.held_points = std::max(e.held_points, c.points);
+  e.grid_copies = 0;
   check_memory(e, b, counts.size() == 1 ? counts[0].file : std::to_string(counts.size()) + " scans");
-  return e.points;
+  return e;
 }
 
-MemoryEstimate check_grid_memory(std::uint64_t points, const std::array<double, 3>& extent, bool origins_known, const OcclusionOptions& o,
+MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double, 3>& extent, bool origins_known, const OcclusionOptions& o,
                                  const MemoryBudget& b) {
   // label_occlusion: a room's grid covers its surfaces and every scanner, padded by
   // distance + voxel (+ see_through without origins), plus 3 voxels of OccupancyGrid::build;
   // no room's grid is larger than the whole cloud's so padded.
-  MemoryEstimate e;
-  e.points = points;
+  MemoryEstimate e = points;
+  e.grid_copies = 2;
   const double pad = o.distance + o.voxel + (origins_known ? 0.0 : o.see_through);
   double cells = 1;
   for (int k = 0; k < 3; ++k) {
@@ -59,15 +60,14 @@ MemoryEstimate check_grid_memory(std::uint64_t points, const std::array<double, 
                       " m) needs " + std::to_string(e.grid_bytes >> 20) + " MiB, more than occlusion.max_grid_mb = " + std::to_string(o.max_grid_mb) +
                       "; raise occlusion.voxel or occlusion.max_grid_mb");
   // Occlusion holds the grid and, for scanners outside the room (every storey), a copy grown
-  // by a voxel (OccupancyGrid::dilated, main since 80faf11): counted twice in the budget.
-  MemoryEstimate both = e;
-  both.grid_bytes *= 2;
-  check_memory(both, b, "the occupancy grid");
-  return both;
+  // by a voxel (OccupancyGrid::dilated): at least two, one more per room once rooms are known.
+  check_memory(e, b, "the occupancy grid");
+  return e;
 }
 
 void check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b) {
   for (const RoomModel& r : rooms) e.surface_cells += surface_cells(r, o);
+  e.grid_copies = static_cast<int>(rooms.size()) + 1;
   check_memory(e, b, "the surface grids");
 }
 

@@ -12,19 +12,22 @@
 
 namespace roomtrace {
 
-// Peak resident memory of a job (MiB): fixed + per input point + the occupancy grids + per
-// surface cell. The constants are measured on the pipeline as it is (README "Memory budget");
-// when a stage holds less per point, change them here.
+// Peak resident memory of a job (MiB): fixed + per point of the largest scan (raw points are
+// streamed: one scan is held while it is read and spilled) + the occupancy grids + per surface
+// cell. The constants are measured on the pipeline as it is (README "Memory budget").
 struct MemoryEstimate {
   // Measured with /usr/bin/time -v and stats.peak_rss_mb_by_stage (2026-12-18): the 9 432-point
-  // sample peaks at 76 MiB; the storey (25.6 M points, 3.3 M cells) at 658 MiB in planes.rht
-  // (xyz of every point, the reduced cloud, the detector's pool): (658 - 76) / 25.6 M = 23.8 B;
-  // the office (0.9 M points) at 100 MiB. Openings and inpainting add ~14 B per surface cell
-  // on the storey. The sum is an upper bound: the grid and the cells live after the planes' peak.
-  static constexpr double kBaseMiB = 80;         // the process with no points (code, OpenCV, the SVM, stacks)
-  static constexpr double kBytesPerPoint = 24;   // per input point, at the peak stage
-  static constexpr double kBytesPerCell = 16;    // per surface cell: labels + depth held from occlusion on, each surface's images
-  std::uint64_t points = 0, grid_bytes = 0, surface_cells = 0;
+  // sample peaks at 76 MiB; `large` (28.8 M points in two scans of 14.4 M) at 329 MiB while a
+  // scan is read: (329 - 76) / 14.4 M = 18.4 B; the storey (25.6 M points in 16 scans, 15 rooms,
+  // 3.3 M cells) at 584-607 MiB in occlusion, every room's grid held at once (37 MiB each) and
+  // one grown copy; a 205 M-point storey at 627 MiB. Openings and inpainting add ~14 B per cell.
+  static constexpr double kBaseMiB = 80;              // the process with no points (code, OpenCV, the SVM, stacks)
+  static constexpr double kBytesPerHeldPoint = 20;    // per point of the largest scan, while it is read
+  static constexpr double kBytesPerCell = 16;         // per surface cell: labels + depth held from occlusion on, each surface's images
+  std::uint64_t points = 0;       // all the inputs' (for the message)
+  std::uint64_t held_points = 0;  // the largest scan's
+  std::uint64_t grid_bytes = 0, surface_cells = 0;
+  int grid_copies = 2;  // one grid per room, all held through the pass, and a grown copy
   double mib() const;
   std::string describe() const;  // "25600000 points, a 600 x 400 x 150 voxel grid (4.3 MiB), ..."
   std::array<std::int64_t, 3> grid_dims{0, 0, 0};
@@ -43,13 +46,13 @@ void check_memory(const MemoryEstimate& e, const MemoryBudget& b, const std::str
 
 // The job's input points from the file headers (io::count_inputs, which also refuses a header
 // promising more points than its file holds), checked against the budget. Returns the count.
-std::uint64_t check_input_memory(const std::vector<io::InputCount>& counts, const MemoryBudget& b);
+MemoryEstimate check_input_memory(const std::vector<io::InputCount>& counts, const MemoryBudget& b);
 
 // The occupancy grid label_occlusion builds for each room spans at most the cloud's extent
 // (m, ingest's bounding box) padded by the ray distances (see_through too when no scanner
 // origin is known); checked against
 // occlusion.max_grid_mb and the budget right after ingest, before the heavy stages.
-MemoryEstimate check_grid_memory(std::uint64_t points, const std::array<double, 3>& extent, bool origins_known, const OcclusionOptions& o,
+MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double, 3>& extent, bool origins_known, const OcclusionOptions& o,
                                  const MemoryBudget& b);
 
 // With the rooms found: their surface grids' cells (occlusion.cell) added to e, checked

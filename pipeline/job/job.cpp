@@ -260,7 +260,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   // each stage that needs them at full resolution (removed when the job ends, however).
   // The job's size from the headers, against its budget, before any scan is read.
   const MemoryBudget budget{opt.memory_mb, opt.memory_option};
-  const std::uint64_t promised = check_input_memory(count_job_inputs(in), budget);
+  MemoryEstimate promised = check_input_memory(count_job_inputs(in), budget);
   SpilledInputs loaded = stage("io", [&] { return spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx); });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
@@ -309,7 +309,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       jprofile["picked"] = given.profile;
     }
   }
-  MemoryEstimate mem = check_grid_memory(std::max<std::uint64_t>(promised, n_in), ing.measures.extent,
+  promised.points = std::max<std::uint64_t>(promised.points, n_in);
+  MemoryEstimate mem = check_grid_memory(promised, ing.measures.extent,
                                          std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); }), opt.occlusion, budget);
   PointCloud cloud = stage("preprocess.voxel", [&] { return reduced_cloud(all, voxel_reduce_stream(all, opt.voxel, ctx)); });
   const bool rht = opt.method == "rht";

@@ -62,26 +62,26 @@ TEST(JobBudget, TooSmallABudgetIsRefusedBeforeAnyScanIsReadNamingSizeBudgetAndOp
 TEST(JobBudget, TheEstimateFollowsPointsGridAndCellsAndTheGridLimitIsCheckedUpFront) {
   MemoryEstimate e;
   const double base = e.mib();
-  e.points = 10'000'000;
-  EXPECT_NEAR(e.mib() - base, 10e6 * MemoryEstimate::kBytesPerPoint / 1048576, 1e-6);
+  e.held_points = 10'000'000;  // the largest scan's: raw points are streamed
+  EXPECT_NEAR(e.mib() - base, 10e6 * MemoryEstimate::kBytesPerHeldPoint / 1048576, 1e-6);
   MemoryBudget b{100000, "memory_mb"};
   OcclusionOptions oc;
   // A 100 x 100 x 10 m cloud at 2 cm voxels: 5000 x 5000 x 500 bits = 1.5 GB, past a 512 MiB grid limit.
   oc.max_grid_mb = 512;
   try {
-    check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+    check_grid_memory(MemoryEstimate{}, {100, 100, 10}, true, oc, b);
     FAIL();
   } catch (const OptionError& e) {
     EXPECT_NE(std::string(e.what()).find("more than occlusion.max_grid_mb = 512; raise occlusion.voxel or occlusion.max_grid_mb"), std::string::npos)
         << e.what();
   }
   oc.max_grid_mb = 4096;
-  const MemoryEstimate g = check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+  const MemoryEstimate g = check_grid_memory(MemoryEstimate{}, {100, 100, 10}, true, oc, b);
   EXPECT_GT(g.grid_bytes, 1500ull << 20);
   b.mib = 1000;
   b.option = "server config job_memory_mb";
   try {
-    check_grid_memory(1000, {100, 100, 10}, true, oc, b);
+    check_grid_memory(MemoryEstimate{}, {100, 100, 10}, true, oc, b);
     FAIL();
   } catch (const OptionError& e) {
     EXPECT_NE(std::string(e.what()).find("voxel occupancy grid"), std::string::npos) << e.what();
