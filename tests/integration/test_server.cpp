@@ -498,8 +498,13 @@ TEST(Server, TimeoutAndMemoryGuardFailTheJobNotTheDaemon) {
   EXPECT_NE(j.value("error", "").find("memory limit of 40 MiB"), std::string::npos) << j.dump();
   m.stop(SIGTERM);
 
-  // The limit is also the job's budget: a job estimated past it (the big office, 2.5 M points: about 138
-  // MiB) is refused before it reads its scans, with the size, the limit and the config key.
+#ifdef __SANITIZE_ADDRESS__
+  // Under AddressSanitizer a job refused before reading peaks at 205 MiB (the shadow memory), so
+  // the resident-memory guard kills it before the refusal; the JobBudget tests cover the refusal.
+  return;
+#endif
+  // The limit is also the job's budget: a job estimated past it (the big office, 2.5 M points in
+  // one scan: about 128 MiB) is refused before it reads its scans, with the size, the limit and the config key.
   Daemon b(json{{"job_memory_mb", 100}});
   j = b.wait(b.job(b.upload(scenes().big), scenes().big_origin), {"successful", "failed"});
   EXPECT_EQ(j["status"], "failed");
