@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <optional>
 #include <unordered_map>
@@ -313,7 +314,9 @@ RoomPass start_room(const RoomModel& room, const std::vector<std::optional<Vec3d
 }
 
 // Rays and sampling gaps, once the points have been through (depth and the occupancy grid).
-void finish_room(RoomPass& rp, const OccupancyGrid& grid, const Vector3d& offv, const OcclusionOptions& opt, const Context& ctx, int nt) {
+// grown: the grid grown by a voxel, made once per grid on first use (rooms share grids).
+void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<const OccupancyGrid&()>& grown, const Vector3d& offv,
+                 const OcclusionOptions& opt, const Context& ctx, int nt) {
   const std::vector<Frame>& frames = rp.frames;
   OcclusionResult& res = rp.res;
   OcclusionSummary& sum = res.summary;
@@ -334,7 +337,7 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const Vector3d& offv, 
   for (auto& o : origins) org.push_back({v3(o) - offv - v3(grid.min_local()), !poly.empty() && !inside(poly, o[0], o[1])});
   bool any_outside = false;
   for (auto& o : org) any_outside = any_outside || o.second;
-  const OccupancyGrid thick = any_outside ? grid.dilated() : OccupancyGrid();
+  const OccupancyGrid* thick = any_outside ? &grown() : nullptr;
   const double fov0 = std::sin(opt.fov_min_deg * M_PI / 180), fov1 = std::sin(opt.fov_max_deg * M_PI / 180);
   std::vector<Image<std::uint8_t>> behind;  // need_behind: 1 where a ray through the cell met a point behind it
   if (need_behind)
@@ -368,7 +371,7 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const Vector3d& offv, 
       const Vector3d p = o + (i + 0.5) * c * u + (f.grid.height - r - 0.5) * c * v;
       bool seen_empty = false, seen_surface = false, was_blocked = false;
       for (const auto& [s, outside] : org) {
-        const OccupancyGrid& g = outside ? thick : grid;
+        const OccupancyGrid& g = outside ? *thick : grid;
         Vector3d dir = p - s;
         const double T = dir.norm();
         if (T < 1e-9 || T > opt.max_range) continue;
@@ -548,6 +551,7 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
   ctx.check_cancel();
   std::vector<OccupancyGrid> grids;
   for (auto& [lo, hi] : boxes) grids.push_back(OccupancyGrid::empty(voxel, a3(lo), a3(hi), opt.max_grid_mb << 20));
+  std::vector<std::optional<OccupancyGrid>> grown(grids.size());
 
   // Per surface what the pass needs: the nearest point within `distance` of each cell
   // (full-resolution points), seen through the cell its scanner's ray crossed.
@@ -641,10 +645,14 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     ctx.progress("occlusion.raytrace", 20);
     // A room's seconds are its rays; the shared pass (and the setup) count in the first's.
     rp.t_start = r == 0 ? rps[0].t_start : now_seconds();
-    finish_room(rp, grids[grid_of[r]], offv, opt, ctx, nt);
+    const std::size_t gi = grid_of[r];
+    finish_room(rp, grids[gi], [&]() -> const OccupancyGrid& {
+      if (!grown[gi]) grown[gi] = grids[gi].dilated();
+      return *grown[gi];
+    }, offv, opt, ctx, nt);
     out.push_back(std::move(rp.res));
-    // The last room of a grid frees it.
-    if (std::find(grid_of.begin() + r + 1, grid_of.end(), grid_of[r]) == grid_of.end()) grids[grid_of[r]] = OccupancyGrid();
+    // The last room of a grid frees it (and its grown copy).
+    if (std::find(grid_of.begin() + r + 1, grid_of.end(), gi) == grid_of.end()) grids[gi] = OccupancyGrid(), grown[gi].reset();
   }
   ctx.progress("occlusion.raytrace", 100);
   return out;
