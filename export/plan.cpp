@@ -43,7 +43,18 @@ void write_plan_png(const json& model, const std::string& path, int max_side) {
     for (const auto& s : r["surfaces"]) {
       if (s.value("kind", "") != "wall") continue;
       const auto& c = s["corners"];
-      cv::line(img, px(c[0][0], c[0][1]), px(c[3][0], c[3][1]), cv::Scalar(40, 40, 40), std::max(2, static_cast<int>(0.08 * scale)), cv::LINE_AA);
+      const cv::Point a = px(c[0][0], c[0][1]), b = px(c[3][0], c[3][1]);
+      const int w = std::max(2, static_cast<int>(0.08 * scale));
+      if (!s.value("unseen", false)) {
+        cv::line(img, a, b, cv::Scalar(40, 40, 40), w, cv::LINE_AA);
+        continue;
+      }
+      // No wall seen there (an open side the room was closed along): dashed and thin.
+      const double len = std::hypot(b.x - a.x, b.y - a.y), dash = std::max(6.0, 0.15 * scale);
+      for (double t = 0; t < len; t += 2 * dash) {
+        const double t1 = std::min(len, t + dash);
+        cv::line(img, a + (b - a) * (t / len), a + (b - a) * (t1 / len), cv::Scalar(110, 110, 110), std::max(1, w / 3), cv::LINE_AA);
+      }
     }
   // Openings: windows blue, doors brown, as the stretch of wall they take.
   for (const auto& r : model["rooms"])
@@ -93,7 +104,7 @@ void write_plan_png(const json& model, const std::string& path, int max_side) {
   const cv::Point b0(12, H - 16), b1(12 + static_cast<int>(bar_m * scale), H - 16);
   cv::line(img, b0, b1, cv::Scalar(0, 0, 0), 3);
   cv::putText(img, bar_m == 5 ? "5 m" : "1 m", b1 + cv::Point(8, 5), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  cv::putText(img, "walls: dark  windows: blue  doors: brown  scanners: red", cv::Point(std::min(W - 10, b1.x + 60), H - 11),
+  cv::putText(img, "walls: dark (dashed: none seen)  windows: blue  doors: brown  scanners: red", cv::Point(std::min(W - 10, b1.x + 60), H - 11),
               cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(60, 60, 60), 1, cv::LINE_AA);
   std::vector<unsigned char> buf;
   if (!cv::imencode(".png", img, buf)) throw std::runtime_error("plan: PNG encoding failed");

@@ -340,6 +340,30 @@ IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<V
       }
     }
   }
+  // Not z-up (a camera frame): the horizontal samples alone can be degrees off (a strip of
+  // floor seen at a grazing angle, desk tops), so up is refined to be the direction most
+  // along the horizontal normals and most across the vertical ones, by least squares with
+  // both sets weighted equally. z-up inputs keep their z.
+  if (best && std::fabs(up.z()) < std::cos(10 * M_PI / 180)) {
+    const double c10 = std::cos(10 * M_PI / 180), s10 = std::sin(10 * M_PI / 180);
+    for (int it = 0; it < 3; ++it) {
+      Matrix3d mh = Matrix3d::Zero(), mv = Matrix3d::Zero();
+      int nh = 0, nv = 0;
+      for (auto& x : samples) {
+        if (!x.planar) continue;
+        const double c = std::fabs(x.n.dot(up));
+        if (c >= c10) mh += x.n * x.n.transpose(), ++nh;
+        else if (c <= s10) mv += x.n * x.n.transpose(), ++nv;
+      }
+      if (nh < 20 || nv < 20) break;
+      Eigen::SelfAdjointEigenSolver<Matrix3d> es(mv / nv - mh / nh);
+      Vector3d u = es.eigenvectors().col(0);
+      if (u.dot(up) < 0) u = -u;
+      if (angle_deg(u, up) > 8) break;
+      f.refined_deg += angle_deg(u, up);
+      up = u;
+    }
+  }
   f.up = {up.x(), up.y(), up.z()};
   f.tilt_deg = angle_deg(up, Vector3d::UnitZ());
   if (!best)

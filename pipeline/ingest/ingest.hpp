@@ -42,6 +42,7 @@ struct FrameEstimate {
   std::array<double, 3> up{0, 0, 1};      // the found up, input frame (unit)
   double tilt_deg = 0;                    // angle of `up` from the input's +z
   double separation = 0;                  // m, floor to ceiling along up
+  double refined_deg = 0;                 // how far the walls moved up off the horizontal samples' mean
   std::array<std::array<double, 3>, 3> rotation{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};  // model = R · input (rows)
   std::string how;                        // what decided the sign (for warnings)
 };

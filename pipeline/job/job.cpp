@@ -429,7 +429,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   const auto& off = all.offset();
   const FrameEstimate& fr = ing.frame;
   json frame_json = {{"leveled", fr.leveled}, {"up_found", fr.found}, {"up_in_input", fr.up}, {"tilt_deg", fr.tilt_deg},
-                     {"floor_ceiling_m", fr.separation}, {"rotation", fr.rotation}, {"center", {off[0], off[1], off[2]}},
+                     {"floor_ceiling_m", fr.separation}, {"up_refined_deg", fr.refined_deg}, {"rotation", fr.rotation}, {"center", {off[0], off[1], off[2]}},
                      {"note", fr.leveled ? "coordinates are in the leveled frame: p = center + rotation · (p_input − center)" : "coordinates are in the input's frame"}};
   const CloudMeasures& me = ing.measures;
   res.model = {{"schema", "roomtrace.model/1"}, {"units", "m"}, {"origin_offset", {off[0], off[1], off[2]}},

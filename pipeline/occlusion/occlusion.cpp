@@ -571,6 +571,7 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
       const Frame& f = rp.frames[k];
       SurfaceLabels& out = rp.res.surfaces[k];
       out.id = rooms[r].surfaces[k].id, out.kind = rooms[r].surfaces[k].kind, out.grid = f.grid, out.normal = a3(f.n);
+      out.unseen = rooms[r].surfaces[k].unseen;
       out.labels = Image<std::uint8_t>(f.grid.width, f.grid.height, static_cast<std::uint8_t>(CellLabel::none));
       out.depth = Image<float>(f.grid.width, f.grid.height, std::numeric_limits<float>::quiet_NaN());
       surfs[r].push_back({&f, &rp, &out, v3(f.grid.u), v3(f.grid.v), v3(f.grid.origin) - offv, f.d + f.n.dot(offv), 1.0 / f.grid.cell,

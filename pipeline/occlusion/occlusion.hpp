@@ -56,6 +56,7 @@ struct SurfaceLabels {
   Image<std::uint8_t> labels;  // CellLabel values
   Image<float> depth;          // signed distance (m, + into the room) of the nearest point; NaN where none
   Image<std::uint8_t> blocked; // no origin known: 1 where the virtual viewpoint's ray met something before the surface (else empty)
+  bool unseen = false;         // a wall the room stage closed where none was seen: nothing to inpaint
   double occupied = 0, occluded = 0, empty = 0, opening = 0, unobserved = 0;  // fractions of the surface's cells
 };
 

@@ -211,6 +211,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
     ctx.check_cancel();
     ctx.progress("reconstruct.inpaint", 30 + 70.0 * k / ns);
     const SurfaceLabels& s = occ.surfaces[k];
+    if (s.unseen) continue;  // no wall was seen there: filling it would invent one
     const auto& g = s.grid;
     const int W = g.width, H = g.height;
     const double nn[3] = {s.normal[0], s.normal[1], s.normal[2]};

@@ -46,6 +46,7 @@ struct RoomSurface {
   std::size_t inliers = 0;
   std::vector<std::uint32_t> inlier_indices;  // into the planes' input cloud
   std::vector<int> planes;                    // indices of the merged detected planes
+  bool unseen = false;                        // wall: no wall seen on this edge; the room is closed along the plan's line
 };
 
 struct RoomSummary {

@@ -10,6 +10,7 @@ json to_json(const RoomModel& r) {
     for (int k : s.planes) planes.push_back("P" + std::to_string(k + 1));
     surfaces.push_back({{"id", s.id}, {"kind", s.kind}, {"plane", {{"normal", s.normal}, {"d", s.d}}}, {"corners", s.corners},
                         {"rms", s.rms}, {"inliers", s.inliers}, {"from_planes", planes}, {"openings", json::array()}});
+    if (s.unseen) surfaces.back()["unseen"] = true;
   }
   return {{"id", r.id}, {"floor_z", r.floor_z}, {"ceiling_z", r.ceiling_z ? json(*r.ceiling_z) : json(nullptr)}, {"ceiling_inferred", r.ceiling_inferred},
           {"polygon", r.polygon}, {"surfaces", surfaces}};

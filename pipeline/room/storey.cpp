@@ -537,6 +537,23 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       for (int k : lv.layers[li].planes)
         for (auto i : planes[k].inliers) grow(pt(cloud, i));
     const double pad = opt.extend + 1.0;
+    // A camera seeing one side of a room sees little floor: its walls and the camera itself
+    // lie outside the floor's box. The box grows over the scanners and over wall points up to
+    // 2.5 m beyond it, only where they would fall outside the pad (a closed scan's grid stays
+    // as it was); walls seen through windows farther out stay out.
+    {
+      const double bx0 = x0, by0 = y0, bx1 = x1, by1 = y1, reach = 2.5, keep = pad - 0.5;
+      auto grow_out = [&](const Vector3d& q) {
+        if (q.x() < bx0 - reach || q.x() > bx1 + reach || q.y() < by0 - reach || q.y() > by1 + reach) return;
+        if (q.x() < bx0 - keep || q.x() > bx1 + keep || q.y() < by0 - keep || q.y() > by1 + keep) grow(q);
+      };
+      if (x0 <= x1) {
+        for (int k : vert)
+          for (auto i : planes[k].inliers) grow_out(pt(cloud, i));
+        for (auto& o : origins)
+          if (o[0] < bx0 - keep || o[0] > bx1 + keep || o[1] < by0 - keep || o[1] > by1 + keep) grow(Vector3d(o[0], o[1], o[2]));
+      }
+    }
     double cell = opt.plan_cell;
     while ((x1 - x0 + 2 * pad) * (y1 - y0 + 2 * pad) / (cell * cell) > 4e6) cell *= 1.5;  // a memory guard for huge extents
     maps.grid = {x0 - pad, y0 - pad, cell, static_cast<int>(std::ceil((x1 - x0 + 2 * pad) / cell)), static_cast<int>(std::ceil((y1 - y0 + 2 * pad) / cell))};
@@ -618,6 +635,33 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     clip_to_box(a, b, maps.grid);
     segs.push_back({{a.x(), a.y()}, {b.x(), b.y()}, static_cast<int>(k)});
   }
+  // Closing lines: the box, in the longest wall's frame, of the walls' seen extents, the
+  // floor seen and the scanners. A room seen from one side (a camera frame, an unscanned
+  // stretch) closes there along edges with no wall, which the open-side warning reports; a
+  // closed storey lies inside the box, so these lines only cut the outside.
+  if (!cands.empty()) {
+    const Candidate* lw = &cands[0];
+    for (auto& c : cands)
+      if (c.wall_len > lw->wall_len) lw = &c;
+    const Vector2d t = lw->t, n = lw->n;
+    double a0 = 1e300, a1 = -1e300, b0 = 1e300, b1 = -1e300;
+    auto add = [&](const Vector2d& v) { a0 = std::min(a0, t.dot(v)), a1 = std::max(a1, t.dot(v)), b0 = std::min(b0, n.dot(v)), b1 = std::max(b1, n.dot(v)); };
+    for (std::size_t k = 0; k < ncell; ++k)
+      if (maps.floor_hits[k]) add(Vector2d(maps.grid.centre(k)[0], maps.grid.centre(k)[1]));
+    for (auto& o : origins) add(Vector2d(o[0], o[1]));
+    for (auto& c : cands) add(-c.d * c.n + c.lo * c.t), add(-c.d * c.n + c.hi * c.t);
+    if (a0 < a1 && b0 < b1) {
+      const double m = 2 * maps.grid.cell;
+      int closing = 0;
+      auto line = [&](Vector2d p, Vector2d q) {
+        clip_to_box(p, q, maps.grid);
+        // Each its own id (-2, -3, ...): a corner between two closing lines stays a corner.
+        if ((q - p).norm() < 1e3) segs.push_back({{p.x(), p.y()}, {q.x(), q.y()}, -2 - closing++});  // else it misses the grid
+      };
+      for (double a : {a0 - m, a1 + m}) line(a * t - 1e4 * n, a * t + 1e4 * n);
+      for (double b : {b0 - m, b1 + m}) line(b * n - 1e4 * t, b * n + 1e4 * t);
+    }
+  }
   const plan::Complex cx = plan::build_complex(segs, maps.grid);
   const int nf = static_cast<int>(cx.face_area.size());
   sum.faces = nf;
@@ -655,6 +699,10 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     elen[k] = std::hypot(q[0] - p[0], q[1] - p[1]);
     if (elen[k] < 1e-9) continue;
     for (int ci : e.candidates) {
+      if (ci < 0) {  // a closing line: no wall
+        if (edge_cand[k] == -1) edge_cand[k] = ci;
+        continue;
+      }
       const Candidate& c = cands[ci];
       const double sp = c.t.dot(Vector2d(p[0], p[1])), sq = c.t.dot(Vector2d(q[0], q[1]));
       const double s = covered(c.barrier, sp, sq) / elen[k];
@@ -708,6 +756,8 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     std::vector<P2> poly;
     std::vector<int> edge_cands;  // candidate per polygon edge (polygon[k] → polygon[k+1])
     double open_length = 0;       // m of outline to the outside with no wall seen
+    double seen_through = 0;      // m of that open outline beyond which the scanners saw floor or free space
+    bool closed = false;          // part of the outline lies on a closing line
   };
   std::vector<Proto> protos;
   std::vector<int> face_room(nf, -1);
@@ -765,7 +815,21 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     for (auto& [v, e] : *outline) {
       const plan::Edge& ed = cx.edges[e];
       const int other = ed.left >= 0 && face_room[ed.left] == ri ? ed.right : ed.left;
-      if ((other < 0 || !in[other]) && support[e] < 0.5 && door_share[e] < 0.5) p.open_length += elen[e] * (1 - support[e]);
+      if ((other < 0 || !in[other]) && support[e] < 0.5 && door_share[e] < 0.5) {
+        p.open_length += elen[e] * (1 - support[e]);
+        // Just outside the edge (the room is on its left): scanner rays there saw on
+        // through where no wall stands (floor alone may be a room the cut left out).
+        P2 a = cx.vertices[ed.v0], b = cx.vertices[ed.v1];
+        if (!(ed.left >= 0 && face_room[ed.left] == ri)) std::swap(a, b);
+        const Vector2d A(a[0], a[1]), t = (Vector2d(b[0], b[1]) - A) / std::max(elen[e], 1e-9), out(t.y(), -t.x());
+        const double step = maps.grid.cell;
+        for (double u = 0.5 * step; u < elen[e]; u += step) {
+          const Vector2d q = A + u * t + 1.5 * step * out;
+          const long c = maps.grid.index(q.x(), q.y());
+          if (c >= 0 && maps.free_hits[c] >= 2) p.seen_through += step;
+        }
+      }
+      if (edge_cand[e] < -1) p.closed = true;
     }
     // Consecutive edges on one candidate are one wall; the polygon keeps the corners only.
     std::vector<int> ec;
@@ -819,6 +883,12 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   for (int ri : order) {
     Proto& p = protos[ri];
     if (p.poly.size() < 3 || std::fabs(poly_area(p.poly)) < opt.min_room_area) continue;
+    // A room the closing lines close must be unseen where it is open (behind a camera, past
+    // a scan's end); seen through over a metre, it is open ground between facades.
+    if (p.closed && p.seen_through > 1.0) {
+      ++discarded["region closed only by the plan's box, seen through where no wall stands (open space, outdoors)"];
+      continue;
+    }
     RoomModel room;
     room.id = "R" + std::to_string(st.rooms.size() + 1);
     room.polygon = p.poly;
@@ -876,6 +946,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       const Vector3d left(-(b[1] - a[1]), b[0] - a[0], 0);
       if (n.dot(left) < 0) n = -n, d = -d;
       w.normal = {n.x(), n.y(), n.z()}, w.d = d;
+      w.unseen = ci < 0;
       if (ci >= 0) w.rms = cands[ci].rms, w.inliers = cands[ci].inliers.size(), w.inlier_indices = cands[ci].inliers, w.planes = cands[ci].planes;
       const Vector3d af = at_floor(a), bf = at_floor(b), ac = at_ceil(a), bc = at_ceil(b);
       w.corners = {{af.x(), af.y(), af.z()}, {ac.x(), ac.y(), ac.z()}, {bc.x(), bc.y(), bc.z()}, {bf.x(), bf.y(), bf.z()}};

@@ -2,6 +2,8 @@
 // ../shared/data (third-party; never committed). Skipped when absent.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "pipeline/job/job.hpp"
 #include "tests/test_util.hpp"
 #include "pipeline/core/error.hpp"
@@ -67,15 +69,18 @@ TEST(RealData, OutdoorStreetDefaultRefused) {
   }
 }
 
-// The Kinect frame (x right, y down, z forward): up is found along -y (the floor, about 6°
-// off the camera's y: the camera looked down a little) and the cloud leveled.
+// The Kinect frame (x right, y down, z forward): up is found along -y and the cloud leveled.
+// The floor's samples alone put up 6° off the camera's y, the walls' nearly along it (their
+// tops then leaned 7-11°, past rgbd's 5°): refined over both, up moves about 4°.
 TEST(RealData, PclOfficeCameraFrameLeveled) {
   RT_REQUIRE_SHARED_DATA();
   io::Scan s = io::read_scan(rt_test::shared_data() + "/pcl_office1/office1.pcd");
   std::vector<std::optional<Vec3d>> o{s.cloud.origin};
   IngestResult r = ingest_cloud(s.cloud, o, "office1.pcd", IngestOptions{});
   ASSERT_TRUE(r.frame.leveled);
-  EXPECT_LT(r.frame.up[1], -0.98);
+  EXPECT_LT(r.frame.up[1], -0.99);
+  EXPECT_GT(r.frame.refined_deg, 2.0);
+  EXPECT_LT(r.frame.refined_deg, 8.0);
   // Leveled: the floor is the lowest large surface and the camera is 1-2 m over it.
   std::vector<float> z;
   for (std::size_t i = 0; i < s.cloud.size(); ++i) z.push_back(static_cast<float>(s.cloud.world(i)[2]));
@@ -83,6 +88,47 @@ TEST(RealData, PclOfficeCameraFrameLeveled) {
   const double floor = z[z.size() / 100];
   EXPECT_GT((*o[0])[2] - floor, 0.8);
   EXPECT_LT((*o[0])[2] - floor, 2.0);
+}
+
+// The Kinect frame by the default command: one room of what the camera saw. The camera
+// looks at the back wall and two side walls and sees no ceiling (its view ends on the walls);
+// the side behind it is open, so the room is closed there along the plan's lines and those
+// walls say they were not seen; the camera stands inside.
+TEST(RealData, PclOfficeDefaultGivesTheRoomInView) {
+  RT_REQUIRE_SHARED_DATA();
+  rt_test::TempDir d;
+  json m = run_default("pcl_office1/office1.pcd", d);
+  EXPECT_TRUE(m["frame"]["leveled"].get<bool>());
+  ASSERT_EQ(m["rooms"].size(), 1u);
+  const json& r = m["rooms"][0];
+  EXPECT_EQ(count_kind(r, "floor"), 1);
+  EXPECT_TRUE(r["ceiling_inferred"].get<bool>());
+  int seen = 0, unseen = 0;
+  double longest = 0;
+  for (auto& s : r["surfaces"]) {
+    if (s["kind"] != "wall") continue;
+    if (s.value("unseen", false)) {
+      ++unseen;
+      EXPECT_EQ(s["inliers"].get<int>(), 0);
+      continue;
+    }
+    ++seen;
+    const auto& c = s["corners"];
+    longest = std::max(longest, std::hypot(c[3][0].get<double>() - c[0][0].get<double>(), c[3][1].get<double>() - c[0][1].get<double>()));
+  }
+  EXPECT_GE(seen, 3);
+  EXPECT_GE(unseen, 1);
+  EXPECT_GT(longest, 2.8);  // the back wall, about 3.2 m seen
+  // The camera inside the outline.
+  ASSERT_EQ(m["scanners"].size(), 1u);
+  const double cx = m["scanners"][0][0], cy = m["scanners"][0][1];
+  bool inside = false;
+  const auto& poly = r["polygon"];
+  for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const double xi = poly[i][0], yi = poly[i][1], xj = poly[j][0], yj = poly[j][1];
+    if ((yi > cy) != (yj > cy) && cx < (xj - xi) * (cy - yi) / (yj - yi) + xi) inside = !inside;
+  }
+  EXPECT_TRUE(inside);
 }
 
 // ScanNet scene0000_00 has no ceiling: the default command (auto: sparse, 3.7 cm spacing)

@@ -259,3 +259,41 @@ TEST(Room, MissingCeilingAllowedGivesAnOpenRoomAndAWarning) {
   EXPECT_NE(room.summary.warnings[0].find("no ceiling found"), std::string::npos);
   for (auto& f : room.surfaces) EXPECT_NE(f.kind, "ceiling");
 }
+
+// A room seen from one side (a camera frame, a scan cropped short of a wall): the far wall
+// and the half metre of floor and ceiling before it are cut away. The room still comes out,
+// closed along a line just past the floor seen, and that wall says it was not seen.
+TEST(Room, OpenSideIsClosedAndFlaggedUnseen) {
+  rt_test::TempDir d;
+  SynthOptions so;
+  so.preset = "office", so.seed = 9, so.step_deg = 0.3, so.cell = 0.1;
+  run_synth(so, d.path().string());
+  io::Manifest m = io::load_manifest(d.file("scans.json"));
+  io::Scan s = io::read_inputs({}, &m)[0];
+  PointCloud full = voxel_reduce(s.cloud, VoxelOptions{});
+  RoomModel whole = build_room(full, detect_planes_rht(full, RhtOptions{}), {*s.cloud.origin}, RoomOptions{});
+  double x0 = 1e9, x1 = -1e9, y1 = -1e9;
+  for (auto& v : whole.polygon) x0 = std::min(x0, v[0]), x1 = std::max(x1, v[0]), y1 = std::max(y1, v[1]);
+  for (auto& f : whole.surfaces) EXPECT_FALSE(f.unseen) << f.id;
+  std::vector<std::size_t> keep;
+  for (std::size_t i = 0; i < s.cloud.size(); ++i)
+    if (s.cloud.world(i)[1] < y1 - 0.5) keep.push_back(i);
+  PointCloud cut = voxel_reduce(s.cloud.subset(keep), VoxelOptions{});
+  RoomModel room = build_room(cut, detect_planes_rht(cut, RhtOptions{}), {*s.cloud.origin}, RoomOptions{});
+  int unseen = 0;
+  for (auto& f : room.surfaces) {
+    if (f.kind != "wall" || !f.unseen) continue;
+    ++unseen;
+    EXPECT_EQ(f.inliers, 0u);
+    EXPECT_NEAR(std::fabs(f.normal[1]), 1.0, 1e-3) << f.id;  // the cut side, across y
+    EXPECT_NEAR(-f.d / f.normal[1], y1 - 0.5, 0.35) << f.id;
+  }
+  EXPECT_EQ(unseen, 1);
+  double cx0 = 1e9, cx1 = -1e9;
+  for (auto& v : room.polygon) cx0 = std::min(cx0, v[0]), cx1 = std::max(cx1, v[0]);
+  EXPECT_NEAR(cx0, x0, 0.05);  // the side walls are the seen ones
+  EXPECT_NEAR(cx1, x1, 0.05);
+  bool warned = false;
+  for (auto& w : room.summary.warnings) warned = warned || w.find("no wall seen") != std::string::npos;
+  EXPECT_TRUE(warned);
+}
