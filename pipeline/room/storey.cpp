@@ -883,6 +883,19 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   for (int ri : order) {
     Proto& p = protos[ri];
     if (p.poly.size() < 3 || std::fabs(poly_area(p.poly)) < opt.min_room_area) continue;
+    // A strip no wider than a wall (2 area / perimeter is a long strip's width) is the inside
+    // of a thick wall between two rooms, inside by the rays and floor cells at its edges.
+    {
+      double per = 0;
+      for (std::size_t k = 0; k < p.poly.size(); ++k) {
+        const P2 &a = p.poly[k], &b = p.poly[(k + 1) % p.poly.size()];
+        per += std::hypot(b[0] - a[0], b[1] - a[1]);
+      }
+      if (2 * std::fabs(poly_area(p.poly)) / per < opt.max_wall_thickness) {
+        ++discarded["plan region no wider than a wall (the inside of a wall)"];
+        continue;
+      }
+    }
     // A room the closing lines close must be unseen where it is open (behind a camera, past
     // a scan's end); seen through over a metre, it is open ground between facades.
     if (p.closed && p.seen_through > 1.0) {

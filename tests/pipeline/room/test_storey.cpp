@@ -2,6 +2,7 @@
 // different heights, and a cloud with no interior refused.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -23,10 +24,10 @@ struct StoreyRun {
   Storey storey;
 };
 // synth → planes → storey → model.json → eval (the room stage alone: no occlusion or openings).
-StoreyRun run_storey(const std::string& preset, std::uint64_t seed, int rooms = 0) {
+StoreyRun run_storey(const std::string& preset, std::uint64_t seed, int rooms = 0, double step_deg = 0.3) {
   rt_test::TempDir d;
   SynthOptions so;
-  so.preset = preset, so.seed = seed, so.step_deg = 0.3, so.cell = 0.1, so.rooms = rooms;
+  so.preset = preset, so.seed = seed, so.step_deg = step_deg, so.cell = 0.1, so.rooms = rooms;
   run_synth(so, d.path().string());
   std::vector<io::Scan> scans = load_inputs(JobInputs{{}, d.file("scans.json"), "", ""});
   std::vector<std::optional<Vec3d>> origins;
@@ -71,6 +72,25 @@ TEST(Storey, CorridorEveryRoomItsWallsAndItsDoor) {
   EXPECT_GE(shared, 4);
   // The plan's door gaps join every office to the corridor.
   EXPECT_GE(rm["doors"]["recall"].get<double>(), 0.8) << rm["doors"].dump();
+}
+
+// Corridor seed 5204 (3 offices a side): the 23 cm wall between the corridor and the south
+// offices was an eighth "room", its inside lit by floor cells at its edges and the rays
+// through its doors. No room is narrower than a wall.
+TEST(Storey, TheInsideOfAThickWallIsNoRoom) {
+  StoreyRun r = run_storey("corridor", 5204, 0, SynthOptions{}.step_deg);  // at the generator's own step
+  const json& rm = r.report["rooms"];
+  EXPECT_EQ(rm["model"], rm["truth"]) << rm.dump();
+  EXPECT_EQ(rm["matched"], rm["truth"]) << rm.dump();
+  EXPECT_EQ(r.report["surfaces"]["wall"]["spurious"], 0);
+  for (auto& room : r.storey.rooms) {
+    double a = 0, per = 0;
+    for (std::size_t k = 0; k < room.polygon.size(); ++k) {
+      const auto &p = room.polygon[k], &q = room.polygon[(k + 1) % room.polygon.size()];
+      a += p[0] * q[1] - q[0] * p[1], per += std::hypot(q[0] - p[0], q[1] - p[1]);
+    }
+    EXPECT_GT(std::fabs(a) / per, 0.5) << room.id;  // 2 area / perimeter > 1 m
+  }
 }
 
 // Beams and a duct under the ceiling, a shelf off a wall, a column, a cabinet row: one room,
