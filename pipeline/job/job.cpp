@@ -237,6 +237,9 @@ void set_job_threads(int n) {
 }
 
 JobResult run_job(const JobInputs& in, const JobOptions& given, const std::string& out_dir, const Context& ctx) {
+  // A spill file left in this folder by a run killed with -9 is of no use, and as large as the inputs.
+  std::error_code stale;
+  fs::remove(fs::path(out_dir) / "points.spill.tmp", stale);
   given.check();
   JobOptions opt = given;  // the whole job is validated before heavy work
   fs::create_directories(out_dir);

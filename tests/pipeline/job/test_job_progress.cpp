@@ -2,6 +2,8 @@
 // and the percent the daemon and the CLI are given.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <map>
 #include <mutex>
 #include <vector>
@@ -48,6 +50,9 @@ TEST(JobBudget, TooSmallABudgetIsRefusedBeforeAnyScanIsReadNamingSizeBudgetAndOp
   JobOptions o;
   o.memory_mb = 60;
   Reports r;
+  // A spill file left by a run killed with -9 in the same OUT goes even when the job is refused.
+  std::filesystem::create_directories(out.file("out"));
+  std::ofstream(out.file("out/points.spill.tmp")) << std::string(1 << 16, 'x');
   try {
     run_job(in, o, out.file("out"), r.ctx());
     FAIL() << "a job over its budget ran";
@@ -57,6 +62,7 @@ TEST(JobBudget, TooSmallABudgetIsRefusedBeforeAnyScanIsReadNamingSizeBudgetAndOp
     EXPECT_NE(msg.find(" points), more than the memory budget of 60 MiB (memory_mb); raise memory_mb"), std::string::npos) << msg;
   }
   EXPECT_TRUE(r.seen.empty()) << "refused after stage " << r.seen.front().first;  // before the io stage started
+  EXPECT_FALSE(std::filesystem::exists(out.file("out/points.spill.tmp")));
 }
 
 TEST(JobBudget, TheEstimateFollowsPointsGridAndCellsAndTheGridLimitIsCheckedUpFront) {
