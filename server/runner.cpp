@@ -60,9 +60,34 @@ Runner::~Runner() { stop(); }
 std::string Runner::job_dir(const std::string& id) const { return (fs::path(cfg_.data_dir) / "jobs" / id).string(); }
 
 void Runner::start() {
+  sweep_spill_files();
   int n = cfg_.workers > 0 ? cfg_.workers : std::max(1u, std::thread::hardware_concurrency() / 2);
   for (int k = 0; k < n; ++k) threads_.emplace_back([this] { loop(); });
   threads_.emplace_back([this] { heartbeat(); });
+}
+
+// A run killed with -9 (the daemon's own kill at a limit, or the daemon killed and its child
+// with it) leaves its spill file, as large as the job's points. At start, every spill file not
+// of a run that is now running under its token is such a leftover.
+void Runner::sweep_spill_files() {
+  std::error_code ec;
+  int removed = 0;
+  for (auto& jd : fs::directory_iterator(fs::path(cfg_.data_dir) / "jobs", ec)) {
+    std::error_code ec2;
+    for (auto& e : fs::directory_iterator(jd.path(), ec2)) {
+      const std::string n = e.path().filename().string();
+      if (n.rfind("work-", 0) != 0 || !fs::exists(e.path() / "points.spill.tmp", ec2)) continue;
+      std::optional<Job> job;
+      try {
+        job = store_.job_by_id(jd.path().filename().string());
+      } catch (const std::exception&) {
+        continue;  // the store is away: leave it for the next start
+      }
+      if (job && job->status == "running" && std::to_string(job->lease_token) == n.substr(5)) continue;  // another live daemon's run
+      if (fs::remove(e.path() / "points.spill.tmp", ec2)) ++removed;
+    }
+  }
+  if (removed > 0) std::cerr << "roomtrace serve: " << removed << " spill file(s) of interrupted runs removed\n" << std::flush;
 }
 
 void Runner::notify() {
@@ -197,6 +222,9 @@ void Runner::run(const Job& j) {
   const fs::path dir = job_dir(j.id), work = dir / work_name, out = dir / out_name;
   std::error_code ec;
   fs::remove_all(work, ec);
+  // Earlier attempts' spill files (a run killed with -9 keeps its folder until the job succeeds).
+  for (auto& e : fs::directory_iterator(dir, ec))
+    if (e.path().filename().string().rfind("work-", 0) == 0) fs::remove(e.path() / "points.spill.tmp", ec);
   fs::create_directories(work);
   int pipefd[2];
   if (::pipe2(pipefd, O_CLOEXEC) != 0) throw std::runtime_error("pipe: " + std::string(std::strerror(errno)));
@@ -310,6 +338,7 @@ void Runner::run(const Job& j) {
     cancelled = r.cancel, lost = r.lost, stopping = stopping_;
   }
   const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+  fs::remove(work / "points.spill.tmp", ec);  // a job killed (-9) cannot remove its own
   const auto finish = [&](const std::string& st, const std::string& error, const json& arts) {
     // The database may be away for a while: keep trying until it answers (or we stop;
     // then the lease runs out and the job runs again elsewhere).

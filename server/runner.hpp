@@ -36,6 +36,7 @@ class Runner {
   void loop();
   void heartbeat();
   void run(const Job& j);
+  void sweep_spill_files();  // at start: spill files of runs killed with -9
   struct Running {
     int pid = 0;
     std::int64_t token = 0;

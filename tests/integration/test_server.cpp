@@ -514,6 +514,59 @@ TEST(Server, TimeoutAndMemoryGuardFailTheJobNotTheDaemon) {
   EXPECT_EQ(b.get("/healthz").status, 200);
 }
 
+namespace {
+std::vector<pid_t> job_processes(pid_t daemon) {  // forked by the daemon's worker threads
+  std::vector<pid_t> out;
+  for (auto& t : fs::directory_iterator("/proc/" + std::to_string(daemon) + "/task")) {
+    std::ifstream f(t.path() / "children");
+    for (pid_t p; f >> p;) out.push_back(p);
+  }
+  return out;
+}
+std::vector<std::string> spill_files(const std::string& dir) {
+  std::vector<std::string> out;
+  for (auto& e : fs::recursive_directory_iterator(dir))
+    if (e.path().filename() == "points.spill.tmp") out.push_back(e.path().string());
+  return out;
+}
+bool wait_for_file(const std::string& dir, int seconds) {
+  for (int i = 0; i < seconds * 50; ++i) {
+    if (!spill_files(dir).empty()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+}  // namespace
+
+// A job's spilled points (12 bytes a point, OUT/points.spill.tmp) are removed by the job
+// when it ends; a job process killed with -9 cannot, so the daemon does: when such a run
+// ends, and at its start for runs its dead predecessor left.
+TEST(Server, NoSpillFileRemainsAfterAJobOrTheDaemonIsKilledWithNine) {
+  auto d = std::make_unique<Daemon>(json{{"workers", 1}});
+  const std::string jobs = d->data() + "/d/jobs";
+  const std::string uid = d->upload(scenes().big);
+  const std::string j1 = d->job(uid, scenes().big_origin);
+  ASSERT_TRUE(wait_for_file(jobs + "/" + j1, 120)) << "the job never spilled its points";
+  for (pid_t p : job_processes(d->pid())) ::kill(p, SIGKILL);
+  json j = d->wait(j1, {"successful", "failed"});
+  EXPECT_EQ(j["status"], "failed");
+  EXPECT_NE(j.value("error", "").find("signal 9"), std::string::npos) << j.dump();
+  EXPECT_EQ(spill_files(jobs), std::vector<std::string>{});
+
+  // The daemon killed with -9 mid-job (its job process dies with it): the next start removes
+  // the spill file, and the job, requeued, succeeds without leaving one.
+  const std::string j2 = d->job(uid, scenes().big_origin);
+  ASSERT_TRUE(wait_for_file(jobs + "/" + j2, 120)) << "the job never spilled its points";
+  d->stop(SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // PDEATHSIG
+  ASSERT_EQ(spill_files(jobs).size(), 1u);
+  d->start();
+  EXPECT_NE(d->log().find("1 spill file(s) of interrupted runs removed"), std::string::npos) << d->log();
+  j = d->wait(j2, {"successful", "failed"});
+  EXPECT_EQ(j["status"], "successful") << j.dump();
+  EXPECT_EQ(spill_files(jobs), std::vector<std::string>{});
+}
+
 // What a client polling a job sees: the percent only grows, ends at 100, and moves while a
 // stage runs, not only from one stage to the next.
 TEST(Server, ProgressPercentOnlyGrowsAndMovesWithinStages) {
