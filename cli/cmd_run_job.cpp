@@ -3,7 +3,9 @@
 // DIR/WORK (--work, default "work"; the daemon names each attempt's folder); reports on stdout, one line each: "progress STAGE PERCENT", then
 // "artifacts [names]" or "error MESSAGE". Exit 0 ok, 1 bad input, 2 bad options, 3 cancelled.
 // --threads N caps the pipeline's threads (the daemon's job_threads; 0 = all cores);
-// --memory-mb N is the daemon's job_memory_mb, the job's memory budget.
+// --memory-mb N is the daemon's job_memory_mb, the job's memory budget; with --admission each
+// memory estimate is sent ("memory MIB inputs|grid|surfaces") and the job waits for "go" on stdin.
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <iostream>
@@ -27,13 +29,15 @@ Run add_run_job(CLI::App& app) {
   auto work = std::make_shared<std::string>("work");
   auto threads = std::make_shared<int>(0);
   auto memory_mb = std::make_shared<std::uint64_t>(0);
+  auto admission = std::make_shared<bool>(false);
   CLI::App* sub = app.add_subcommand("run-job", "Run one daemon job folder (used by `roomtrace serve`)");
   sub->group("");  // internal
   sub->add_option("dir", *dir, "job folder")->required();
   sub->add_option("--work", *work, "output folder inside DIR");
   sub->add_option("--threads", *threads, "threads of the pipeline's parallel stages (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--memory-mb", *memory_mb, "the daemon's job_memory_mb: the job's memory budget when its options give none or a larger one");
-  return [dir, work, threads, memory_mb]() {
+  sub->add_flag("--admission", *admission, "report each memory estimate on stdout and wait for a line on stdin before going on");
+  return [dir, work, threads, memory_mb, admission]() {
     std::signal(SIGTERM, on_term);
     set_job_threads(*threads);
     namespace fs = std::filesystem;
@@ -62,9 +66,23 @@ Run add_run_job(CLI::App& app) {
         std::snprintf(buf, sizeof buf, "%.1f", total);
         say("progress " + stage + " " + buf);
       };
+      // Under the daemon (--admission) each estimate is a request for that much of the
+      // daemon's job_memory_mb: the job waits on stdin until the daemon answers, so jobs
+      // side by side never plan past the daemon's total.
+      MemoryHook on_memory;
+      if (*admission)
+        on_memory = [&](double mib, const std::string& what) {
+          char buf[64];
+          std::snprintf(buf, sizeof buf, "%.0f", std::ceil(mib));
+          std::cerr << "roomtrace run-job: memory estimate (" << what << "): " << buf << " MiB\n" << std::flush;  // job.log
+          say("memory " + std::string(buf) + " " + what);
+          std::string reply;
+          std::getline(std::cin, reply);  // "go"; EOF: the daemon stops this run (cancel, shutdown)
+          ctx.check_cancel();
+        };
       JobInputs in;
       in.manifest = (d / "input" / "scans.json").string();
-      JobResult r = run_job(in, o, (d / *work).string(), ctx);
+      JobResult r = run_job(in, o, (d / *work).string(), ctx, on_memory);
       say("artifacts " + nlohmann::json(r.artifacts).dump());
       return 0;
     } catch (const Cancelled&) {

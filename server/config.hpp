@@ -27,7 +27,7 @@ struct ServerConfig {
   std::uint64_t header_limit_kb = 16;   // KiB, request header
   int max_queue = 100;             // accepted (waiting) jobs; past it 503 + Retry-After
   int job_timeout_s = 3600;        // s, a running job past it fails
-  std::uint64_t job_memory_mb = 16384;  // MiB of resident memory per job; past it the job fails; 0 = no limit
+  std::uint64_t job_memory_mb = 16384;  // MiB all of the daemon's jobs may use together (runner.hpp), each job's budget and its resident-memory kill; 0 = no limit
   int read_timeout_s = 30;         // s, a request header or each body chunk must arrive within it
   int idle_timeout_s = 60;         // s, an idle keep-alive connection is closed after it
   std::uint64_t bundle_max_entries = 10000;  // files in a .tar/.zip bundle

@@ -18,6 +18,9 @@
 #include <sstream>
 
 #include "pipeline/core/atomic_file.hpp"
+#include "pipeline/core/error.hpp"
+#include "pipeline/job/budget.hpp"
+#include "pipeline/job/job.hpp"
 
 namespace roomtrace::server {
 namespace fs = std::filesystem;
@@ -60,6 +63,7 @@ Runner::~Runner() { stop(); }
 std::string Runner::job_dir(const std::string& id) const { return (fs::path(cfg_.data_dir) / "jobs" / id).string(); }
 
 void Runner::start() {
+  ::signal(SIGPIPE, SIG_IGN);  // a job that exits while its memory grant is written must not end the daemon
   sweep_spill_files();
   int n = cfg_.workers > 0 ? cfg_.workers : std::max(1u, std::thread::hardware_concurrency() / 2);
   for (int k = 0; k < n; ++k) threads_.emplace_back([this] { loop(); });
@@ -90,6 +94,85 @@ void Runner::sweep_spill_files() {
   if (removed > 0) std::cerr << "roomtrace serve: " << removed << " spill file(s) of interrupted runs removed\n" << std::flush;
 }
 
+Runner::Admission Runner::estimate(const std::string& id) {
+  {
+    std::lock_guard<std::mutex> l(m_);
+    auto it = estimates_.find(id);
+    if (it != estimates_.end()) return it->second;
+  }
+  Admission a;
+  a.mib = MemoryEstimate::kBaseMiB;
+  try {
+    JobInputs in;
+    in.manifest = (fs::path(job_dir(id)) / "input" / "scans.json").string();
+    const auto counts = count_job_inputs(in);
+    a.mib = check_input_memory(counts, MemoryBudget{}).mib();
+    try {
+      check_input_memory(counts, MemoryBudget{cfg_.job_memory_mb, "server config job_memory_mb"});
+    } catch (const OptionError& e) {
+      a.refusal = e.what();
+    }
+  } catch (const std::exception&) {
+    // Unreadable headers: the job itself fails with the reader's message.
+  }
+  std::lock_guard<std::mutex> l(m_);
+  return estimates_[id] = a;
+}
+
+double Runner::others_mib(const std::string& id) const {
+  double total = 0;
+  for (auto& [k, r] : running_)
+    if (k != id) total += std::max(r.reserved, r.rss);
+  return total;
+}
+
+bool Runner::admit(const std::string& id) {
+  if (cfg_.job_memory_mb == 0) return true;
+  const Admission a = estimate(id);
+  std::lock_guard<std::mutex> l(m_);
+  if (a.refusal.empty()) {
+    bool growing = false;
+    for (auto& [k, r] : running_) growing = growing || r.growing;  // its next estimate may need what this job would take
+    const double held = others_mib(id);
+    if (growing || (!running_.empty() && held + a.mib > static_cast<double>(cfg_.job_memory_mb))) {
+      Admission& e = estimates_[id];
+      if (!e.logged)
+        std::cerr << "roomtrace serve: job " << id << " (about " << std::lround(a.mib) << " MiB from its headers) waits in the queue for memory: "
+                  << (growing ? "a running job has not made its last estimate" : "the running jobs hold " + std::to_string(std::lround(held)) + " MiB")
+                  << " of job_memory_mb " << cfg_.job_memory_mb << "\n" << std::flush;
+      e.logged = true;
+      return false;
+    }
+  }
+  Running& r = running_[id];
+  r.reserved = a.refusal.empty() ? a.mib : 0, r.growing = a.refusal.empty();  // a refused job never starts a process
+  return true;
+}
+
+void Runner::grant(const std::string& id, int fd) {
+  std::lock_guard<std::mutex> l(m_);
+  Running& r = running_[id];
+  if (r.want <= 0 || fd < 0) return;
+  bool alone = true;
+  for (auto& [k, o] : running_) alone = alone && k == id;
+  if (!alone && others_mib(id) + r.want > static_cast<double>(cfg_.job_memory_mb)) {
+    if (!r.wait_logged)
+      std::cerr << "roomtrace serve: job " << id << " waits for memory: its " << r.want_what << " need about " << r.want << " MiB, the other jobs hold "
+                << std::lround(others_mib(id)) << " of job_memory_mb " << cfg_.job_memory_mb << "\n" << std::flush;
+    r.wait_logged = true;
+    return;
+  }
+  if (r.wait_logged) std::cerr << "roomtrace serve: job " << id << " goes on with " << r.want << " MiB\n" << std::flush;
+  r.wait_logged = false;
+  if (::write(fd, "go\n", 3) != 3) return;  // the job is gone; its exit is read next
+  r.reserved = std::max(r.reserved, r.want), r.want = 0;
+  if (r.want_what == "surfaces") {
+    r.growing = false;  // its estimates are all in: the next queued job may be admitted
+    wake_ = true;
+    cv_.notify_all();
+  }
+}
+
 void Runner::notify() {
   {
     std::lock_guard<std::mutex> l(m_);
@@ -116,7 +199,8 @@ void Runner::heartbeat() {
     std::vector<std::pair<std::string, std::int64_t>> mine;
     {
       std::lock_guard<std::mutex> l(m_);
-      for (auto& [id, r] : running_) mine.emplace_back(id, r.token);
+      for (auto& [id, r] : running_)
+        if (r.token > 0) mine.emplace_back(id, r.token);  // 0: admitted, its claim not yet returned
     }
     for (auto& [id, token] : mine) {
       bool held = true, dismissed = false;
@@ -172,9 +256,18 @@ void Runner::loop() {
       if (stopping_) return;
     }
     std::optional<Job> j;
+    std::string admitted;
     try {
-      j = store_.claim(owner_, cfg_.lease_s);
+      j = store_.claim(owner_, cfg_.lease_s, [&](const std::string& id) {
+        if (!admit(id)) return false;
+        admitted = id;
+        return true;
+      });
     } catch (const std::exception&) {
+    }
+    if (!j && !admitted.empty()) {
+      std::lock_guard<std::mutex> l(m_);
+      running_.erase(admitted);  // admitted, then the claim failed
     }
     if (!j) {
       // PostgreSQL wakes the workers by NOTIFY (the long wait is a safety net); with
@@ -186,7 +279,7 @@ void Runner::loop() {
     }
     {
       std::lock_guard<std::mutex> l(m_);
-      running_[j->id] = Running{0, j->lease_token};
+      running_[j->id].token = j->lease_token;  // keeps the reservation made by admit
     }
     try {
       run(*j);
@@ -201,6 +294,9 @@ void Runner::loop() {
     }
     std::lock_guard<std::mutex> l(m_);
     running_.erase(j->id);
+    estimates_.erase(j->id);
+    wake_ = true;  // its memory is free: a queued job or a waiting one may fit now
+    cv_.notify_all();
   }
 }
 
@@ -225,9 +321,23 @@ void Runner::run(const Job& j) {
   // Earlier attempts' spill files (a run killed with -9 keeps its folder until the job succeeds).
   for (auto& e : fs::directory_iterator(dir, ec))
     if (e.path().filename().string().rfind("work-", 0) == 0) fs::remove(e.path() / "points.spill.tmp", ec);
+  if (cfg_.job_memory_mb > 0) {
+    // Past job_memory_mb from its headers alone: refused before a process starts (the same
+    // message the job would give; under a sanitizer the process alone passes a small limit).
+    const Admission a = estimate(j.id);
+    if (!a.refusal.empty()) {
+      if (store_.finish(j.id, j.lease_token, "failed", a.refusal, json::array())) metrics_.job_finished("failed");
+      return;
+    }
+  }
   fs::create_directories(work);
-  int pipefd[2];
+  int pipefd[2], grantfd[2];
   if (::pipe2(pipefd, O_CLOEXEC) != 0) throw std::runtime_error("pipe: " + std::string(std::strerror(errno)));
+  if (::pipe2(grantfd, O_CLOEXEC) != 0) {
+    ::close(pipefd[0]), ::close(pipefd[1]);
+    throw std::runtime_error("pipe: " + std::string(std::strerror(errno)));
+  }
+  const bool admission = cfg_.job_memory_mb > 0;
   const std::string log = (dir / "job.log").string(), dir_s = dir.string(), threads_s = std::to_string(cfg_.job_threads),
                     memory_s = std::to_string(cfg_.job_memory_mb);
   const int logfd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
@@ -252,16 +362,21 @@ void Runner::run(const Job& j) {
     dfl.sa_handler = SIG_DFL;
     ::sigaction(SIGTERM, &dfl, nullptr);
     ::sigaction(SIGINT, &dfl, nullptr);
+    ::sigaction(SIGPIPE, &dfl, nullptr);
     ::sigprocmask(SIG_SETMASK, &old, nullptr);  // the child has one thread
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (::getppid() != parent) ::_exit(127);
     ::dup2(pipefd[1], 1);
+    ::dup2(grantfd[0], 0);
     if (logfd >= 0) ::dup2(logfd, 2);
-    const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), "--work", work_name.c_str(), "--threads", threads_s.c_str(), "--memory-mb", memory_s.c_str(), nullptr};
+    const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), "--work", work_name.c_str(), "--threads", threads_s.c_str(), "--memory-mb", memory_s.c_str(),
+                          admission ? "--admission" : nullptr, nullptr};
     ::execv(binary_.c_str(), const_cast<char* const*>(argv));
     ::_exit(127);
   }
   ::close(pipefd[1]);
+  ::close(grantfd[0]);
+  int grant_fd = grantfd[1];
   if (logfd >= 0) ::close(logfd);
   {
     std::lock_guard<std::mutex> l(m_);
@@ -273,7 +388,7 @@ void Runner::run(const Job& j) {
   std::string buf, last_error, artifacts_line, stage;
   double last_pct = -100;
   bool timed_out = false, over_memory = false, term_sent = false;
-  double term_at = 0, peak = 0;
+  double term_at = 0, peak = 0, t_start = t0, want_since = 0, paused_since = 0;
   auto now = [] { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); };
   for (;;) {
     pollfd p{pipefd[0], POLLIN, 0};
@@ -303,16 +418,52 @@ void Runner::run(const Job& j) {
           last_error = line.substr(6);
         } else if (line.rfind("artifacts ", 0) == 0) {
           artifacts_line = line.substr(10);
+        } else if (line.rfind("memory ", 0) == 0) {
+          std::istringstream ss(line.substr(7));
+          double mib = 0;
+          std::string what;
+          ss >> mib >> what;
+          std::lock_guard<std::mutex> l(m_);
+          Running& r = running_[j.id];
+          r.want = std::max(mib, 1.0), r.want_what = what;
+          want_since = now();
         }
       }
     }
+    if (admission && want_since > 0) {
+      grant(j.id, grant_fd);
+      std::lock_guard<std::mutex> l(m_);
+      if (running_[j.id].want <= 0) t_start += now() - want_since, want_since = 0;  // waiting for memory is not the job's time
+    }
     const double t = now();
     if (!term_sent) {
-      if (t - t0 > cfg_.job_timeout_s) timed_out = true;
+      if (t - t_start > cfg_.job_timeout_s) timed_out = true;
       if (cfg_.job_memory_mb > 0) {
         const double r = rss_mb(pid);
         peak = std::max(peak, r);
         if (r > static_cast<double>(cfg_.job_memory_mb)) over_memory = true;
+        std::lock_guard<std::mutex> l(m_);
+        Running& me = running_[j.id];
+        me.rss = r;
+        // The voxel and plane stages come between the grid and the surfaces estimates and are
+        // in neither (planes ~430 MiB on the 51 M storey, against its grid estimate of 217): a
+        // growing job whose resident memory would take the total past the limit is paused
+        // (SIGSTOP) until the other jobs are done, never killed.
+        if (admission && me.growing) {
+          bool alone = true;
+          for (auto& [k, o] : running_) alone = alone && k == j.id;
+          const bool over = !alone && others_mib(j.id) + std::max(me.reserved, r) > static_cast<double>(cfg_.job_memory_mb);
+          if (over && !me.paused) {
+            ::kill(pid, SIGSTOP);
+            me.paused = true, paused_since = now();
+            std::cerr << "roomtrace serve: job " << j.id << " paused at " << std::lround(r) << " MiB: the other jobs hold " << std::lround(others_mib(j.id))
+                      << " of job_memory_mb " << cfg_.job_memory_mb << "\n" << std::flush;
+          } else if (!over && me.paused) {
+            ::kill(pid, SIGCONT);
+            me.paused = false, t_start += now() - paused_since;
+            std::cerr << "roomtrace serve: job " << j.id << " goes on\n" << std::flush;
+          }
+        }
       }
       if (timed_out || over_memory) {
         ::kill(pid, SIGKILL);
@@ -323,11 +474,14 @@ void Runner::run(const Job& j) {
     }
     {
       std::lock_guard<std::mutex> l(m_);
-      const Running& r = running_[j.id];
+      Running& r = running_[j.id];
       if ((stopping_ || r.cancel || r.lost) && !term_sent) term_sent = true, term_at = t;
+      if (term_sent && r.paused) ::kill(pid, SIGCONT), r.paused = false;  // so it sees the SIGTERM
     }
+    if (term_sent && grant_fd >= 0) ::close(grant_fd), grant_fd = -1;  // a job waiting for memory reads EOF and stops
   }
   ::close(pipefd[0]);
+  if (grant_fd >= 0) ::close(grant_fd);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }

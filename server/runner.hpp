@@ -8,6 +8,12 @@
 // another daemon) is stopped and writes nothing. Each attempt writes its own folder
 // (work-TOKEN, then out-TOKEN), and only the run whose token the store accepts is
 // published, so a late writer cannot touch the winner's artifacts.
+// Memory (job_memory_mb > 0): the daemon's jobs together stay within it by their estimates
+// (pipeline/job/budget.hpp). A queued job is claimed only when its header estimate fits beside
+// the running jobs' and no running job is still before its last estimate; a running job's
+// later, larger estimates are each granted before it goes on, waiting while they do not fit,
+// and it is paused while its resident memory would not fit (the stages no estimate covers).
+// At most one job is growing at a time, so a waiting job only waits for jobs that finish.
 #include <atomic>
 #include <condition_variable>
 #include <map>
@@ -37,11 +43,25 @@ class Runner {
   void heartbeat();
   void run(const Job& j);
   void sweep_spill_files();  // at start: spill files of runs killed with -9
+  bool admit(const std::string& id);  // the claim's admission (job_memory_mb), under the store's transaction
+  void grant(const std::string& id, int fd);  // answers the job's pending memory request when the total has room
   struct Running {
     int pid = 0;
     std::int64_t token = 0;
     bool cancel = false, lost = false;
+    // The daemon's memory ledger (MiB): the job's last granted estimate and its resident
+    // memory; growing until its last estimate ("surfaces") is granted; want > 0 while it waits.
+    double reserved = 0, rss = 0, want = 0;
+    std::string want_what;
+    bool growing = true, wait_logged = false, paused = false;
   };
+  struct Admission {
+    double mib = 0;       // the job's estimate from its scans' headers
+    std::string refusal;  // set when that alone is past job_memory_mb
+    bool logged = false;  // its wait in the queue was logged
+  };
+  Admission estimate(const std::string& id);
+  double others_mib(const std::string& id) const;  // under m_
   Store& store_;
   Metrics& metrics_;
   ServerConfig cfg_;
@@ -51,6 +71,7 @@ class Runner {
   std::condition_variable cv_;
   bool stopping_ = false;
   std::map<std::string, Running> running_;  // job id -> its child
+  std::map<std::string, Admission> estimates_;  // job id -> its header estimate, while queued or running
   bool wake_ = false;
 };
 

@@ -305,12 +305,12 @@ class SqliteStore final : public Store {
     return out;
   }
 
-  std::optional<Job> claim(const std::string& owner, double lease_s) override {
+  std::optional<Job> claim(const std::string& owner, double lease_s, const std::function<bool(const std::string& id)>& admit) override {
     std::lock_guard<std::mutex> l(m_);
     exec("BEGIN IMMEDIATE");  // other daemons on the file wait (busy_timeout) instead of claiming the same row
     try {
       auto j = one("status = 'accepted' ORDER BY seq LIMIT 1", {});
-      if (!j) {
+      if (!j || (admit && !admit(j->id))) {
         exec("COMMIT");
         return std::nullopt;
       }

@@ -77,7 +77,9 @@ class Store {
 
   // The oldest accepted job, now running for `owner` (attempts + 1, a new fencing token,
   // lease until now + lease_s); nullopt when none.
-  virtual std::optional<Job> claim(const std::string& owner, double lease_s) = 0;
+  // admit (when given) sees the oldest accepted job's id inside the claim's transaction; false
+  // leaves it in the queue (the daemon's memory admission).
+  virtual std::optional<Job> claim(const std::string& owner, double lease_s, const std::function<bool(const std::string& id)>& admit = {}) = 0;
   // Extends the lease; false when the run lost it (expired and requeued, or dismissed).
   virtual bool renew(const std::string& id, std::int64_t token, double lease_s) = 0;
   // false: the token is stale (nothing written).

@@ -198,12 +198,14 @@ class PgStore final : public Store {
     return out;
   }
 
-  std::optional<Job> claim(const std::string& owner, double lease_s) override {
+  std::optional<Job> claim(const std::string& owner, double lease_s, const std::function<bool(const std::string& id)>& admit) override {
     auto j = tx([&](PGconn* c) -> std::optional<Job> {
+      auto next = exec_on(c, "SELECT seq, id FROM jobs WHERE status = 'accepted' ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1", {});
+      if (next->rows() == 0 || (admit && !admit(next->text(0, 1)))) return std::nullopt;
       auto r = exec_on(c, std::string("UPDATE jobs SET status = 'running', started = $1, attempts = attempts + 1, stage = '', percent = 0, "
                                       "lease_owner = $2, lease_token = lease_token + 1, lease_expires = now() + make_interval(secs => $3::double precision) "
-                                      "WHERE seq = (SELECT seq FROM jobs WHERE status = 'accepted' ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) RETURNING ") + kCols,
-                       {now_iso8601(), owner, std::to_string(lease_s)});
+                                      "WHERE seq = $4 RETURNING ") + kCols,
+                       {now_iso8601(), owner, std::to_string(lease_s), next->text(0, 0)});
       if (r->rows() == 0) return std::nullopt;
       Job got = read_job(*r, 0);
       enqueue(c, got);

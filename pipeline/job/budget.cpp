@@ -65,10 +65,11 @@ MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double,
   return e;
 }
 
-void check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b) {
+MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b) {
   for (const RoomModel& r : rooms) e.surface_cells += surface_cells(r, o);
   e.grid_copies = static_cast<int>(rooms.size()) + 1;
   check_memory(e, b, "the surface grids");
+  return e;
 }
 
 }  // namespace roomtrace

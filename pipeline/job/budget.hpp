@@ -57,6 +57,6 @@ MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double,
 
 // With the rooms found: their surface grids' cells (occlusion.cell) added to e, checked
 // before the occlusion stage makes them.
-void check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b);
+MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b);
 
 }  // namespace roomtrace

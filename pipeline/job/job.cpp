@@ -236,7 +236,7 @@ void set_job_threads(int n) {
   cv::setNumThreads(n > 0 ? n : -1);  // -1: OpenCV's default (all cores)
 }
 
-JobResult run_job(const JobInputs& in, const JobOptions& given, const std::string& out_dir, const Context& ctx) {
+JobResult run_job(const JobInputs& in, const JobOptions& given, const std::string& out_dir, const Context& ctx, const MemoryHook& on_memory) {
   // A spill file left in this folder by a run killed with -9 is of no use, and as large as the inputs.
   std::error_code stale;
   fs::remove(fs::path(out_dir) / "points.spill.tmp", stale);
@@ -264,6 +264,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   // The job's size from the headers, against its budget, before any scan is read.
   const MemoryBudget budget{opt.memory_mb, opt.memory_option};
   MemoryEstimate promised = check_input_memory(count_job_inputs(in), budget);
+  if (on_memory) on_memory(promised.mib(), "inputs");
   SpilledInputs loaded = stage("io", [&] { return spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx); });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
@@ -315,6 +316,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   promised.points = std::max<std::uint64_t>(promised.points, n_in);
   MemoryEstimate mem = check_grid_memory(promised, ing.measures.extent,
                                          std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); }), opt.occlusion, budget);
+  if (on_memory) on_memory(mem.mib(), "grid");
   PointCloud cloud = stage("preprocess.voxel", [&] { return reduced_cloud(all, voxel_reduce_stream(all, opt.voxel, ctx)); });
   const bool rht = opt.method == "rht";
   PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
@@ -322,7 +324,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   for (auto& w : pr.summary.warnings) warnings.push_back(w);
   Storey storey = stage("room", [&] { return build_storey(cloud, pr, scan_origins, opt.room); });
   for (auto& w : storey.summary.warnings) warnings.push_back(w);
-  check_surface_memory(mem, storey.rooms, opt.occlusion, budget);
+  const MemoryEstimate planned = check_surface_memory(mem, storey.rooms, opt.occlusion, budget);
+  if (on_memory) on_memory(planned.mib(), "surfaces");
   // Every room's surfaces, labelled with every scanner (rays pass through doors), from one
   // pass over the points, which also samples them for the surfaces' spread (inpainting).
   OcclusionResult occ;

@@ -3,6 +3,7 @@
 // export), shared by `roomtrace reconstruct` and the daemon's workers.
 #include <cstdint>
 #include <nlohmann/json.hpp>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -94,7 +95,11 @@ struct JobResult {
 
 // Runs the job and writes its artifacts into out_dir (each atomically). Throws InputError,
 // OptionError, RoomError or Cancelled; progress goes to ctx.
-JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string& out_dir, const Context& ctx = {});
+// on_memory (optional) is called after each memory estimate passed the job's own budget and
+// before that memory is taken: what is "inputs", "grid", then "surfaces" (the last); the
+// daemon's run-job blocks in it until the daemon's total has room for the estimate.
+using MemoryHook = std::function<void(double mib, const std::string& what)>;
+JobResult run_job(const JobInputs& in, const JobOptions& opt, const std::string& out_dir, const Context& ctx = {}, const MemoryHook& on_memory = {});
 
 // Caps every parallel stage of this process (the pipeline's own thread pools and OpenCV's)
 // at n threads; 0 = all cores (the default). `roomtrace run-job --threads N`, set by the

@@ -490,21 +490,21 @@ TEST(Server, TimeoutAndMemoryGuardFailTheJobNotTheDaemon) {
   EXPECT_NE(j.value("error", "").find("timed out after 1 s"), std::string::npos) << j.dump();
   d.stop(SIGTERM);
 
-  // Past the limit's resident memory (the process alone is larger than 40 MiB) the job is killed.
-  Daemon m(json{{"job_memory_mb", 40}});
-  const std::string u2 = m.upload(scenes().big);
-  j = m.wait(m.job(u2, scenes().big_origin), {"successful", "failed"});
+  // Past the limit's resident memory the job is killed: the guard behind the estimate, seen
+  // with a job process that takes 300 MiB whatever its estimate (the small office's, 80 MiB, fits).
+  const std::string hog = d.data() + "/hog.sh";
+  std::ofstream(hog) << "#!/bin/sh\nexec perl -e '$x = \"x\" x (300 * 1048576); sleep 60'\n";
+  fs::permissions(hog, fs::perms::owner_all);
+  Daemon m(json{{"job_memory_mb", 200}, {"binary", hog}});
+  j = m.wait(m.job(m.upload(scenes().small), scenes().small_origin), {"successful", "failed"});
   EXPECT_EQ(j["status"], "failed");
-  EXPECT_NE(j.value("error", "").find("memory limit of 40 MiB"), std::string::npos) << j.dump();
+  EXPECT_NE(j.value("error", "").find("memory limit of 200 MiB"), std::string::npos) << j.dump();
   m.stop(SIGTERM);
 
-#ifdef __SANITIZE_ADDRESS__
-  // Under AddressSanitizer a job refused before reading peaks at 205 MiB (the shadow memory), so
-  // the resident-memory guard kills it before the refusal; the JobBudget tests cover the refusal.
-  return;
-#endif
-  // The limit is also the job's budget: a job estimated past it (the big office, 2.5 M points in
-  // one scan: about 128 MiB) is refused before it reads its scans, with the size, the limit and the config key.
+  // The limit is also the job's budget: a job estimated past it from its headers (the big
+  // office, 2.5 M points in one scan: about 128 MiB) is refused by the daemon before a job
+  // process starts (so in every build: under AddressSanitizer the process alone passes 100 MiB),
+  // with the size, the limit and the config key.
   Daemon b(json{{"job_memory_mb", 100}});
   j = b.wait(b.job(b.upload(scenes().big), scenes().big_origin), {"successful", "failed"});
   EXPECT_EQ(j["status"], "failed");
@@ -565,6 +565,60 @@ TEST(Server, NoSpillFileRemainsAfterAJobOrTheDaemonIsKilledWithNine) {
   j = d->wait(j2, {"successful", "failed"});
   EXPECT_EQ(j["status"], "successful") << j.dump();
   EXPECT_EQ(spill_files(jobs), std::vector<std::string>{});
+}
+
+// The stages between a job's grid and surfaces estimates are in no estimate: a job there
+// whose resident memory would take the daemon's total past job_memory_mb is paused, not
+// killed, until the other job is done. The job processes are stand-ins that speak run-job's
+// protocol: estimates of 100 MiB each, then 200 MiB taken between the grid and the surfaces.
+TEST(Server, AJobGrowingPastItsEstimateBesideAnotherIsPausedThenSucceeds) {
+  char tmpl[] = "/tmp/roomtrace-grow-XXXXXX";
+  const std::string dir = mkdtemp(tmpl), job = dir + "/job.sh";
+  std::ofstream(job) << "#!/bin/sh\nexec perl -e '$| = 1; print \"memory 100 inputs\\n\"; <STDIN>; print \"memory 100 grid\\n\"; <STDIN>; "
+                        "my @a; for (1..20) { push @a, \"x\" x (10 * 1048576); select(undef, undef, undef, 0.05); } "
+                        "print \"memory 100 surfaces\\n\"; <STDIN>; sleep 3; print \"artifacts []\\n\";'\n";
+  fs::permissions(job, fs::perms::owner_all);
+  Daemon d(json{{"workers", 2}, {"job_memory_mb", 350}, {"binary", job}});
+  const std::string uid = d.upload(scenes().small);
+  const std::string a = d.job(uid, scenes().small_origin), b = d.job(uid, scenes().small_origin);
+  const json ja = d.wait(a, {"successful", "failed"}), jb = d.wait(b, {"successful", "failed"});
+  EXPECT_EQ(ja["status"], "successful") << ja.dump();
+  EXPECT_EQ(jb["status"], "successful") << jb.dump();
+  const std::string log = d.log();
+  EXPECT_NE(log.find("job " + b + " paused at "), std::string::npos) << log;
+  EXPECT_EQ(log.find("job " + a + " paused at "), std::string::npos) << log;  // alone when it grew
+  EXPECT_GE(jb["finished"].get<std::string>(), ja["finished"].get<std::string>());
+  fs::remove_all(dir);
+}
+
+// The big office's estimates are 128 MiB from its header, 223 with the grid, 227 with the
+// surfaces (its peak resident memory 156 MiB): at 300 one fits, two (227 + 128) do not.
+constexpr int kTwoOfficesDoNotFitMiB = 300;
+
+// job_memory_mb is what the daemon's jobs may use together. Two big offices, each fitting
+// alone, do not fit side by side: the second waits in the queue (not refused, not killed)
+// until the first is done, then succeeds.
+TEST(Server, AJobThatDoesNotFitBesideTheRunningOneWaitsInTheQueueThenSucceeds) {
+#ifdef __SANITIZE_ADDRESS__
+  GTEST_SKIP() << "AddressSanitizer's shadow memory (about 200 MiB a process) is not in the estimates: the resident-memory guard would stop the jobs";
+#endif
+  Daemon d(json{{"workers", 2}, {"job_memory_mb", kTwoOfficesDoNotFitMiB}});
+  const std::string uid = d.upload(scenes().big);
+  const std::string a = d.job(uid, scenes().big_origin), b = d.job(uid, scenes().big_origin);
+  bool b_waited = false;  // b accepted while a runs
+  json ja, jb;
+  for (int i = 0; i < 600 * 20; ++i) {
+    ja = d.get("/v1/jobs/" + a).js(), jb = d.get("/v1/jobs/" + b).js();
+    b_waited = b_waited || (ja["status"] == "running" && jb["status"] == "accepted");
+    if ((jb["status"] == "successful" || jb["status"] == "failed") && (ja["status"] == "successful" || ja["status"] == "failed")) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(ja["status"], "successful") << ja.dump();
+  EXPECT_EQ(jb["status"], "successful") << jb.dump();
+  EXPECT_TRUE(b_waited);
+  EXPECT_GE(jb["started"].get<std::string>(), ja["finished"].get<std::string>());
+  EXPECT_EQ(jb["attempts"], 1);
+  EXPECT_NE(d.log().find("job " + b + " (about "), std::string::npos) << d.log();
 }
 
 // What a client polling a job sees: the percent only grows, ends at 100, and moves while a

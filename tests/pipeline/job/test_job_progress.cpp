@@ -102,7 +102,24 @@ TEST(JobProgress, StagesReportWithinThemselvesAndTheJobPercentNeverGoesBack) {
   JobInputs in;
   in.manifest = office() + "/scans.json";
   Reports r;
-  run_job(in, JobOptions{}, out.file("out"), r.ctx());
+  // The daemon's admission sees each estimate before the memory is taken, growing, the last
+  // ("surfaces") before the occlusion stage starts.
+  std::vector<std::pair<std::string, double>> estimates;
+  std::size_t reports_before_surfaces = 0;
+  MemoryHook hook = [&](double mib, const std::string& what) {
+    estimates.emplace_back(what, mib);
+    std::lock_guard<std::mutex> l(r.m);
+    if (what == "surfaces") reports_before_surfaces = r.seen.size();
+  };
+  run_job(in, JobOptions{}, out.file("out"), r.ctx(), hook);
+  ASSERT_EQ(estimates.size(), 3u);
+  EXPECT_EQ(estimates[0].first, "inputs");
+  EXPECT_EQ(estimates[1].first, "grid");
+  EXPECT_EQ(estimates[2].first, "surfaces");
+  EXPECT_GE(estimates[0].second, MemoryEstimate::kBaseMiB);
+  EXPECT_GE(estimates[1].second, estimates[0].second);
+  EXPECT_GE(estimates[2].second, estimates[1].second);
+  for (std::size_t k = 0; k < reports_before_surfaces; ++k) EXPECT_NE(r.seen[k].first, "occlusion.raytrace");
   std::map<std::string, std::vector<double>> by_stage;
   for (auto& [s, p] : r.seen) by_stage[s].push_back(p);
   for (const char* s : {"io", "preprocess.voxel", "planes.rht", "occlusion.raytrace", "openings.svm", "export.images", "reconstruct.inpaint"}) {
