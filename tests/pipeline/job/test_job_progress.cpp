@@ -2,6 +2,8 @@
 // and the percent the daemon and the CLI are given.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <map>
 #include <mutex>
 #include <vector>
@@ -48,6 +50,9 @@ TEST(JobBudget, TooSmallABudgetIsRefusedBeforeAnyScanIsReadNamingSizeBudgetAndOp
   JobOptions o;
   o.memory_mb = 60;
   Reports r;
+  // A spill file left by a run killed with -9 in the same OUT goes even when the job is refused.
+  std::filesystem::create_directories(out.file("out"));
+  std::ofstream(out.file("out/points.spill.tmp")) << std::string(1 << 16, 'x');
   try {
     run_job(in, o, out.file("out"), r.ctx());
     FAIL() << "a job over its budget ran";
@@ -57,6 +62,7 @@ TEST(JobBudget, TooSmallABudgetIsRefusedBeforeAnyScanIsReadNamingSizeBudgetAndOp
     EXPECT_NE(msg.find(" points), more than the memory budget of 60 MiB (memory_mb); raise memory_mb"), std::string::npos) << msg;
   }
   EXPECT_TRUE(r.seen.empty()) << "refused after stage " << r.seen.front().first;  // before the io stage started
+  EXPECT_FALSE(std::filesystem::exists(out.file("out/points.spill.tmp")));
 }
 
 TEST(JobBudget, TheEstimateFollowsPointsGridAndCellsAndTheGridLimitIsCheckedUpFront) {
@@ -96,7 +102,24 @@ TEST(JobProgress, StagesReportWithinThemselvesAndTheJobPercentNeverGoesBack) {
   JobInputs in;
   in.manifest = office() + "/scans.json";
   Reports r;
-  run_job(in, JobOptions{}, out.file("out"), r.ctx());
+  // The daemon's admission sees each estimate before the memory is taken, growing, the last
+  // ("surfaces") before the occlusion stage starts.
+  std::vector<std::pair<std::string, double>> estimates;
+  std::size_t reports_before_surfaces = 0;
+  MemoryHook hook = [&](double mib, const std::string& what) {
+    estimates.emplace_back(what, mib);
+    std::lock_guard<std::mutex> l(r.m);
+    if (what == "surfaces") reports_before_surfaces = r.seen.size();
+  };
+  run_job(in, JobOptions{}, out.file("out"), r.ctx(), hook);
+  ASSERT_EQ(estimates.size(), 3u);
+  EXPECT_EQ(estimates[0].first, "inputs");
+  EXPECT_EQ(estimates[1].first, "grid");
+  EXPECT_EQ(estimates[2].first, "surfaces");
+  EXPECT_GE(estimates[0].second, MemoryEstimate::kBaseMiB);
+  EXPECT_GE(estimates[1].second, estimates[0].second);
+  EXPECT_GE(estimates[2].second, estimates[1].second);
+  for (std::size_t k = 0; k < reports_before_surfaces; ++k) EXPECT_NE(r.seen[k].first, "occlusion.raytrace");
   std::map<std::string, std::vector<double>> by_stage;
   for (auto& [s, p] : r.seen) by_stage[s].push_back(p);
   for (const char* s : {"io", "preprocess.voxel", "planes.rht", "occlusion.raytrace", "openings.svm", "export.images", "reconstruct.inpaint"}) {
