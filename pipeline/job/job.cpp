@@ -1,6 +1,7 @@
 #include "pipeline/job/job.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -400,11 +401,20 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     return jrooms[0]["surfaces"][k];
   };
   stage("export.images", [&] {
-    for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
+    // PNG encoding (zlib level 9) is the cost: the surfaces are encoded on every core, the
+    // largest first so that the floor and ceiling do not end up on one.
+    std::vector<std::size_t> big(occ.surfaces.size());
+    for (std::size_t k = 0; k < big.size(); ++k) big[k] = k;
+    std::stable_sort(big.begin(), big.end(), [&](std::size_t a, std::size_t b) { return occ.surfaces[a].labels.data.size() > occ.surfaces[b].labels.data.size(); });
+    std::atomic<std::size_t> done{0};
+    fs::create_directories(fs::path(out_dir) / "surfaces");
+    parallel_for(big.size(), 0, [&](std::size_t j) {
       ctx.check_cancel();
-      ctx.progress("export.images", 100.0 * k / occ.surfaces.size());
+      write_surface_images(occ.surfaces[big[j]], (fs::path(out_dir) / "surfaces").string());
+      ctx.progress("export.images", 100.0 * ++done / big.size());
+    });
+    for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
       const SurfaceLabels& s = occ.surfaces[k];
-      write_surface_images(s, (fs::path(out_dir) / "surfaces").string());
       json& js = surface_json(k);
       js["grid"] = to_json(s.grid);
       js["labels_image"] = "surfaces/" + s.id + "_labels.png";
