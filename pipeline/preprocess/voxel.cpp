@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/core/parallel.hpp"
 
 namespace roomtrace {
 namespace {
@@ -107,12 +108,19 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
   const Lattice L = lattice_of(lo, hi, opt.voxel_size);
   // Block (16^3 voxels, found through a cached map: consecutive points are near each other)
   // -> a small open-addressing table of its occupied voxels: entry (cell + 1) << 32 | slot.
-  BlockMap blocks;
-  std::vector<std::vector<std::uint64_t>> tables;
-  std::vector<std::uint32_t> filled;
-  std::vector<std::uint64_t> best;  // per slot: the winning point's index
-  std::vector<float> xyz;
-  std::vector<int> scan;
+  // The blocks are shared among the threads like a checkerboard ((bx + by + bz) mod threads):
+  // every thread reads every point and keeps the voxels of its own blocks, so a voxel's
+  // winner is the one point-order-free choice whatever the threads.
+  struct Part {
+    BlockMap blocks;
+    std::vector<std::vector<std::uint64_t>> tables;
+    std::vector<std::uint32_t> filled;
+    std::vector<std::uint64_t> best;  // per slot: the winning point's index
+    std::vector<float> xyz;
+    std::vector<int> scan;
+  };
+  const int nt = thread_count(0);
+  std::vector<Part> parts(static_cast<std::size_t>(nt));
   const std::uint64_t salt = splitmix64(opt.random_seed);
   auto insert = [](std::vector<std::uint64_t>& t, std::uint64_t e) {
     const std::size_t mask = t.size() - 1;
@@ -120,48 +128,69 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
     while (t[h]) h = (h + 1) & mask;
     t[h] = e;
   };
-  std::int64_t v[3];
   const double total = static_cast<double>(src.size());
   const std::size_t every = std::max<std::size_t>(1, src.size() / 50);  // progress 50 times
   src.for_each([&](const PointChunk& c) {
     ctx.check_cancel();
-    for (std::size_t j = 0; j < c.n; ++j) {
-      if ((c.first + j) % every == 0) ctx.progress("preprocess.voxel", 100.0 * static_cast<double>(c.first + j) / total);
-      const float* p = c.xyz + 3 * j;
-      L.voxel(p, v);
-      const std::uint32_t b = blocks.id(Lattice::block_key(v));
-      if (b >= tables.size()) tables.emplace_back(16, 0), filled.push_back(0);
-      std::vector<std::uint64_t>& t = tables[b];
-      const std::uint64_t cell = static_cast<std::uint64_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
-                                                            ((v[2] & (kBlock - 1)) << (2 * kBlockBits))) + 1;
-      const std::size_t mask = t.size() - 1;
-      std::size_t h = (cell * 0x9e3779b97f4a7c15ull >> 40) & mask;
-      while (t[h] && (t[h] >> 32) != cell) h = (h + 1) & mask;
-      const std::uint64_t i = c.first + j;
-      if (t[h]) {
-        const std::uint32_t s = static_cast<std::uint32_t>(t[h]);
-        if (splitmix64(salt ^ i) < splitmix64(salt ^ best[s])) best[s] = i, std::copy_n(p, 3, &xyz[3 * s]), scan[s] = c.scan;
-        continue;
+    for (std::size_t j = c.first % every ? every - c.first % every : 0; j < c.n; j += every)
+      ctx.progress("preprocess.voxel", 100.0 * static_cast<double>(c.first + j) / total);
+    parallel_for(parts.size(), nt, [&](std::size_t me) {
+      Part& P = parts[me];
+      std::int64_t v[3];
+      for (std::size_t j = 0; j < c.n; ++j) {
+        const float* p = c.xyz + 3 * j;
+        L.voxel(p, v);
+        if (nt > 1 && (static_cast<std::uint64_t>(v[0] >> kBlockBits) + static_cast<std::uint64_t>(v[1] >> kBlockBits) +
+                       static_cast<std::uint64_t>(v[2] >> kBlockBits)) % static_cast<std::uint64_t>(nt) != me)
+          continue;
+        const std::uint32_t b = P.blocks.id(Lattice::block_key(v));
+        if (b >= P.tables.size()) P.tables.emplace_back(16, 0), P.filled.push_back(0);
+        std::vector<std::uint64_t>& t = P.tables[b];
+        const std::uint64_t cell = static_cast<std::uint64_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
+                                                              ((v[2] & (kBlock - 1)) << (2 * kBlockBits))) + 1;
+        const std::size_t mask = t.size() - 1;
+        std::size_t h = (cell * 0x9e3779b97f4a7c15ull >> 40) & mask;
+        while (t[h] && (t[h] >> 32) != cell) h = (h + 1) & mask;
+        const std::uint64_t i = c.first + j;
+        if (t[h]) {
+          const std::uint32_t s = static_cast<std::uint32_t>(t[h]);
+          if (splitmix64(salt ^ i) < splitmix64(salt ^ P.best[s])) P.best[s] = i, std::copy_n(p, 3, &P.xyz[3 * s]), P.scan[s] = c.scan;
+          continue;
+        }
+        const std::uint64_t s = P.best.size();
+        P.best.push_back(i), P.xyz.insert(P.xyz.end(), p, p + 3), P.scan.push_back(c.scan);
+        t[h] = cell << 32 | s;
+        if (2 * ++P.filled[b] > t.size()) {
+          std::vector<std::uint64_t> g(2 * t.size(), 0);
+          for (auto e : t)
+            if (e) insert(g, e);
+          t.swap(g);
+        }
       }
-      const std::uint64_t s = best.size();
-      best.push_back(i), xyz.insert(xyz.end(), p, p + 3), scan.push_back(c.scan);
-      t[h] = cell << 32 | s;
-      if (2 * ++filled[b] > t.size()) {
-        std::vector<std::uint64_t> g(2 * t.size(), 0);
-        for (auto e : t)
-          if (e) insert(g, e);
-        t.swap(g);
-      }
-    }
+    });
   });
-  std::vector<std::uint32_t> order(best.size());
-  for (std::size_t s = 0; s < order.size(); ++s) order[s] = static_cast<std::uint32_t>(s);
-  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return best[a] < best[b]; });
-  out.index.reserve(order.size()), out.xyz.reserve(3 * order.size()), out.scan.reserve(order.size());
-  for (auto s : order) {
-    out.index.push_back(best[s]);
-    out.xyz.insert(out.xyz.end(), &xyz[3 * s], &xyz[3 * s] + 3);
-    out.scan.push_back(scan[s]);
+  // Every kept point in index order: each part's slots sorted, then merged.
+  std::vector<std::vector<std::uint32_t>> order(parts.size());
+  parallel_for(parts.size(), nt, [&](std::size_t q) {
+    Part& P = parts[q];
+    std::vector<std::vector<std::uint64_t>>().swap(P.tables), P.blocks = BlockMap();
+    order[q].resize(P.best.size());
+    for (std::size_t s = 0; s < order[q].size(); ++s) order[q][s] = static_cast<std::uint32_t>(s);
+    std::sort(order[q].begin(), order[q].end(), [&](std::uint32_t a, std::uint32_t b) { return P.best[a] < P.best[b]; });
+  });
+  std::size_t kept = 0;
+  for (auto& o : order) kept += o.size();
+  out.index.reserve(kept), out.xyz.reserve(3 * kept), out.scan.reserve(kept);
+  std::vector<std::size_t> head(parts.size(), 0);
+  for (std::size_t n = 0; n < kept; ++n) {
+    std::size_t q = parts.size();
+    for (std::size_t r = 0; r < parts.size(); ++r)
+      if (head[r] < order[r].size() && (q == parts.size() || parts[r].best[order[r][head[r]]] < parts[q].best[order[q][head[q]]])) q = r;
+    const Part& P = parts[q];
+    const std::uint32_t s = order[q][head[q]++];
+    out.index.push_back(P.best[s]);
+    out.xyz.insert(out.xyz.end(), &P.xyz[3 * s], &P.xyz[3 * s] + 3);
+    out.scan.push_back(P.scan[s]);
   }
   return out;
 }
