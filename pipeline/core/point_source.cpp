@@ -6,6 +6,8 @@
 #include <cstring>
 #include <unordered_map>
 #include <numeric>
+#include <exception>
+#include <thread>
 #include <unistd.h>
 
 #include "pipeline/core/error.hpp"
@@ -90,25 +92,50 @@ void SpilledPoints::set_rotation(const std::array<std::array<double, 3>, 3>& R) 
 void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) const {
   std::FILE* in = std::fopen(path_.c_str(), "rb");
   if (!in) throw InputError(path_ + ": cannot reopen the points' spill file: " + std::strerror(errno));
-  std::vector<float> buf(3 * kChunk);
-  std::size_t i = 0;
-  try {
-    for (std::size_t k = 0; k < starts_.size(); ++k) {
-      const std::size_t e = k + 1 < starts_.size() ? starts_[k + 1] : n_;
-      while (i < e) {
-        const std::size_t m = std::min(e - i, kChunk);
-        if (std::fread(buf.data(), 12, m, in) != m) throw InputError(path_ + ": the points' spill file is shorter than written");
-        if (rotated_)
-          for (std::size_t j = 0; j < m; ++j) {
-            float* p = &buf[3 * j];
-            const double x = p[0], y = p[1], z = p[2];
-            for (int r = 0; r < 3; ++r) p[r] = static_cast<float>(R_[r][0] * x + R_[r][1] * y + R_[r][2] * z);
-          }
-        f(PointChunk{i, m, static_cast<int>(k), buf.data()});
-        i += m;
+  // The chunks in order (none spans two scans).
+  struct Part {
+    std::size_t first, n;
+    int scan;
+  };
+  std::vector<Part> parts;
+  for (std::size_t k = 0, i = 0; k < starts_.size(); ++k)
+    for (const std::size_t e = k + 1 < starts_.size() ? starts_[k + 1] : n_; i < e; i += std::min(e - i, kChunk))
+      parts.push_back({i, std::min(e - i, kChunk), static_cast<int>(k)});
+  auto load = [&](const Part& p, float* buf) {
+    if (std::fread(buf, 12, p.n, in) != p.n) throw InputError(path_ + ": the points' spill file is shorter than written");
+    if (rotated_)
+      for (std::size_t j = 0; j < p.n; ++j) {
+        float* q = buf + 3 * j;
+        const double x = q[0], y = q[1], z = q[2];
+        for (int r = 0; r < 3; ++r) q[r] = static_cast<float>(R_[r][0] * x + R_[r][1] * y + R_[r][2] * z);
       }
+  };
+  // The next chunk is read (and rotated) on a thread of its own while f works on this one:
+  // two chunk buffers held instead of one.
+  std::vector<float> buf[2];
+  std::thread next;
+  std::exception_ptr read_error;
+  try {
+    if (!parts.empty()) buf[0].resize(3 * parts[0].n), load(parts[0], buf[0].data());
+    for (std::size_t q = 0; q < parts.size(); ++q) {
+      float* cur = buf[q & 1].data();
+      if (q + 1 < parts.size()) {
+        std::vector<float>& b = buf[(q + 1) & 1];
+        b.resize(3 * kChunk);
+        next = std::thread([&, q, nb = b.data()] {
+          try {
+            load(parts[q + 1], nb);
+          } catch (...) {
+            read_error = std::current_exception();
+          }
+        });
+      }
+      f(PointChunk{parts[q].first, parts[q].n, parts[q].scan, cur});
+      if (next.joinable()) next.join();
+      if (read_error) std::rethrow_exception(read_error);
     }
   } catch (...) {
+    if (next.joinable()) next.join();
     std::fclose(in);
     throw;
   }
