@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
+#include <thread>
 #include <vector>
 
 #include "pipeline/core/atomic_file.hpp"
@@ -91,39 +92,64 @@ void write_ply(const std::string& path, const PointCloud& c, const PlyWriteOptio
 namespace {
 class StreamSink final : public PlyPointSink {
  public:
-  StreamSink(std::FILE* f, bool dbl, std::vector<bool> ints) : f_(f), dbl_(dbl), ints_(std::move(ints)) { buf_.reserve(1 << 20); }
+  StreamSink(std::FILE* f, bool dbl, std::vector<bool> ints)
+      : f_(f), dbl_(dbl), ints_(std::move(ints)), rec_((dbl ? 24 : 12) + 4 * ints_.size()) {
+    for (auto& b : buf_) b.resize(kBuf);
+  }
+  ~StreamSink() override {
+    if (writer_.joinable()) writer_.join();
+  }
   void add(const Vec3d& w, const float* v) override {
-    if (dbl_) put(w.data(), 24);
-    else {
+    char* o = buf_[cur_].data() + pos_;
+    if (dbl_) {
+      std::memcpy(o, w.data(), 24), o += 24;
+    } else {
       const float p[3] = {static_cast<float>(w[0]), static_cast<float>(w[1]), static_cast<float>(w[2])};
-      put(p, 12);
+      std::memcpy(o, p, 12), o += 12;
     }
-    for (std::size_t k = 0; k < ints_.size(); ++k) {
+    for (std::size_t k = 0; k < ints_.size(); ++k, o += 4) {
       if (ints_[k]) {
         const std::int32_t u = static_cast<std::int32_t>(std::lround(v[k]));
-        put(&u, 4);
+        std::memcpy(o, &u, 4);
       } else {
-        put(&v[k], 4);
+        std::memcpy(o, &v[k], 4);
       }
     }
     ++n_;
-    if (buf_.size() > (1u << 20) - 256) flush();
+    if ((pos_ += rec_) > kBuf - rec_) flush_async();
   }
+  // Everything handed over is written (and a write error thrown) when this returns.
   void flush() {
-    if (std::fwrite(buf_.data(), 1, buf_.size(), f_) != buf_.size()) throw std::runtime_error("short write");
-    buf_.clear();
+    flush_async();
+    wait();
   }
   std::size_t count() const { return n_; }
 
  private:
-  void put(const void* p, std::size_t n) {
-    const char* c = static_cast<const char*>(p);
-    buf_.insert(buf_.end(), c, c + n);
+  static constexpr std::size_t kBuf = 4u << 20;
+  // The full buffer goes to the disk on a thread of its own while the other one fills: the
+  // kernel's copy of ~24 bytes a point overlaps the work that makes the points.
+  void flush_async() {
+    wait();
+    if (!pos_) return;
+    const std::size_t n = pos_;
+    const char* data = buf_[cur_].data();
+    writer_ = std::thread([this, data, n] { ok_ = std::fwrite(data, 1, n, f_) == n; });
+    cur_ ^= 1, pos_ = 0;
+  }
+  void wait() {
+    if (writer_.joinable()) writer_.join();
+    if (!ok_) throw std::runtime_error("short write");
   }
   std::FILE* f_;
   bool dbl_;
   std::vector<bool> ints_;
-  std::vector<char> buf_;
+  std::size_t rec_;
+  std::vector<char> buf_[2];
+  int cur_ = 0;
+  std::size_t pos_ = 0;
+  std::thread writer_;
+  bool ok_ = true;
   std::size_t n_ = 0;
 };
 

@@ -10,6 +10,7 @@
 #include <random>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/core/parallel.hpp"
 #include "pipeline/core/sysinfo.hpp"
 
 namespace roomtrace {
@@ -192,21 +193,43 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
   const Vec3d& off = full.offset();
   // Progress: the measured points' pass 0-30 %, then each surface's inpainting to 100 %.
   const double total = static_cast<double>(std::max<std::size_t>(1, full.size()));
+  // The tests run on every core over parts of each chunk; the kept points are then emitted
+  // in the chunk's order (the file is the same whatever the threads).
+  const int nt = thread_count(0);
+  struct Kept {
+    Vec3d p;
+    std::uint32_t k;
+  };
+  std::vector<std::vector<Kept>> kept(static_cast<std::size_t>(nt));
+  std::vector<float> kind(ns);
+  for (std::size_t k = 0; k < ns; ++k) kind[k] = kind_label(occ.surfaces[k].kind);
   full.for_each([&](const PointChunk& c) {
     ctx.check_cancel();
     ctx.progress("reconstruct.inpaint", 30.0 * static_cast<double>(c.first) / total);
-    if (also) also(c);
-    for (std::size_t j = 0; j < c.n; ++j) {
-      const float* q = c.xyz + 3 * j;
-      const Vec3d p{off[0] + q[0], off[1] + q[1], off[2] + q[2]};
-      for (auto k : near_of(p)) {
-        std::uint8_t l;
-        if (std::fabs(plane_dist(k, p)) > band[k] || !in_surface(k, p, l)) continue;
-        add(p, kind_label(occ.surfaces[k].kind), static_cast<float>(k), 0.f);
-        ++sum.measured;
+    const std::size_t per = (c.n + nt - 1) / nt;
+    parallel_for(static_cast<std::size_t>(nt) + 1, nt, [&](std::size_t job) {
+      if (job == 0) {
+        if (also) also(c);
+        return;
       }
+      std::vector<Kept>& out = kept[job - 1];
+      out.clear();
+      for (std::size_t j = (job - 1) * per, e = std::min(c.n, job * per); j < e; ++j) {
+        const float* q = c.xyz + 3 * j;
+        const Vec3d p{off[0] + q[0], off[1] + q[1], off[2] + q[2]};
+        for (auto k : near_of(p)) {
+          std::uint8_t l;
+          if (std::fabs(plane_dist(k, p)) > band[k] || !in_surface(k, p, l)) continue;
+          out.push_back({p, k});
+        }
+      }
+    });
+    for (const auto& part : kept) {
+      for (const Kept& h : part) add(h.p, kind[h.k], static_cast<float>(h.k), 0.f);
+      sum.measured += part.size();
     }
   });
+  std::vector<std::vector<Kept>>().swap(kept);
   for (std::size_t k = 0; k < ns; ++k) {
     ctx.check_cancel();
     ctx.progress("reconstruct.inpaint", 30 + 70.0 * k / ns);
