@@ -583,7 +583,20 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
   const bool scans = !full.scan_starts().empty();
   const bool one_scan = !scans && local_origin.size() == 1 && local_origin[0];
   const double dist = opt.distance;
-  const std::size_t depth_jobs = std::min<std::size_t>(rps.size(), 2 * static_cast<std::size_t>(nt));
+  // The surfaces' depth is worked out by groups of rooms (each room's images its own) and,
+  // when there are fewer rooms than jobs to keep every core busy (a hall), by parts of each
+  // chunk too: parts after the first write images of their own, merged in point order after
+  // the pass (the first nearest point wins as in one thread).
+  const std::size_t want = 2 * static_cast<std::size_t>(nt);
+  const std::size_t groups = std::max<std::size_t>(1, std::min(rps.size(), want));
+  const std::size_t parts = (want + groups - 1) / groups;
+  std::vector<std::vector<std::vector<Image<float>>>> own(parts);  // [part][room][surface], parts >= 1
+  for (std::size_t q = 1; q < parts; ++q) {
+    own[q].resize(rps.size());
+    for (std::size_t r = 0; r < rps.size(); ++r)
+      for (const Surf& sf : surfs[r]) own[q][r].emplace_back(sf.f->grid.width, sf.f->grid.height, std::numeric_limits<float>::quiet_NaN());
+  }
+  const std::size_t depth_jobs = groups * parts;
   std::size_t seen = 0;
   full.for_each([&](const PointChunk& c) {
     ctx.check_cancel();
@@ -593,19 +606,22 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     const std::optional<Vector3d>* so = nullptr;
     if (one_scan) so = &local_origin[0];
     else if (scans && c.scan >= 0 && static_cast<std::size_t>(c.scan) < local_origin.size() && local_origin[c.scan]) so = &local_origin[c.scan];
-    // Jobs over the chunk: each grid's bits, then the surfaces' depth in groups of rooms
-    // (each room's images are its own), on every core.
+    // Jobs over the chunk: each grid's bits, then the surfaces' depth by (group, part), on
+    // every core.
+    const std::size_t per = (c.n + parts - 1) / parts;
     parallel_for(grids.size() + depth_jobs, nt, [&](std::size_t job) {
       if (job < grids.size()) {
         for (std::size_t j = 0; j < c.n; ++j) grids[job].add(c.xyz + 3 * j);
         return;
       }
-      for (std::size_t j = 0; j < c.n; ++j) {
+      const std::size_t group = (job - grids.size()) % groups, part = (job - grids.size()) / groups;
+      for (std::size_t j = part * per, je = std::min(c.n, (part + 1) * per); j < je; ++j) {
         const float* p = c.xyz + 3 * j;
-        for (std::size_t r = job - grids.size(); r < rps.size(); r += depth_jobs) {
+        for (std::size_t r = group; r < rps.size(); r += groups) {
           const RoomPass& rp = rps[r];
           if (!(p[0] >= rp.a.x() && p[0] <= rp.b.x() && p[1] >= rp.a.y() && p[1] <= rp.b.y() && p[2] >= rp.a.z() && p[2] <= rp.b.z())) continue;
-          for (const Surf& sf : surfs[r]) {
+          for (std::size_t k = 0; k < surfs[r].size(); ++k) {
+            const Surf& sf = surfs[r][k];
             const double e = sf.nx * p[0] + sf.ny * p[1] + sf.nz * p[2] + sf.dl;
             if (std::fabs(e) > dist) continue;
             Vector3d q = Vector3d(p[0], p[1], p[2]);
@@ -622,13 +638,22 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
             if (s < 0 || t < 0 || s >= W || t >= H) continue;
             const int ci = static_cast<int>(s), cj = static_cast<int>(t);
             if (!sf.f->mask[static_cast<std::size_t>(cj) * W + ci]) continue;
-            float& dd = sf.out->depth.at(ci, H - 1 - cj);
+            float& dd = (part ? own[part][r][k] : sf.out->depth).at(ci, H - 1 - cj);
             if (!(std::fabs(dd) <= std::fabs(e))) dd = static_cast<float>(e);
           }
         }
       }
     });
   });
+  for (std::size_t q = 1; q < parts; ++q)
+    for (std::size_t r = 0; r < rps.size(); ++r)
+      for (std::size_t k = 0; k < surfs[r].size(); ++k) {
+        std::vector<float>& a = surfs[r][k].out->depth.data;
+        const std::vector<float>& b = own[q][r][k].data;
+        for (std::size_t i = 0; i < a.size(); ++i)
+          if (!std::isnan(b[i]) && !(std::fabs(a[i]) <= std::fabs(b[i]))) a[i] = b[i];
+      }
+  own.clear();
   ctx.check_cancel();
   std::vector<OcclusionResult> out;
   for (std::size_t r = 0; r < rps.size(); ++r) {
