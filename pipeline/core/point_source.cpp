@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/core/parallel.hpp"
 
 namespace roomtrace {
 
@@ -177,15 +178,24 @@ void for_each_near(const PointSource& src, const std::vector<float>& seeds, doub
           want[k].push_back(s);
           filter[bit(k) >> 6] |= 1ull << (bit(k) & 63);
         }
+  // Each chunk's points are looked up on every core, in parts; f then sees the hits in
+  // point order on this thread (sums come out the same whatever the threads).
+  const int nt = thread_count(0);
+  std::vector<std::vector<std::pair<std::uint32_t, const std::vector<std::uint32_t>*>>> hits(static_cast<std::size_t>(nt));
   src.for_each([&](const PointChunk& c) {
-    for (std::size_t j = 0; j < c.n; ++j) {
-      const float* r = c.xyz + 3 * j;
-      const std::uint64_t k = key(r, 0, 0, 0);
-      if (!((filter[bit(k) >> 6] >> (bit(k) & 63)) & 1)) continue;
-      auto it = want.find(k);
-      if (it != want.end())
-        for (auto s : it->second) f(s, r);
-    }
+    const std::size_t per = (c.n + nt - 1) / nt;
+    parallel_for(hits.size(), nt, [&](std::size_t t) {
+      hits[t].clear();
+      for (std::size_t j = t * per, e = std::min(c.n, (t + 1) * per); j < e; ++j) {
+        const std::uint64_t k = key(c.xyz + 3 * j, 0, 0, 0);
+        if (!((filter[bit(k) >> 6] >> (bit(k) & 63)) & 1)) continue;
+        auto it = want.find(k);
+        if (it != want.end()) hits[t].push_back({static_cast<std::uint32_t>(j), &it->second});
+      }
+    });
+    for (const auto& h : hits)
+      for (const auto& [j, seeds_here] : h)
+        for (auto s : *seeds_here) f(s, c.xyz + 3 * j);
   });
 }
 
