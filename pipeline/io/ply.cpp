@@ -212,6 +212,7 @@ class PlyReader {
         seen[s.axis] = true;
         continue;
       }
+      if (opt_.xyz_only) continue;
       Attribute& a = cloud_.attribute(s.name, s.components);
       t[i].attr = cloud_.index_of(a.name);
       t[i].comp = s.component;

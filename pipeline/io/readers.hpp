@@ -26,6 +26,8 @@ struct ReadOptions {
   std::function<void(std::uint64_t points)> on_header;
   // Stop after the header: every scan comes back with no points (a job's points counted up front).
   bool header_only = false;
+  // Positions only, every other property skipped (a job spills xyz and nothing else). PLY.
+  bool xyz_only = false;
   // Bytes of this file read so far, called once per read window (1 MiB): the job's progress.
   std::function<void(std::uint64_t bytes)> on_bytes;
 };

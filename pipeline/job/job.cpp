@@ -160,19 +160,20 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
 
 namespace {
 // The manifest and read options of a job's inputs, handed to fn.
-void with_inputs(const JobInputs& a, const std::function<void(const io::Manifest*, const io::ReadOptions&)>& fn) {
+void with_inputs(const JobInputs& a, const std::function<void(const io::Manifest*, const io::ReadOptions&)>& fn, bool xyz_only = false) {
   if (a.files.empty() && a.manifest.empty()) throw InputError("give at least one INPUT file or --manifest");
   std::unique_ptr<io::Manifest> m;
   if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
   io::ReadOptions ro;
   ro.format = a.format;
   ro.columns = a.columns;
+  ro.xyz_only = xyz_only;
   fn(m.get(), ro);
 }
-void each_input(const JobInputs& a, const std::function<void(io::Scan&&)>& each, const Context& ctx = {}) {
+void each_input(const JobInputs& a, const std::function<void(io::Scan&&)>& each, const Context& ctx = {}, bool xyz_only = false) {
   with_inputs(a, [&](const io::Manifest* m, const io::ReadOptions& ro) {
     io::for_each_input(a.files, m, ro, each, [&](double f) { ctx.progress("io", 100 * f); });
-  });
+  }, xyz_only);
 }
 }  // namespace
 
@@ -205,7 +206,7 @@ SpilledInputs spill_inputs(const JobInputs& a, const std::string& path, const Co
     r.points->add_scan(xyz.data(), s.cloud.size());
     s.cloud = PointCloud();
     malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
-  }, ctx);
+  }, ctx, /*xyz_only=*/true);
   if (!r.points) r.points = std::make_unique<SpilledPoints>(path, Vec3d{0, 0, 0});
   r.points->finish();
   return r;
@@ -239,6 +240,11 @@ void set_job_threads(int n) {
 
 JobResult run_job(const JobInputs& in, const JobOptions& given, const std::string& out_dir, const Context& ctx) {
   given.check();
+  // One heap for every thread: the parallel stages' workers allocate (voxel parts, kept
+  // points), and a thread arena's top is never given back by malloc_trim, so each stage's
+  // peak would carry the last one's leftovers (large: +40 MiB at planes and occlusion).
+  // Measured on large: the same user and system time as with per-thread arenas.
+  mallopt(M_ARENA_MAX, 1);
   JobOptions opt = given;  // the whole job is validated before heavy work
   fs::create_directories(out_dir);
   json timings = json::object(), memory = json::object();
