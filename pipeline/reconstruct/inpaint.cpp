@@ -197,8 +197,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
   // in the chunk's order (the file is the same whatever the threads).
   const int nt = thread_count(0);
   struct Kept {
-    Vec3d p;
-    std::uint32_t k;
+    std::uint32_t j, k;  // point of the chunk, surface
   };
   std::vector<std::vector<Kept>> kept(static_cast<std::size_t>(nt));
   std::vector<float> kind(ns);
@@ -220,12 +219,15 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
         for (auto k : near_of(p)) {
           std::uint8_t l;
           if (std::fabs(plane_dist(k, p)) > band[k] || !in_surface(k, p, l)) continue;
-          out.push_back({p, k});
+          out.push_back({static_cast<std::uint32_t>(j), k});
         }
       }
     });
     for (const auto& part : kept) {
-      for (const Kept& h : part) add(h.p, kind[h.k], static_cast<float>(h.k), 0.f);
+      for (const Kept& h : part) {
+        const float* q = c.xyz + 3 * h.j;
+        add(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, kind[h.k], static_cast<float>(h.k), 0.f);
+      }
       sum.measured += part.size();
     }
   });
