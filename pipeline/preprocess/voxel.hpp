@@ -52,10 +52,17 @@ class OccupancyGrid {
   static OccupancyGrid empty(double voxel_size, const Vec3d& lo, const Vec3d& hi, std::uint64_t max_bytes = 2ull << 30);
   // Marks the voxel of a local position; positions outside the grid are left out.
   void add(const float* p) {
-    const std::int64_t ix = index(p[0], 0), iy = index(p[1], 1), iz = index(p[2], 2);
-    if (ix < 0 || iy < 0 || iz < 0 || ix >= nx_ || iy >= ny_ || iz >= nz_) return;
+    // index()'s voxels without its floor calls (a storey's pass makes billions of these):
+    // truncation is floor for x >= 0, and every x < 0 is outside.
+    const double x = (p[0] - min_[0]) * inv_, y = (p[1] - min_[1]) * inv_, z = (p[2] - min_[2]) * inv_;
+    if (!(x >= 0 && y >= 0 && z >= 0)) return;
+    const std::int64_t ix = static_cast<std::int64_t>(x), iy = static_cast<std::int64_t>(y), iz = static_cast<std::int64_t>(z);
+    if (ix >= nx_ || iy >= ny_ || iz >= nz_) return;
     std::uint64_t k = (static_cast<std::uint64_t>(iz) * ny_ + iy) * nx_ + ix;
-    bits_[k >> 6] |= 1ull << (k & 63);
+    std::uint64_t& w = bits_[k >> 6];
+    const std::uint64_t b = 1ull << (k & 63);
+    if (w & b) return;  // its block is marked already
+    w |= b;
     k = (static_cast<std::uint64_t>(iz >> kCoarseBits) * cny_ + (iy >> kCoarseBits)) * cnx_ + (ix >> kCoarseBits);
     coarse_[k >> 6] |= 1ull << (k & 63);
   }
