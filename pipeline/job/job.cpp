@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <future>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -380,6 +382,21 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       }
     return 0;
   });
+  // The surface images depend on the labels alone (openings in them now): they are encoded
+  // on every core while inpainting runs, the largest first so that the floor and ceiling do
+  // not end up on one (zlib is the cost; inpainting leaves a core idle in its serial parts).
+  std::atomic<std::size_t> images_done{0};
+  std::future<void> images = std::async(std::launch::async, [&] {
+    std::vector<std::size_t> big(occ.surfaces.size());
+    for (std::size_t k = 0; k < big.size(); ++k) big[k] = k;
+    std::stable_sort(big.begin(), big.end(), [&](std::size_t a, std::size_t b) { return occ.surfaces[a].labels.data.size() > occ.surfaces[b].labels.data.size(); });
+    fs::create_directories(fs::path(out_dir) / "surfaces");
+    parallel_for(big.size(), 0, [&](std::size_t j) {
+      ctx.check_cancel();
+      write_surface_images(occ.surfaces[big[j]], (fs::path(out_dir) / "surfaces").string());
+      ++images_done;
+    });
+  });
   // The last pass: the measured surface points into reconstructed.ply, and the points beside
   // the doors for their leaves.
   JobResult res;
@@ -407,19 +424,12 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     return jrooms[0]["surfaces"][k];
   };
   stage("export.images", [&] {
-    // PNG encoding (zlib level 9) is the cost: the surfaces are encoded on every core, the
-    // largest first so that the floor and ceiling do not end up on one.
-    std::vector<std::size_t> big(occ.surfaces.size());
-    for (std::size_t k = 0; k < big.size(); ++k) big[k] = k;
-    std::stable_sort(big.begin(), big.end(), [&](std::size_t a, std::size_t b) { return occ.surfaces[a].labels.data.size() > occ.surfaces[b].labels.data.size(); });
-    std::atomic<std::size_t> done{0};
-    fs::create_directories(fs::path(out_dir) / "surfaces");
-    parallel_for(big.size(), 0, [&](std::size_t j) {
-      ctx.check_cancel();
-      write_surface_images(occ.surfaces[big[j]], (fs::path(out_dir) / "surfaces").string());
-      ctx.progress("export.images", 100.0 * ++done / big.size());
-    });
+    // Encoded while inpainting ran: what is left of it is waited for here.
+    const double n = static_cast<double>(std::max<std::size_t>(1, occ.surfaces.size()));
+    while (images.wait_for(std::chrono::milliseconds(50)) != std::future_status::ready) ctx.progress("export.images", 50 * images_done / n);
+    images.get();
     for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
+      ctx.progress("export.images", 50 + 50 * k / n);
       const SurfaceLabels& s = occ.surfaces[k];
       json& js = surface_json(k);
       js["grid"] = to_json(s.grid);
