@@ -113,17 +113,18 @@ void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) co
   };
   // The next chunk is read (and rotated) on a thread of its own while f works on this one:
   // two chunk buffers held instead of one.
+  std::size_t most = 0;
+  for (const Part& p : parts) most = std::max(most, p.n);
   std::vector<float> buf[2];
+  for (auto& b : buf) b.resize(3 * most);  // once each: a grown buffer would leave its old block behind
   std::thread next;
   std::exception_ptr read_error;
   try {
-    if (!parts.empty()) buf[0].resize(3 * parts[0].n), load(parts[0], buf[0].data());
+    if (!parts.empty()) load(parts[0], buf[0].data());
     for (std::size_t q = 0; q < parts.size(); ++q) {
       float* cur = buf[q & 1].data();
       if (q + 1 < parts.size()) {
-        std::vector<float>& b = buf[(q + 1) & 1];
-        b.resize(3 * kChunk);
-        next = std::thread([&, q, nb = b.data()] {
+        next = std::thread([&, q, nb = buf[(q + 1) & 1].data()] {
           try {
             load(parts[q + 1], nb);
           } catch (...) {
