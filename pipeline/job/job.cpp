@@ -1,6 +1,9 @@
 #include "pipeline/job/job.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <future>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -159,19 +162,20 @@ void read_job_options(const json& j, const std::string& where, JobOptions& o) {
 
 namespace {
 // The manifest and read options of a job's inputs, handed to fn.
-void with_inputs(const JobInputs& a, const std::function<void(const io::Manifest*, const io::ReadOptions&)>& fn) {
+void with_inputs(const JobInputs& a, const std::function<void(const io::Manifest*, const io::ReadOptions&)>& fn, bool xyz_only = false) {
   if (a.files.empty() && a.manifest.empty()) throw InputError("give at least one INPUT file or --manifest");
   std::unique_ptr<io::Manifest> m;
   if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
   io::ReadOptions ro;
   ro.format = a.format;
   ro.columns = a.columns;
+  ro.xyz_only = xyz_only;
   fn(m.get(), ro);
 }
-void each_input(const JobInputs& a, const std::function<void(io::Scan&&)>& each, const Context& ctx = {}) {
+void each_input(const JobInputs& a, const std::function<void(io::Scan&&)>& each, const Context& ctx = {}, bool xyz_only = false) {
   with_inputs(a, [&](const io::Manifest* m, const io::ReadOptions& ro) {
     io::for_each_input(a.files, m, ro, each, [&](double f) { ctx.progress("io", 100 * f); });
-  });
+  }, xyz_only);
 }
 }  // namespace
 
@@ -204,7 +208,7 @@ SpilledInputs spill_inputs(const JobInputs& a, const std::string& path, const Co
     r.points->add_scan(xyz.data(), s.cloud.size());
     s.cloud = PointCloud();
     malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
-  }, ctx);
+  }, ctx, /*xyz_only=*/true);
   if (!r.points) r.points = std::make_unique<SpilledPoints>(path, Vec3d{0, 0, 0});
   r.points->finish();
   return r;
@@ -241,6 +245,11 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   std::error_code stale;
   fs::remove(fs::path(out_dir) / "points.spill.tmp", stale);
   given.check();
+  // One heap for every thread: the parallel stages' workers allocate (voxel parts, kept
+  // points), and a thread arena's top is never given back by malloc_trim, so each stage's
+  // peak would carry the last one's leftovers (large: +40 MiB at planes and occlusion).
+  // Measured on large: the same user and system time as with per-thread arenas.
+  mallopt(M_ARENA_MAX, 1);
   JobOptions opt = given;  // the whole job is validated before heavy work
   fs::create_directories(out_dir);
   json timings = json::object(), memory = json::object();
@@ -379,6 +388,21 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       }
     return 0;
   });
+  // The surface images depend on the labels alone (openings in them now): they are encoded
+  // on every core while inpainting runs, the largest first so that the floor and ceiling do
+  // not end up on one (zlib is the cost; inpainting leaves a core idle in its serial parts).
+  std::atomic<std::size_t> images_done{0};
+  std::future<void> images = std::async(std::launch::async, [&] {
+    std::vector<std::size_t> big(occ.surfaces.size());
+    for (std::size_t k = 0; k < big.size(); ++k) big[k] = k;
+    std::stable_sort(big.begin(), big.end(), [&](std::size_t a, std::size_t b) { return occ.surfaces[a].labels.data.size() > occ.surfaces[b].labels.data.size(); });
+    fs::create_directories(fs::path(out_dir) / "surfaces");
+    parallel_for(big.size(), 0, [&](std::size_t j) {
+      ctx.check_cancel();
+      write_surface_images(occ.surfaces[big[j]], (fs::path(out_dir) / "surfaces").string());
+      ++images_done;
+    });
+  });
   // The last pass: the measured surface points into reconstructed.ply, and the points beside
   // the doors for their leaves.
   JobResult res;
@@ -406,11 +430,13 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     return jrooms[0]["surfaces"][k];
   };
   stage("export.images", [&] {
+    // Encoded while inpainting ran: what is left of it is waited for here.
+    const double n = static_cast<double>(std::max<std::size_t>(1, occ.surfaces.size()));
+    while (images.wait_for(std::chrono::milliseconds(50)) != std::future_status::ready) ctx.progress("export.images", 50 * images_done / n);
+    images.get();
     for (std::size_t k = 0; k < occ.surfaces.size(); ++k) {
-      ctx.check_cancel();
-      ctx.progress("export.images", 100.0 * k / occ.surfaces.size());
+      ctx.progress("export.images", 50 + 50 * k / n);
       const SurfaceLabels& s = occ.surfaces[k];
-      write_surface_images(s, (fs::path(out_dir) / "surfaces").string());
       json& js = surface_json(k);
       js["grid"] = to_json(s.grid);
       js["labels_image"] = "surfaces/" + s.id + "_labels.png";
