@@ -232,15 +232,22 @@ TEST(RealData, ScanNetWithoutItsTopHasNoCeilingAndSaysSo) {
   }
 }
 
-// Without a ceiling the room is open at the top and the warning says why (allow_missing_ceiling,
-// the default); with it off the room is refused.
-TEST(Room, MissingCeilingAllowedGivesAnOpenRoomAndAWarning) {
+namespace {
+// Generated office seed 9 at a coarse step: its one scan.
+io::Scan office9_scan() {
   rt_test::TempDir d;
   SynthOptions so;
   so.preset = "office", so.seed = 9, so.step_deg = 0.3, so.cell = 0.1;
   run_synth(so, d.path().string());
   io::Manifest m = io::load_manifest(d.file("scans.json"));
-  io::Scan s = io::read_inputs({}, &m)[0];
+  return io::read_inputs({}, &m)[0];
+}
+}  // namespace
+
+// Without a ceiling the room is open at the top and the warning says why (allow_missing_ceiling,
+// the default); with it off the room is refused.
+TEST(Room, MissingCeilingAllowedGivesAnOpenRoomAndAWarning) {
+  io::Scan s = office9_scan();
   std::vector<std::size_t> keep;
   for (std::size_t i = 0; i < s.cloud.size(); ++i)
     if (s.cloud.world(i)[2] < 2.6) keep.push_back(i);  // the ceiling (about 2.8 m) is cut away
@@ -264,12 +271,7 @@ TEST(Room, MissingCeilingAllowedGivesAnOpenRoomAndAWarning) {
 // and the half metre of floor and ceiling before it are cut away. The room still comes out,
 // closed along a line just past the floor seen, and that wall says it was not seen.
 TEST(Room, OpenSideIsClosedAndFlaggedUnseen) {
-  rt_test::TempDir d;
-  SynthOptions so;
-  so.preset = "office", so.seed = 9, so.step_deg = 0.3, so.cell = 0.1;
-  run_synth(so, d.path().string());
-  io::Manifest m = io::load_manifest(d.file("scans.json"));
-  io::Scan s = io::read_inputs({}, &m)[0];
+  io::Scan s = office9_scan();
   PointCloud full = voxel_reduce(s.cloud, VoxelOptions{});
   RoomModel whole = build_room(full, detect_planes_rht(full, RhtOptions{}), {*s.cloud.origin}, RoomOptions{});
   double x0 = 1e9, x1 = -1e9, y1 = -1e9;
