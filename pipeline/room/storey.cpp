@@ -732,10 +732,18 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     const double w = perim[f] > 0 ? walled[f] / perim[f] : 0;
     return evidence[f] >= 0.25 && w >= 0.3 && w <= 0.6;
   };
+  // A wall's seen run may stop a bin short of the wall it meets, and another line crossing there
+  // leaves a few cm of unsupported edge at the corner: a gap that narrow between two walls is no
+  // passage (a door is door_min_width or more), so it joins no rooms.
+  std::vector<char> vwall(cx.vertices.size(), 0);
+  for (std::size_t k = 0; k < cx.edges.size(); ++k)
+    if (support[k] >= 0.5) vwall[cx.edges[k].v0] = vwall[cx.edges[k].v1] = 1;
+  const double no_passage = 0.5 * opt.door_min_width;
   for (std::size_t k = 0; k < cx.edges.size(); ++k) {
     const plan::Edge& e = cx.edges[k];
     if (e.left < 0 || e.right < 0 || !in[e.left] || !in[e.right]) continue;
     if (support[k] >= 0.5) continue;
+    if (elen[k] < no_passage && vwall[e.v0] && vwall[e.v1] && edge_cand[k] >= 0) continue;
     // A small face that is inside by its neighbours' pull, not by its own evidence (the
     // inside of a wall by a door), joins no room.
     // (A sliver with no cell centre in it has no evidence of its own and joins.)

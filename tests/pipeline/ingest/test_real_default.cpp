@@ -2,7 +2,9 @@
 // ../shared/data (third-party; never committed). Skipped when absent.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "pipeline/job/job.hpp"
 #include "tests/test_util.hpp"
@@ -55,6 +57,44 @@ TEST(RealData, TlsMultiroomDefaultPicksSparse) {
     EXPECT_EQ(count_kind(r, "floor"), 1);
     EXPECT_GE(count_kind(r, "wall"), 3);
   }
+}
+
+// The larger laser floor: walls a bin short of the wall they meet leave a few cm of corner
+// that no one passes through; the rooms behind them are rooms of their own (10 before that
+// rule, 11 now, about 15-16 enclosed by full-height walls in a slice under the ceiling), and
+// no two rooms share floor.
+TEST(RealData, TlsMultiroomSample3RoomsApart) {
+  RT_REQUIRE_SHARED_DATA();
+  rt_test::TempDir d;
+  json m = run_default("tls_multiroom/sample3.ply", d);
+  EXPECT_GE(m["rooms"].size(), 11u);
+  // Overlap by rasterising every room at 10 cm: a cell in two rooms is shared floor.
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (auto& r : m["rooms"])
+    for (auto& p : r["polygon"]) {
+      x0 = std::min(x0, p[0].get<double>()), x1 = std::max(x1, p[0].get<double>());
+      y0 = std::min(y0, p[1].get<double>()), y1 = std::max(y1, p[1].get<double>());
+    }
+  const double c = 0.1;
+  const int nx = static_cast<int>((x1 - x0) / c) + 1, ny = static_cast<int>((y1 - y0) / c) + 1;
+  std::vector<int> owners(static_cast<std::size_t>(nx) * ny, 0);
+  long inside = 0, shared = 0;
+  for (auto& r : m["rooms"]) {
+    const auto& poly = r["polygon"];
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        const double x = x0 + (i + 0.5) * c, y = y0 + (j + 0.5) * c;
+        bool in = false;
+        for (std::size_t a = 0, b = poly.size() - 1; a < poly.size(); b = a++) {
+          const double xa = poly[a][0], ya = poly[a][1], xb = poly[b][0], yb = poly[b][1];
+          if ((ya > y) != (yb > y) && x < xa + (y - ya) * (xb - xa) / (yb - ya)) in = !in;
+        }
+        if (in) ++owners[static_cast<std::size_t>(j) * nx + i];
+      }
+  }
+  for (int o : owners) inside += o > 0, shared += o > 1;
+  EXPECT_GT(inside, 0);
+  EXPECT_LT(shared, inside / 200) << shared << " of " << inside << " cells in two rooms";
 }
 
 // The outdoor street (3DTK) is refused by the default command: no interior.
