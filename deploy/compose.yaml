@@ -15,7 +15,9 @@ services:
     volumes:
       - pgdata:/var/lib/postgresql/data
     healthcheck:
-      test: ["CMD", "pg_isready", "-U", "roomtrace"]
+      # Over TCP: on a new volume the image's init server answers on the socket only, and a
+      # daemon started then cannot connect and exits.
+      test: ["CMD", "pg_isready", "-h", "127.0.0.1", "-U", "roomtrace", "-d", "roomtrace"]
       interval: 2s
       retries: 30
 
