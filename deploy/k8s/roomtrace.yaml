@@ -31,7 +31,8 @@ spec:
       terminationGracePeriodSeconds: 40   # SIGTERM: running jobs go back to the queue
       containers:
         - name: roomtrace
-          image: roomtrace:latest
+          image: roomtrace:latest             # or your registry's REGISTRY/roomtrace:TAG
+          imagePullPolicy: IfNotPresent       # :latest is otherwise pulled on every start, and a local image is in no registry
           args: ["serve", "--data", "/data", "--config", "/etc/roomtrace/config.json", "--listen", "0.0.0.0:8080"]
           command: ["/usr/local/bin/roomtrace"]
           env:
