@@ -32,6 +32,7 @@ PKGS=(
   liblzf-dev
   libssl-dev
   wrk                                # tests/bench/bench_server.sh
+  python3-yaml                       # tests/deploy/test_deploy.py reads the compose and k8s files
   chromium                           # the dashboard's browser test (driven by playwright-core)
 )
 
@@ -53,10 +54,16 @@ echo "install-deps.sh: all ${#PKGS[@]} packages present"
 # npm packages, pinned by their package-lock.json: web/ holds three.js, which the build
 # embeds into the daemon (the dashboard); tools/ the test tools (Khronos glTF validator,
 # web-ifc, web-e57, playwright-core, @readme/openapi-parser). Node comes from the machine or Debian.
+# The Dockerfile's runtime stage runs this script alone (/tmp/install-deps.sh): no source
+# tree, no npm packages to install.
+root="$(cd "$(dirname "$0")/.." && pwd)"
+if [ ! -f "$root/web/package-lock.json" ] && [ ! -f "$root/tools/package-lock.json" ]; then
+  echo "install-deps.sh: no web/ or tools/ beside $(dirname "$0"): no npm packages"
+  exit 0
+fi
 if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
   apt-get install -y -q --no-install-recommends nodejs npm
 fi
-root="$(cd "$(dirname "$0")/.." && pwd)"
 for dir in "$root/web" "$root/tools"; do
   # npm ci again whenever the lock file is newer than what is installed.
   if [ ! -f "$dir/node_modules/.package-lock.json" ] || [ "$dir/package-lock.json" -nt "$dir/node_modules/.package-lock.json" ]; then
