@@ -95,3 +95,14 @@ find_program(NODE_PROGRAM node REQUIRED)
 add_test(NAME dashboard_browser COMMAND ${NODE_PROGRAM} ${CMAKE_CURRENT_SOURCE_DIR}/integration/dashboard_test.cjs)
 set_tests_properties(dashboard_browser PROPERTIES TIMEOUT 1500
   ENVIRONMENT "NODE_PATH=${PROJECT_SOURCE_DIR}/tools/node_modules;ROOMTRACE_BIN=${CMAKE_BINARY_DIR}/bin/roomtrace")
+
+# The deploy files on this machine (no Docker engine, no Kubernetes): compose.yaml's topology
+# run natively (a private PostgreSQL set up as its postgres service says, the two daemon services
+# with the image's entrypoint and their environment and config), the k8s manifests against the
+# daemon. Debian's python3 (python3-yaml); a cluster of its own each.
+find_program(DEBIAN_PYTHON3 python3 HINTS /usr/bin NO_DEFAULT_PATH REQUIRED)
+foreach(what compose k8s)
+  add_test(NAME deploy_${what} COMMAND ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/deploy/test_deploy.py ${what} ${CMAKE_BINARY_DIR}/bin/roomtrace
+           ${PROJECT_SOURCE_DIR})
+  set_tests_properties(deploy_${what} PROPERTIES TIMEOUT 180)
+endforeach()
