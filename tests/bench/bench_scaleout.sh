@@ -5,13 +5,20 @@
 # every core (job_threads 0, the default); status reads (wrk) from a daemon while jobs
 # run; the failover time of a job whose daemon is killed (-9). Every figure is the median
 # of REPS runs (1- and 2-daemon drains interleaved, so a change of the machine's load
-# hits both alike); the load average is printed with each.
+# hits both alike); the load average is printed with each. Each drain's CPU-seconds (user +
+# sys, tests/bench/cpu_account.py): the whole machine (/proc/stat, other users included) and
+# the benchmark's own processes split into the daemons, the job processes they spawn,
+# PostgreSQL and this script (curl, psql, python); per job and as busy cores.
 #   bash tests/bench/bench_scaleout.sh [build/bin/roomtrace] [jobs=40] [reps=3]
 #   THREADS="1 0"  the job_threads values the drain is measured with
 #   SECTIONS="drain reads failover"  which measurements run
+#   BIN_B=other/roomtrace  drains of a second binary interleaved with the first's (before/after)
 set -euo pipefail
 shopt -s inherit_errexit  # a failing command inside $(...) stops the run too
 BIN=$(realpath "${1:-build/bin/roomtrace}")
+BIN_A=$BIN
+BIN_B=${BIN_B:+$(realpath "$BIN_B")}
+ACCT="$(dirname "$(realpath "$0")")/cpu_account.py"
 N=${2:-40}
 REPS=${3:-3}
 THREADS=${THREADS:-1 0}
@@ -60,39 +67,93 @@ start() {
 upload() { curl -sf -X POST -H 'Content-Type: application/octet-stream' --data-binary @"$T/scene/scan_000.ply" "$1/v1/uploads" | python3 -c "import json,sys; print(json.load(sys.stdin)['id'])"; }
 job() { curl -sf -X POST -H 'Content-Type: application/json' -d "{\"scans\":[{\"upload\":\"$2\",\"origin\":$ORIGIN}]}" "$1/v1/jobs" | python3 -c "import json,sys; print(json.load(sys.stdin)['id'])"; }
 now() { date +%s.%N; }
+# A sleep without a process (read times out on a pipe that never speaks): the drain's poll
+# would otherwise fork a sleep 10 times a second, CPU booked to the benchmark.
+exec {NAP}<> <(:)
+nap() { read -r -t "$1" -u "$NAP" _ || true; }
 
 # drain DAEMONS JOB_THREADS SEQ: N jobs queued while the daemons are up (database qSEQ);
-# prints the seconds until all are successful
+# prints the seconds until all are successful, and writes to $T/cpu.SEQ what the drain cost
+# in CPU-seconds (cpu_account.py: the daemons, their job processes, PostgreSQL, this script).
 drain() {
   local db="q$3" root="$T/drain$3" urls=()
   psql postgres "CREATE DATABASE $db"
   for k in $(seq "$1"); do urls+=("$(start "$db" "$root" "d$k" 30 "$2")"); done
   local up; up=$(upload "${urls[0]}")
+  local dpids; dpids=$(cat "$root"/*.daemon-pid | paste -sd,)
+  local groups=("daemons=$dpids" "postgres=$(head -1 "$T/pg/postmaster.pid")" "bench=$$")
+  # One psql session polls the queue: a psql per look would fork a backend each time, CPU
+  # that would be booked to PostgreSQL against the jobs.
+  coproc POLL { "$PGBIN/psql" -X -q -t -A "postgresql://roomtrace@127.0.0.1:$PORT/$db"; }
+  python3 "$ACCT" snap "${groups[@]}" > "$root/cpu0.json"
   local t0; t0=$(now)
   for i in $(seq "$N"); do
     curl -sf -o /dev/null -X POST -H 'Content-Type: application/json' -d "{\"scans\":[{\"upload\":\"$up\",\"origin\":$ORIGIN}]}" "${urls[$((i % $1))]}/v1/jobs"
   done
-  until [ "$(psql "$db" "SELECT COUNT(*) FROM jobs WHERE status = 'successful'")" = "$N" ]; do
-    [ "$(psql "$db" "SELECT COUNT(*) FROM jobs WHERE status IN ('failed', 'dismissed')")" = "0" ] || { echo "drain: a job failed" >&2; exit 1; }
-    sleep 0.1
+  local line
+  while :; do
+    echo "SELECT COUNT(*) FILTER (WHERE status = 'successful'), COUNT(*) FILTER (WHERE status IN ('failed', 'dismissed')) FROM jobs;" >&"${POLL[1]}"
+    read -r line <&"${POLL[0]}"
+    [ "${line%|*}" = "$N" ] && break
+    [ "${line#*|}" = "0" ] || { echo "drain: a job failed" >&2; exit 1; }
+    nap 0.1
   done
-  python3 -c "print(round($(now) - $t0, 2))"
+  local t1; t1=$(now)
+  python3 "$ACCT" snap "${groups[@]}" > "$root/cpu1.json"
+  exec {POLL[1]}>&-
+  wait "$POLL_PID" 2> /dev/null || true
+  python3 "$ACCT" diff "$root/cpu0.json" "$root/cpu1.json" "$N" > "$T/cpu.$3"
+  python3 -c "print(round($t1 - $t0, 2))"
   killall_in "$root"
+}
+# cpu_line SEQ: the drain's account in one line
+cpu_line() {
+  python3 - "$T/cpu.$1" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1]))
+print(f"cpu-s: daemons {c['daemons']:.2f}, jobs {c['jobs']:.2f}, postgres {c['postgres']:.2f}, bench {c['bench']:.2f} = {c['ours']:.2f} "
+      f"({c['per_job']:.3f}/job, job processes {c['job_per_job']:.3f}/job, daemons+postgres {c['side_per_job']:.3f}/job); "
+      f"{c['cores']:.2f} busy cores of ours, machine {c['machine_cores']:.2f}")
+PY
+}
+# cpu_median FILE...: medians of the drains' accounts
+cpu_median() {
+  python3 - "$@" <<'PY'
+import json, statistics, sys
+cs = [json.load(open(p)) for p in sys.argv[1:]]
+m = {k: statistics.median(c[k] for c in cs) for k in cs[0]}
+print(f"    cpu-s (medians): daemons {m['daemons']:.2f}, jobs {m['jobs']:.2f}, postgres {m['postgres']:.2f}, bench {m['bench']:.2f}, ours {m['ours']:.2f}, "
+      f"machine {m['machine']:.2f}; per job {m['per_job']:.3f} (job processes {m['job_per_job']:.3f}, daemons+postgres {m['side_per_job']:.3f}); "
+      f"busy cores {m['cores']:.2f} (machine {m['machine_cores']:.2f})")
+PY
 }
 
 if want drain; then
 echo "== drain of $N small jobs (office seed 31, step 0.4), daemons x 1 worker, $(nproc) cores, median of $REPS"
 dbn=0
 for th in $THREADS; do
-  t1s=() t2s=()
+  declare -A t1s=() t2s=() c1s=() c2s=()
   for r in $(seq "$REPS"); do
-    dbn=$((dbn + 2))
-    l0=$(load); a=$(drain 1 "$th" "$dbn"); l1=$(load); b=$(drain 2 "$th" "$((dbn + 1))"); l2=$(load)
-    t1s+=("$a") t2s+=("$b")
-    echo "  job_threads $th run $r: 1 daemon $a s, 2 daemons $b s ($(python3 -c "print(f'{$a/$b:.2f}')")x); load $l0 / $l1 / $l2"
+    for which in A ${BIN_B:+B}; do
+      [ "$which" = A ] && BIN=$BIN_A || BIN=$BIN_B
+      dbn=$((dbn + 2))
+      l0=$(load); a=$(drain 1 "$th" "$dbn"); l1=$(load); b=$(drain 2 "$th" "$((dbn + 1))"); l2=$(load)
+      t1s[$which]+="$a " t2s[$which]+="$b " c1s[$which]+="$T/cpu.$dbn " c2s[$which]+="$T/cpu.$((dbn + 1)) "
+      echo "  ${BIN_B:+$which: }job_threads $th run $r: 1 daemon $a s, 2 daemons $b s ($(python3 -c "print(f'{$a/$b:.2f}')")x); load $l0 / $l1 / $l2"
+      echo "    1 daemon:  $(cpu_line "$dbn")"
+      echo "    2 daemons: $(cpu_line "$((dbn + 1))")"
+    done
   done
-  T1=$(median "${t1s[@]}") T2=$(median "${t2s[@]}")
-  python3 -c "print(f'job_threads $th: 1 daemon: $T1 s ({$N/$T1:.2f} jobs/s); 2 daemons: $T2 s ({$N/$T2:.2f} jobs/s); speed-up {$T1/$T2:.2f}x (medians)')"
+  for which in A ${BIN_B:+B}; do
+    [ "$which" = A ] && BIN=$BIN_A || BIN=$BIN_B
+    [ -n "$BIN_B" ] && echo "$which = $BIN"
+    # shellcheck disable=SC2086  # the lists are space-separated on purpose
+    T1=$(median ${t1s[$which]}) T2=$(median ${t2s[$which]})
+    python3 -c "print(f'job_threads $th: 1 daemon: $T1 s ({$N/$T1:.2f} jobs/s); 2 daemons: $T2 s ({$N/$T2:.2f} jobs/s); speed-up {$T1/$T2:.2f}x (medians)')"
+    # shellcheck disable=SC2086
+    { echo "  1 daemon:"; cpu_median ${c1s[$which]}; echo "  2 daemons:"; cpu_median ${c2s[$which]}; }
+  done
+  unset t1s t2s c1s c2s
 done
 
 fi
