@@ -3,13 +3,13 @@
 
 #include <algorithm>
 #include <cmath>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "pipeline/core/atomic_file.hpp"
+#include "pipeline/imageio/png.hpp"
 
 namespace roomtrace::exporter {
 using nlohmann::json;
@@ -106,9 +106,9 @@ void write_plan_png(const json& model, const std::string& path, int max_side) {
   cv::putText(img, bar_m == 5 ? "5 m" : "1 m", b1 + cv::Point(8, 5), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   cv::putText(img, "walls: dark (dashed: none seen)  windows: blue  doors: brown  scanners: red", cv::Point(std::min(W - 10, b1.x + 60), H - 11),
               cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(60, 60, 60), 1, cv::LINE_AA);
-  std::vector<unsigned char> buf;
-  if (!cv::imencode(".png", img, buf)) throw std::runtime_error("plan: PNG encoding failed");
-  write_text_atomic(path, std::string(buf.begin(), buf.end()));
+  cv::Mat rgb;
+  cv::cvtColor(img, rgb, cv::COLOR_BGR2RGB);
+  write_text_atomic(path, encode_png_rgb_fast(rgb.cols, rgb.rows, rgb.data, rgb.step));
 }
 
 }  // namespace roomtrace::exporter
