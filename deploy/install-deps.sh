@@ -16,6 +16,7 @@ PKGS=(
   libcgal-dev libgmp-dev libmpfr-dev
   libboost-dev libboost-system-dev libboost-filesystem-dev   # 1.74: CGAL 5.5 on Debian 12 needs it
   libopencv-dev
+  libpng-dev zlib1g-dev              # PNG images (pipeline/imageio: libpng, not OpenCV's codecs)
   nlohmann-json3-dev
   libassimp-dev
   libtinygltf-dev
