@@ -8,6 +8,7 @@
 #include <numeric>
 #include <exception>
 #include <thread>
+#include <fcntl.h>
 #include <unistd.h>
 
 #include "pipeline/core/error.hpp"
@@ -142,6 +143,30 @@ void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) co
     throw;
   }
   std::fclose(in);
+}
+
+std::vector<float> SpilledPoints::fetch(const std::vector<std::size_t>& idx) const {
+  if (f_ || idx.size() * 64 > n_) return PointSource::fetch(idx);  // still being written, or most of the file
+  const int fd = ::open(path_.c_str(), O_RDONLY);
+  if (fd < 0) throw InputError(path_ + ": cannot reopen the points' spill file: " + std::strerror(errno));
+  // In file order: the reads go forward through it.
+  std::vector<std::size_t> order(idx.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return idx[a] < idx[b]; });
+  std::vector<float> out(3 * idx.size());
+  for (std::size_t k : order) {
+    float* q = &out[3 * k];
+    if (idx[k] >= n_ || ::pread(fd, q, 12, static_cast<off_t>(12 * idx[k])) != 12) {
+      ::close(fd);
+      throw InputError(path_ + ": the points' spill file is shorter than written");
+    }
+    if (rotated_) {  // as for_each rotates a chunk
+      const double x = q[0], y = q[1], z = q[2];
+      for (int r = 0; r < 3; ++r) q[r] = static_cast<float>(R_[r][0] * x + R_[r][1] * y + R_[r][2] * z);
+    }
+  }
+  ::close(fd);
+  return out;
 }
 
 std::pair<std::array<float, 3>, std::array<float, 3>> SpilledPoints::bounds_local() const {

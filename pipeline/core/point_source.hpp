@@ -33,7 +33,7 @@ class PointSource {
   // Axis-aligned bounds, local frame (lo, hi); zeros when empty.
   virtual std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const = 0;
   // Positions (3 floats each) of the points at the given indices (any order, repeats allowed), in one pass.
-  std::vector<float> fetch(const std::vector<std::size_t>& idx) const;
+  virtual std::vector<float> fetch(const std::vector<std::size_t>& idx) const;
 };
 
 // A cloud in memory: chunks follow scan_starts or a scan_id attribute.
@@ -71,6 +71,8 @@ class SpilledPoints : public PointSource {
   const std::vector<std::size_t>& scan_starts() const override { return starts_; }
   void for_each(const std::function<void(const PointChunk&)>& f) const override;
   std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const override;
+  // A sample (fewer points than one in 64) is read where it lies in the file, not by a pass.
+  std::vector<float> fetch(const std::vector<std::size_t>& idx) const override;
   static constexpr std::size_t kChunk = 1 << 20;  // points per read
 
  private:
