@@ -56,13 +56,8 @@ void around_seeds(const PointSource& src, const std::vector<float>& seeds, doubl
   });
 }
 
-// Median nearest-neighbour distance of the seeds (duplicates under 0.1 mm ignored); +inf
-// where none lies within `cell`.
-double nn_spacing(const PointSource& src, const std::vector<float>& seeds, double cell, int& found) {
-  std::vector<double> best(seeds.size() / 3, 1e300);
-  around_seeds(src, seeds, cell, [&](std::uint32_t s, const float*, double d2) {
-    if (d2 > 1e-8 && d2 < best[s]) best[s] = d2;
-  });
+// Median of the seeds' nearest-neighbour distances (squared in `best`, 1e300: none found).
+double median_nn(const std::vector<double>& best, int& found) {
   std::vector<double> d;
   found = 0;
   for (double b : best) {
@@ -71,6 +66,16 @@ double nn_spacing(const PointSource& src, const std::vector<float>& seeds, doubl
   }
   std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
   return d[d.size() / 2];
+}
+
+// Median nearest-neighbour distance of the seeds (duplicates under 0.1 mm ignored); +inf
+// where none lies within `cell`.
+double nn_spacing(const PointSource& src, const std::vector<float>& seeds, double cell, int& found) {
+  std::vector<double> best(seeds.size() / 3, 1e300);
+  around_seeds(src, seeds, cell, [&](std::uint32_t s, const float*, double d2) {
+    if (d2 > 1e-8 && d2 < best[s]) best[s] = d2;
+  });
+  return median_nn(best, found);
 }
 
 void rotate(const Matrix3d& R, float* p) {
@@ -204,8 +209,28 @@ IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<V
       if (taken.insert(cell_key(p, 1 / 0.15)).second) seeds.insert(seeds.end(), p, p + 3);
     }
   }
+  // The neighbourhoods below (noise and normals) reach 3.5 spacings, at least 10 cm: a dense
+  // scan's are 10 cm, and one pass over the points within 10 cm of the seeds gives both the
+  // spacing (its points within 5 cm) and their sums. A sparser cloud makes the passes apart.
+  constexpr double kLeastNeighbourhood = 0.10;
+  const std::size_t ns = seeds.size() / 3;
+  std::vector<Vector3d> sum(ns, Vector3d::Zero());
+  std::vector<Matrix3d> sq(ns, Matrix3d::Zero());
+  std::vector<int> cnt(ns, 0);
+  auto add_near = [&](std::uint32_t s, const float* q) {
+    const Vector3d v(q[0], q[1], q[2]);
+    sum[s] += v, sq[s] += v * v.transpose(), ++cnt[s];
+  };
   int found = 0;
-  double spacing = nn_spacing(cloud, seeds, 0.05, found);
+  double spacing;
+  {
+    std::vector<double> best(ns, 1e300);
+    around_seeds(cloud, seeds, kLeastNeighbourhood, [&](std::uint32_t s, const float* q, double d2) {
+      if (d2 <= 0.05 * 0.05 && d2 > 1e-8 && d2 < best[s]) best[s] = d2;  // nn_spacing(cloud, seeds, 0.05)
+      add_near(s, q);
+    });
+    spacing = median_nn(best, found);
+  }
   if (!(spacing < 0.03)) spacing = nn_spacing(cloud, seeds, 0.4, found);
   m.spacing = std::isfinite(spacing) ? spacing : 0.4;
   if (!(spacing <= opt.max_spacing))
@@ -213,18 +238,16 @@ IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<V
                      " (walls need at most " + fmt(opt.max_spacing, 2) + " m), " + std::to_string(cloud.size()) + " points over " + ext_text);
 
   // Noise and normals: plane fits over neighbourhoods of about 12 points' reach.
-  m.neighbourhood = std::clamp(3.5 * m.spacing, 0.10, 0.4);
+  m.neighbourhood = std::clamp(3.5 * m.spacing, kLeastNeighbourhood, 0.4);
   std::vector<Sample> samples;
   std::vector<double> rms;
   {
-    const std::size_t ns = seeds.size() / 3;
-    std::vector<Vector3d> sum(ns, Vector3d::Zero());
-    std::vector<Matrix3d> sq(ns, Matrix3d::Zero());
-    std::vector<int> cnt(ns, 0);
-    around_seeds(cloud, seeds, m.neighbourhood, [&](std::uint32_t s, const float* q, double) {
-      const Vector3d v(q[0], q[1], q[2]);
-      sum[s] += v, sq[s] += v * v.transpose(), ++cnt[s];
-    });
+    if (m.neighbourhood != kLeastNeighbourhood) {  // wider than the first pass reached
+      std::fill(sum.begin(), sum.end(), Vector3d::Zero());
+      std::fill(sq.begin(), sq.end(), Matrix3d::Zero());
+      std::fill(cnt.begin(), cnt.end(), 0);
+      around_seeds(cloud, seeds, m.neighbourhood, [&](std::uint32_t s, const float* q, double) { add_near(s, q); });
+    }
     for (std::size_t s = 0; s < ns; ++s) {
       const int n = cnt[s];
       if (n < 8) continue;
