@@ -116,6 +116,7 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
     std::vector<std::vector<std::uint64_t>> tables;
     std::vector<std::uint32_t> filled;
     std::vector<std::uint64_t> best;  // per slot: the winning point's index
+    std::vector<std::uint64_t> rank;  // per slot: hash(seed, best), the one to beat
     std::vector<float> xyz;
     std::vector<int> scan;
   };
@@ -128,6 +129,10 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
     while (t[h]) h = (h + 1) & mask;
     t[h] = e;
   };
+  // A block's owner without a division per point where the thread count allows (2, 4, ...);
+  // block coordinates are below 2^21, so their sum fits 32 bits.
+  const std::uint32_t nt32 = static_cast<std::uint32_t>(nt);
+  const bool pow2 = (nt32 & (nt32 - 1)) == 0;
   const double total = static_cast<double>(src.size());
   const std::size_t every = std::max<std::size_t>(1, src.size() / 50);  // progress 50 times
   src.for_each([&](const PointChunk& c) {
@@ -140,9 +145,10 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
       for (std::size_t j = 0; j < c.n; ++j) {
         const float* p = c.xyz + 3 * j;
         L.voxel(p, v);
-        if (nt > 1 && (static_cast<std::uint64_t>(v[0] >> kBlockBits) + static_cast<std::uint64_t>(v[1] >> kBlockBits) +
-                       static_cast<std::uint64_t>(v[2] >> kBlockBits)) % static_cast<std::uint64_t>(nt) != me)
-          continue;
+        if (nt > 1) {
+          const std::uint32_t sum = static_cast<std::uint32_t>((v[0] >> kBlockBits) + (v[1] >> kBlockBits) + (v[2] >> kBlockBits));
+          if ((pow2 ? sum & (nt32 - 1) : sum % nt32) != me) continue;
+        }
         const std::uint32_t b = P.blocks.id(Lattice::block_key(v));
         if (b >= P.tables.size()) P.tables.emplace_back(16, 0), P.filled.push_back(0);
         std::vector<std::uint64_t>& t = P.tables[b];
@@ -152,13 +158,14 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
         std::size_t h = (cell * 0x9e3779b97f4a7c15ull >> 40) & mask;
         while (t[h] && (t[h] >> 32) != cell) h = (h + 1) & mask;
         const std::uint64_t i = c.first + j;
+        const std::uint64_t r = splitmix64(salt ^ i);
         if (t[h]) {
           const std::uint32_t s = static_cast<std::uint32_t>(t[h]);
-          if (splitmix64(salt ^ i) < splitmix64(salt ^ P.best[s])) P.best[s] = i, std::copy_n(p, 3, &P.xyz[3 * s]), P.scan[s] = c.scan;
+          if (r < P.rank[s]) P.best[s] = i, P.rank[s] = r, std::copy_n(p, 3, &P.xyz[3 * s]), P.scan[s] = c.scan;
           continue;
         }
         const std::uint64_t s = P.best.size();
-        P.best.push_back(i), P.xyz.insert(P.xyz.end(), p, p + 3), P.scan.push_back(c.scan);
+        P.best.push_back(i), P.rank.push_back(r), P.xyz.insert(P.xyz.end(), p, p + 3), P.scan.push_back(c.scan);
         t[h] = cell << 32 | s;
         if (2 * ++P.filled[b] > t.size()) {
           std::vector<std::uint64_t> g(2 * t.size(), 0);
@@ -174,6 +181,7 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
   parallel_for(parts.size(), nt, [&](std::size_t q) {
     Part& P = parts[q];
     std::vector<std::vector<std::uint64_t>>().swap(P.tables), P.blocks = BlockMap();
+    std::vector<std::uint64_t>().swap(P.rank);
     order[q].resize(P.best.size());
     for (std::size_t s = 0; s < order[q].size(); ++s) order[q][s] = static_cast<std::uint32_t>(s);
     std::sort(order[q].begin(), order[q].end(), [&](std::uint32_t a, std::uint32_t b) { return P.best[a] < P.best[b]; });
