@@ -65,6 +65,49 @@ std::uint64_t cell_key(const std::array<std::int64_t, 3>& c) {
   return (static_cast<std::uint64_t>(c[0] + (1 << 20)) << 42) | (static_cast<std::uint64_t>(c[1] + (1 << 20)) << 21) |
          static_cast<std::uint64_t>(c[2] + (1 << 20));
 }
+
+// key -> id, open addressing (a std::unordered_map node per cell and a lookup per point were
+// most of the pool's making).
+class CellIds {
+ public:
+  explicit CellIds(std::size_t expect) {
+    std::size_t cap = 1024;
+    while (cap < 2 * expect) cap *= 2;
+    keys_.assign(cap, kEmpty), ids_.resize(cap);
+  }
+  // The id of key, or `fresh` stored for it (then *inserted is true).
+  std::uint32_t emplace(std::uint64_t key, std::uint32_t fresh, bool& inserted) {
+    if (2 * (size_ + 1) > keys_.size()) grow();
+    std::size_t mask = keys_.size() - 1, h = slot(key) & mask;
+    while (keys_[h] != kEmpty && keys_[h] != key) h = (h + 1) & mask;
+    inserted = keys_[h] == kEmpty;
+    if (inserted) keys_[h] = key, ids_[h] = fresh, ++size_;
+    return ids_[h];
+  }
+
+ private:
+  static constexpr std::uint64_t kEmpty = ~0ull;  // no cell_key: its fields are 21 bits
+  static std::uint64_t slot(std::uint64_t k) {
+    k ^= k >> 31;
+    k *= 0x9e3779b97f4a7c15ull;
+    return k ^ (k >> 29);
+  }
+  void grow() {
+    std::vector<std::uint64_t> k(keys_.size() * 2, kEmpty);
+    std::vector<std::uint32_t> v(k.size());
+    const std::size_t mask = k.size() - 1;
+    for (std::size_t i = 0; i < keys_.size(); ++i) {
+      if (keys_[i] == kEmpty) continue;
+      std::size_t h = slot(keys_[i]) & mask;
+      while (k[h] != kEmpty) h = (h + 1) & mask;
+      k[h] = keys_[i], v[h] = ids_[i];
+    }
+    keys_.swap(k), ids_.swap(v);
+  }
+  std::vector<std::uint64_t> keys_;
+  std::vector<std::uint32_t> ids_;
+  std::size_t size_ = 0;
+};
 }  // namespace
 
 Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
@@ -76,7 +119,7 @@ Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
   if (n) centre /= static_cast<double>(n);
   // Cells in first-seen order (scan order keeps some locality), then a counting sort by cell.
   const double inv = 1.0 / cell;
-  std::unordered_map<std::uint64_t, std::uint32_t> id;
+  CellIds id(std::max<std::size_t>(1024, n / 64));
   std::vector<std::uint32_t> cloud_cell(n);
   std::vector<Eigen::Vector3f> local(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -85,9 +128,9 @@ Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
     const std::array<std::int64_t, 3> g{static_cast<std::int64_t>(std::floor(local[i].x() * inv)),
                                         static_cast<std::int64_t>(std::floor(local[i].y() * inv)),
                                         static_cast<std::int64_t>(std::floor(local[i].z() * inv))};
-    auto [it, fresh] = id.emplace(cell_key(g), static_cast<std::uint32_t>(cell_coord.size()));
+    bool fresh;
+    cloud_cell[i] = id.emplace(cell_key(g), static_cast<std::uint32_t>(cell_coord.size()), fresh);
     if (fresh) cell_coord.push_back(g);
-    cloud_cell[i] = it->second;
   }
   cell_start.assign(cell_coord.size() + 1, 0);
   for (auto k : cloud_cell) ++cell_start[k + 1];
