@@ -1,5 +1,7 @@
 #include "pipeline/io/ply_writer.hpp"
 
+#include <fcntl.h>
+
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -100,7 +102,20 @@ class StreamSink final : public PlyPointSink {
     if (writer_.joinable()) writer_.join();
   }
   void add(const Vec3d& w, const float* v) override {
-    char* o = buf_[cur_].data() + pos_;
+    encode(w, v, buf_[cur_].data() + pos_);
+    ++n_;
+    if ((pos_ += rec_) > kBuf - rec_) flush_async();
+  }
+  std::size_t record_bytes() const override { return rec_; }
+  void add_records(const char* r, std::size_t n) override {
+    while (n) {
+      const std::size_t room = (kBuf - pos_) / rec_, k = std::min(n, room);
+      std::memcpy(buf_[cur_].data() + pos_, r, k * rec_);
+      r += k * rec_, n -= k, n_ += k;
+      if ((pos_ += k * rec_) > kBuf - rec_) flush_async();
+    }
+  }
+  void encode(const Vec3d& w, const float* v, char* o) const override {
     if (dbl_) {
       std::memcpy(o, w.data(), 24), o += 24;
     } else {
@@ -115,8 +130,6 @@ class StreamSink final : public PlyPointSink {
         std::memcpy(o, &v[k], 4);
       }
     }
-    ++n_;
-    if ((pos_ += rec_) > kBuf - rec_) flush_async();
   }
   // Everything handed over is written (and a write error thrown) when this returns.
   void flush() {
@@ -134,7 +147,12 @@ class StreamSink final : public PlyPointSink {
     if (!pos_) return;
     const std::size_t n = pos_;
     const char* data = buf_[cur_].data();
-    writer_ = std::thread([this, data, n] { ok_ = std::fwrite(data, 1, n, f_) == n; });
+    writer_ = std::thread([this, data, n] {
+      ok_ = std::fwrite(data, 1, n, f_) == n && std::fflush(f_) == 0;
+      // The disk starts on what is written now, not all at once at the file's fsync (the
+      // reconstructed cloud of a large job is hundreds of MB: seconds of fsync at the end).
+      if (ok_) ::sync_file_range(fileno(f_), 0, 0, SYNC_FILE_RANGE_WRITE);
+    });
     cur_ ^= 1, pos_ = 0;
   }
   void wait() {

@@ -24,6 +24,11 @@ class PlyPointSink {
  public:
   virtual ~PlyPointSink() = default;
   virtual void add(const Vec3d& world, const float* values) = 0;  // values: one per column
+  // The same point as the record bytes add() would write (record_bytes() of them), made on any
+  // thread; add_records(records, n) then takes n such records in order, as n add() calls.
+  virtual std::size_t record_bytes() const = 0;
+  virtual void encode(const Vec3d& world, const float* values, char* record) const = 0;
+  virtual void add_records(const char* records, std::size_t n) = 0;
 };
 // Returns the number of points written.
 std::size_t write_ply_streamed(const std::string& path, const Vec3d& offset, const std::vector<std::string>& columns,
