@@ -412,8 +412,11 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     // Written as the points are made: the reconstructed cloud is about as large as the input.
     io::write_ply_streamed((fs::path(out_dir) / "reconstructed.ply").string(), all.offset(), {"label", "surface", "source"},
                            [&](io::PlyPointSink& out) {
+                             const ReconstructRecords records{out.record_bytes(),
+                                                              [&](const Vec3d& w, const float* v, char* o) { out.encode(w, v, o); },
+                                                              [&](const char* r, std::size_t n) { out.add_records(r, n); }};
                              reconstruct_surfaces(all, occ, opt.inpaint, isum, [&](const Vec3d& w, const float* v) { out.add(w, v); }, ctx, &spread,
-                                                  [&](const PointChunk& c) { leaves.add(c); });
+                                                  [&](const PointChunk& c) { leaves.add(c); }, &records);
                            });
     leaves.apply(ops);
     res.artifacts.push_back("reconstructed.ply");

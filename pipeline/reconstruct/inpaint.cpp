@@ -95,7 +95,7 @@ void add_strided(const PointChunk& c, std::size_t step, PointCloud& sample) {
 
 void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                           const ReconstructEmit& emit, const Context& ctx, const PointCloud* spread_sample,
-                          const std::function<void(const PointChunk&)>& also) {
+                          const std::function<void(const PointChunk&)>& also, const ReconstructRecords* records) {
   opt.check();
   const double t0 = now_seconds();
   auto add = [&](const Vec3d& world, float l, float s, float so) {
@@ -164,13 +164,25 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
     full.for_each([&](const PointChunk& c) { add_strided(c, spread_step(full.size()), own); });
     spread_sample = &own;
   }
-  for (std::size_t i = 0; i < spread_sample->size(); ++i) {
-    const Vec3d p = spread_sample->world(i);
-    for (auto k : near_of(p)) {
-      const double e = plane_dist(k, p);
-      std::uint8_t l;
-      if (std::fabs(e) < 0.03 && in_surface(k, p, l) && l == static_cast<std::uint8_t>(CellLabel::occupied)) ds[k].push_back(static_cast<float>(e));
-    }
+  {
+    // On every core over parts of the sample, each part's distances appended in part order
+    // (the order of one thread).
+    const int nt = thread_count(0);
+    const std::size_t n = spread_sample->size(), per = (n + nt - 1) / nt;
+    std::vector<std::vector<std::vector<float>>> part(static_cast<std::size_t>(nt), std::vector<std::vector<float>>(ns));
+    parallel_for(static_cast<std::size_t>(nt), nt, [&](std::size_t t) {
+      std::vector<std::vector<float>>& mine = part[t];
+      for (std::size_t i = t * per, end = std::min(n, (t + 1) * per); i < end; ++i) {
+        const Vec3d p = spread_sample->world(i);
+        for (auto k : near_of(p)) {
+          const double e = plane_dist(k, p);
+          std::uint8_t l;
+          if (std::fabs(e) < 0.03 && in_surface(k, p, l) && l == static_cast<std::uint8_t>(CellLabel::occupied)) mine[k].push_back(static_cast<float>(e));
+        }
+      }
+    });
+    for (std::size_t k = 0; k < ns; ++k)
+      for (auto& mine : part) ds[k].insert(ds[k].end(), mine[k].begin(), mine[k].end()), std::vector<float>().swap(mine[k]);
   }
   std::vector<double> sigma(ns, 0.003), band(ns);
   double pad = 0.03;
@@ -200,6 +212,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
     std::uint32_t j, k;  // point of the chunk, surface
   };
   std::vector<std::vector<Kept>> kept(static_cast<std::size_t>(nt));
+  std::vector<std::vector<char>> encoded(records ? static_cast<std::size_t>(nt) : 0);
   std::vector<float> kind(ns);
   for (std::size_t k = 0; k < ns; ++k) kind[k] = kind_label(occ.surfaces[k].kind);
   full.for_each([&](const PointChunk& c) {
@@ -222,25 +235,42 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
           out.push_back({static_cast<std::uint32_t>(j), k});
         }
       }
-    });
-    for (const auto& part : kept) {
-      for (const Kept& h : part) {
+      if (!records) return;
+      std::vector<char>& bytes = encoded[job - 1];
+      bytes.resize(out.size() * records->bytes);
+      char* o = bytes.data();
+      for (const Kept& h : out) {
         const float* q = c.xyz + 3 * h.j;
-        add(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, kind[h.k], static_cast<float>(h.k), 0.f);
+        const float v[3] = {kind[h.k], static_cast<float>(h.k), 0.f};
+        records->encode(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, v, o);
+        o += records->bytes;
+      }
+    });
+    for (std::size_t t = 0; t < kept.size(); ++t) {
+      const auto& part = kept[t];
+      if (records) {
+        records->append(encoded[t].data(), part.size());
+      } else {
+        for (const Kept& h : part) {
+          const float* q = c.xyz + 3 * h.j;
+          add(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, kind[h.k], static_cast<float>(h.k), 0.f);
+        }
       }
       sum.measured += part.size();
     }
   });
   std::vector<std::vector<Kept>>().swap(kept);
-  for (std::size_t k = 0; k < ns; ++k) {
+  std::vector<std::vector<char>>().swap(encoded);
+  // Each surface's depth is filled on every core (no random numbers drawn there), then its
+  // points are made surface by surface, in order, on this thread.
+  std::vector<cv::Mat> masks(ns), fills(ns);  // empty mask: nothing to fill
+  parallel_for(ns, 0, [&](std::size_t k) {
     ctx.check_cancel();
-    ctx.progress("reconstruct.inpaint", 30 + 70.0 * k / ns);
     const SurfaceLabels& s = occ.surfaces[k];
-    if (s.unseen) continue;  // no wall was seen there: filling it would invent one
+    if (s.unseen) return;  // no wall was seen there: filling it would invent one
     const auto& g = s.grid;
     const int W = g.width, H = g.height;
-    const double nn[3] = {s.normal[0], s.normal[1], s.normal[2]};
-    const double band_k = band[k], sigma_k = sigma[k];
+    const double band_k = band[k];
     // Inpaint the occluded cells (and measured-but-empty gap cells) from the measured depth.
     // 16-bit depth (0.1 mm steps around 32768): OpenCV 4.6's float inpainting saturates.
     cv::Mat depth(H, W, CV_16U, cv::Scalar(32768)), mask(H, W, CV_8U, cv::Scalar(0));
@@ -255,7 +285,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
             (l == static_cast<std::uint8_t>(CellLabel::occupied) && !measured))
           mask.at<std::uint8_t>(r, c) = 255, any = true;
       }
-    if (!any) continue;
+    if (!any) return;
     // Keep a margin around openings empty: their detected edge may be a cell or two inside
     // the true one, and a filled point there would stand in the opening.
     const int margin = static_cast<int>(std::ceil(opt.opening_margin / g.cell - 1e-9));
@@ -266,7 +296,20 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
       cv::dilate(open, open, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * margin + 1, 2 * margin + 1)));
       mask.setTo(0, open);
     }
-    cv::Mat filled = fill_depth(depth, mask, std::max(1.0, opt.radius / g.cell), opt.method);
+    fills[k] = fill_depth(depth, mask, std::max(1.0, opt.radius / g.cell), opt.method);
+    masks[k] = mask;
+  });
+  for (std::size_t k = 0; k < ns; ++k) {
+    ctx.check_cancel();
+    ctx.progress("reconstruct.inpaint", 30 + 70.0 * k / ns);
+    if (masks[k].empty()) continue;
+    const SurfaceLabels& s = occ.surfaces[k];
+    const auto& g = s.grid;
+    const int W = g.width, H = g.height;
+    const double nn[3] = {s.normal[0], s.normal[1], s.normal[2]};
+    const double band_k = band[k], sigma_k = sigma[k];
+    const cv::Mat& mask = masks[k];
+    const cv::Mat& filled = fills[k];
     std::normal_distribution<double> noise(0, sigma_k);
     for (int r = 0; r < H; ++r)
       for (int c = 0; c < W; ++c) {
@@ -279,6 +322,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
         add(p, kind_label(s.kind), static_cast<float>(k), 1.f);
         ++sum.filled;
       }
+    masks[k].release(), fills[k].release();
   }
   sum.seconds = now_seconds() - t0;
 }

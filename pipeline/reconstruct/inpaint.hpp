@@ -41,9 +41,17 @@ void reconstruct_surfaces(const PointCloud& full, const OcclusionResult& occ, co
 // on every spread_step(full.size())-th point: `spread_sample` when the caller gathered those
 // in an earlier pass, else gathered here (one more pass).
 std::size_t spread_step(std::size_t points);
+// `records`, when given, takes the measured points (most of them) instead of emit: each
+// encoded on the core that found it (`encode`: `bytes` bytes a point, any thread), then
+// handed over in order (`append`, this thread); the filled points still go to emit after them.
+struct ReconstructRecords {
+  std::size_t bytes = 0;
+  std::function<void(const Vec3d& world, const float* values, char* out)> encode;
+  std::function<void(const char* records, std::size_t n)> append;
+};
 void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                           const ReconstructEmit& emit, const Context& ctx, const PointCloud* spread_sample,
-                          const std::function<void(const PointChunk&)>& also = {});
+                          const std::function<void(const PointChunk&)>& also = {}, const ReconstructRecords* records = nullptr);
 // Appends the chunk's points whose index is a multiple of `step` to `sample` (its offset set by the caller).
 void add_strided(const PointChunk& c, std::size_t step, PointCloud& sample);
 
