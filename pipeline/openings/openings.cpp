@@ -783,6 +783,39 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           }
       }
       finals = kept;
+      // No origin known: a rectangle holding a strip of measured plane wall at least 15 cm
+      // wide over 45 % of its height is two openings with the wall between (two doors 42 cm
+      // apart on ScanNet 0451 were one): it splits there, and each side that is still an
+      // opening (as wide as opt.min_width, half its cells opening-like) stays. When neither
+      // side is, the rectangle stays as it was.
+      if (!s.blocked.data.empty()) {
+        const int strip = static_cast<int>(std::ceil(0.15 / w.cell)), wmin = static_cast<int>(std::ceil(opt.min_width / w.cell));
+        std::vector<Candidate> split;
+        for (const auto& f : finals) {
+          const int h = f.y1 - f.y0;
+          int best0 = -1, best1 = -1;
+          for (int x = f.x0 + 1, run0 = -1; x <= f.x1 - 1; ++x) {
+            const bool wallcol = x < f.x1 - 1 && w.mwall.sum(x, f.y0, x + 1, f.y1) >= 0.45 * h;
+            if (wallcol && run0 < 0) run0 = x;
+            if (!wallcol && run0 >= 0) {
+              if (x - run0 >= strip && x - run0 > best1 - best0) best0 = run0, best1 = x;
+              run0 = -1;
+            }
+          }
+          std::vector<Candidate> parts;
+          if (best0 >= 0) {
+            Candidate l = f, r = f;
+            l.x1 = best0, r.x0 = best1;
+            for (const Candidate* p : {&l, &r}) {
+              const double a = static_cast<double>(p->x1 - p->x0) * h;
+              if (p->x1 - p->x0 >= wmin && w.open_like.sum(p->x0, p->y0, p->x1, p->y1) >= 0.5 * a) parts.push_back(*p);
+            }
+          }
+          if (parts.empty()) parts.push_back(f);
+          split.insert(split.end(), parts.begin(), parts.end());
+        }
+        finals.swap(split);
+      }
     }
     std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.x0 < b.x0; });
     const double c = w.cell;
