@@ -42,7 +42,6 @@ void OpeningOptions::check() const {
   if (!(shadow_cover > 0 && shadow_cover <= 1)) bad("shadow_cover", shadow_cover, "must be in (0, 1]");
   if (!(sieve_cols > 0 && sieve_cols <= 1)) bad("sieve_cols", sieve_cols, "must be in (0, 1]");
   if (!(sieve_rows > 0 && sieve_rows <= 1)) bad("sieve_rows", sieve_rows, "must be in (0, 1]");
-  if (!(sieve_blocked > 0 && sieve_blocked <= 1)) bad("sieve_blocked", sieve_blocked, "must be in (0, 1]");
   if (!(leaf_coverage > 0 && leaf_coverage <= 1)) bad("leaf_coverage", leaf_coverage, "must be in (0, 1]");
   if (max_positions < 2) bad("max_positions", max_positions, "must be at least 2");
   if (max_candidates < 1) bad("max_candidates", max_candidates, "must be at least 1");
@@ -91,15 +90,6 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
   Integral nd, sd;
   nd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? 1.0 : 0.0; });
   sd.build(w.W, w.H, [&](int x, int y) { return lab_at(w, x, y) == kOcc && !std::isnan(depth_at(w, x, y)) ? depth_at(w, x, y) : 0.0; });
-  // Blocked among the unobserved cells around each cell (7 x 7): a column or a shelf sampled
-  // every 6 cm is a sieve to the virtual rays, which slip through every other voxel and leave
-  // a checkerboard of "reached" and "blocked" cells behind it. Where a quarter of the
-  // unobserved cells around are blocked, the region is in a shadow, not seen through.
-  Integral nun, nbl;
-  if (has_blocked) {
-    nun.build(w.W, w.H, [&](int x, int y) { return s.labels.at(x, w.H - 1 - y) == unobs ? 1.0 : 0.0; });
-    nbl.build(w.W, w.H, [&](int x, int y) { return s.labels.at(x, w.H - 1 - y) == unobs && s.blocked.at(x, w.H - 1 - y) ? 1.0 : 0.0; });
-  }
   std::vector<std::uint8_t> eff(w.lab.size()), measured(w.lab.size());
   for (std::size_t i = 0; i < w.lab.size(); ++i) measured[i] = w.lab[i] == kOcc && !std::isnan(w.depth[i]);
   for (int y = 0; y < w.H; ++y)
@@ -112,11 +102,7 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
         if (k > 0) w.depth[i] = d = static_cast<float>(sd.sum(x - 3, y - 3, x + 4, y + 4) / k);  // wall, pane or leaf alike
       }
       if (l == kOcc && d < -opt.recess) l = kEmpty;
-      else if (l == unobs) {
-        const bool sieve = has_blocked && opt.sieve_blocked < 1 &&
-                           nbl.sum(x - 3, y - 3, x + 4, y + 4) >= opt.sieve_blocked * nun.sum(x - 3, y - 3, x + 4, y + 4);
-        l = has_blocked && (s.blocked.at(x, w.H - 1 - y) || sieve) ? kOccl : kEmpty;
-      }
+      else if (l == unobs) l = has_blocked && s.blocked.at(x, w.H - 1 - y) ? kOccl : kEmpty;
       eff[i] = l;
     }
   w.lab.swap(eff);

@@ -215,3 +215,54 @@ TEST(OpeningScenes, MergedOfficeWithoutOrigins) {
     }
   EXPECT_GT(unobserved, 0.0);
 }
+
+// A merged basement (one scan, no origins, 6 cm): the open shelving along the north wall
+// and the column's shadow are no openings (before: a door and a window behind the shelves,
+// P 0.50), and the window behind its pipe is found with its size.
+TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
+  rt_test::TempDir tmp;
+  SynthOptions so;
+  so.preset = "basement", so.seed = 6, so.merged = true, so.spacing = 0.06;
+  const std::string scene = tmp.file("scene"), out = tmp.file("out");
+  run_synth(so, scene);
+  JobInputs in;
+  in.manifest = scene + "/scans.json";
+  run_job(in, JobOptions{}, out);
+  const json rep = run_eval(scene + "/truth.json", out + "/model.json");
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
+  EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
+  bool window = false;
+  for (auto& m : o["matches"])
+    if (m["kind_truth"] == "window") {
+      window = m["kind_model"] == "window";
+      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
+      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
+    }
+  EXPECT_TRUE(window) << o.dump(1);
+}
+
+// ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
+// 0.89-1.64 and 2.06-3.08 m) are two doors, not one 2.1 m wide rectangle over both.
+TEST(RealData, ScanNet0451DoorsApartAreTwo) {
+  RT_REQUIRE_SHARED_DATA();
+  rt_test::TempDir d;
+  JobInputs in;
+  in.files = {rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt"};
+  const json m = run_job(in, JobOptions{}, d.path().string()).model;
+  bool two = false, merged = false;
+  for (auto& r : m["rooms"])
+    for (auto& s : r["surfaces"]) {
+      bool left = false, right = false;
+      for (auto& op : s.value("openings", json::array())) {
+        if (op["kind"] != "door") continue;
+        const double u0 = op["rect_uv"][0], u1 = op["rect_uv"][2];
+        left |= u0 <= 1.0 && u1 >= 1.5 && u1 <= 2.0;
+        right |= u0 >= 1.9 && u0 <= 2.2 && u1 >= 2.9;
+        merged |= u0 < 1.5 && u1 > 2.2 && u1 < 3.5;
+      }
+      two |= left && right;
+    }
+  EXPECT_TRUE(two);
+  EXPECT_FALSE(merged);
+}
