@@ -40,6 +40,8 @@ void OpeningOptions::check() const {
   if (!(recess > 0)) bad("recess", recess, "must be positive");
   if (!(pier > 0)) bad("pier", pier, "must be positive");
   if (!(shadow_cover > 0 && shadow_cover <= 1)) bad("shadow_cover", shadow_cover, "must be in (0, 1]");
+  if (!(sieve_cols > 0 && sieve_cols <= 1)) bad("sieve_cols", sieve_cols, "must be in (0, 1]");
+  if (!(sieve_rows > 0 && sieve_rows <= 1)) bad("sieve_rows", sieve_rows, "must be in (0, 1]");
   if (!(leaf_coverage > 0 && leaf_coverage <= 1)) bad("leaf_coverage", leaf_coverage, "must be in (0, 1]");
   if (max_positions < 2) bad("max_positions", max_positions, "must be at least 2");
   if (max_candidates < 1) bad("max_candidates", max_candidates, "must be at least 1");
@@ -658,7 +660,15 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       const int i0 = static_cast<int>(std::ceil(c.x0 * w.cell / fb)), i1 = static_cast<int>(std::floor(c.x1 * w.cell / fb));
       const int j0 = static_cast<int>(std::ceil(c.y0 * w.cell / fb)), j1 = static_cast<int>(std::floor(c.y1 * w.cell / fb));
       if (i1 <= i0 || j1 <= j0) return false;
-      return front.sum(i0, j0, i1, j1) >= opt.shadow_cover * (i1 - i0) * (j1 - j0);
+      if (front.sum(i0, j0, i1, j1) >= opt.shadow_cover * (i1 - i0) * (j1 - j0)) return true;
+      // A sieve in front (open shelving: boards across, side panels up, the wall seen
+      // between them): something stands before nearly every column and before half the rows
+      // of the rectangle. A pipe before a window, a door's own leaf at its side or a table
+      // under a sill cover a few columns or no rows of it.
+      int cols = 0, rows = 0;
+      for (int i = i0; i < i1; ++i) cols += front.sum(i, j0, i + 1, j1) > 0;
+      for (int j = j0; j < j1; ++j) rows += front.sum(i0, j, i1, j + 1) > 0;
+      return cols >= opt.sieve_cols * (i1 - i0) && rows >= opt.sieve_rows * (j1 - j0);
     };
     for (auto& c : cands) {
       const bool shade = shadows && shadow(c);
@@ -759,6 +769,39 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           }
       }
       finals = kept;
+      // No origin known: a rectangle holding a strip of measured plane wall at least 15 cm
+      // wide over 45 % of its height is two openings with the wall between (two doors 42 cm
+      // apart on ScanNet 0451 were one): it splits there, and each side that is still an
+      // opening (as wide as opt.min_width, half its cells opening-like) stays. When neither
+      // side is, the rectangle stays as it was.
+      if (!s.blocked.data.empty()) {
+        const int strip = static_cast<int>(std::ceil(0.15 / w.cell)), wmin = static_cast<int>(std::ceil(opt.min_width / w.cell));
+        std::vector<Candidate> split;
+        for (const auto& f : finals) {
+          const int h = f.y1 - f.y0;
+          int best0 = -1, best1 = -1;
+          for (int x = f.x0 + 1, run0 = -1; x <= f.x1 - 1; ++x) {
+            const bool wallcol = x < f.x1 - 1 && w.mwall.sum(x, f.y0, x + 1, f.y1) >= 0.45 * h;
+            if (wallcol && run0 < 0) run0 = x;
+            if (!wallcol && run0 >= 0) {
+              if (x - run0 >= strip && x - run0 > best1 - best0) best0 = run0, best1 = x;
+              run0 = -1;
+            }
+          }
+          std::vector<Candidate> parts;
+          if (best0 >= 0) {
+            Candidate l = f, r = f;
+            l.x1 = best0, r.x0 = best1;
+            for (const Candidate* p : {&l, &r}) {
+              const double a = static_cast<double>(p->x1 - p->x0) * h;
+              if (p->x1 - p->x0 >= wmin && w.open_like.sum(p->x0, p->y0, p->x1, p->y1) >= 0.5 * a) parts.push_back(*p);
+            }
+          }
+          if (parts.empty()) parts.push_back(f);
+          split.insert(split.end(), parts.begin(), parts.end());
+        }
+        finals.swap(split);
+      }
     }
     std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.x0 < b.x0; });
     const double c = w.cell;
