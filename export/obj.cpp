@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "pipeline/core/atomic_file.hpp"
 #include "export/exporters.hpp"
 #include "export/mesh.hpp"
 
@@ -82,12 +83,12 @@ void write_obj(const json& model, const std::string& path) {
   const std::string from = "mtllib " + tmp_mtl.filename().string(), to = "mtllib " + final_mtl.filename().string();
   if (auto at = text.find(from); at != std::string::npos) text.replace(at, from.size(), to);
   std::FILE* f = std::fopen(tmp_obj.c_str(), "wb");
-  if (!f || std::fwrite(text.data(), 1, text.size(), f) != text.size()) throw std::runtime_error(path + ": cannot rewrite");
-  std::fflush(f);
-  ::fsync(fileno(f));
-  std::fclose(f);
-  fs::rename(tmp_mtl, final_mtl);
-  fs::rename(tmp_obj, final_obj);
+  if (!f) throw std::runtime_error(path + ": cannot rewrite");
+  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  if (std::fclose(f) != 0 || !ok) throw std::runtime_error(path + ": cannot rewrite");
+  // The .mtl first: an .obj under its final name always finds its materials.
+  publish_file_atomic(tmp_mtl.string(), final_mtl.string());
+  publish_file_atomic(tmp_obj.string(), final_obj.string());
 }
 
 }  // namespace roomtrace::exporter

@@ -42,6 +42,11 @@ target_link_libraries(roomtrace_cli_tests PRIVATE roomtrace_core nlohmann_json::
 add_dependencies(roomtrace_cli_tests roomtrace)
 gtest_discover_tests(roomtrace_cli_tests DISCOVERY_TIMEOUT 60)
 
+# The atomic writer and its batch (a small target: no pipeline to build).
+add_executable(roomtrace_atomic_tests pipeline/core/test_atomic_file.cpp)
+target_link_libraries(roomtrace_atomic_tests PRIVATE roomtrace_core GTest::gtest_main)
+gtest_discover_tests(roomtrace_atomic_tests DISCOVERY_TIMEOUT 60)
+
 # Ingest (measures, frame, profile) and the default command on the real scans.
 add_executable(roomtrace_ingest_tests pipeline/ingest/test_ingest.cpp pipeline/ingest/test_real_default.cpp)
 target_compile_definitions(roomtrace_ingest_tests PRIVATE ${RT_TEST_DEFS})

@@ -252,6 +252,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   mallopt(M_ARENA_MAX, 1);
   JobOptions opt = given;  // the whole job is validated before heavy work
   fs::create_directories(out_dir);
+  // Every artifact is flushed in one go at the end (a crash before leaves temp names only).
+  ArtifactBatch batch(out_dir);
   json timings = json::object(), memory = json::object();
   RssSampler rss;
   auto stage = [&](const char* name, auto&& fn) {
@@ -494,6 +496,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   res.model["stats"]["peak_rss_mb_by_stage"] = memory;
   res.model["stats"]["peak_rss_mb"] = peak_rss_mb();
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
+  loaded.points.reset();  // the spill file goes first: the flush would write it back for nothing
+  batch.commit();
   res.artifacts.insert(res.artifacts.begin(), {"model.json", "plan.png", "model.glb", "model.obj", "model.mtl", "model.ifc"});
   return res;
 }
