@@ -244,6 +244,13 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   // A spill file left in this folder by a run killed with -9 is of no use, and as large as the inputs.
   std::error_code stale;
   fs::remove(fs::path(out_dir) / "points.spill.tmp", stale);
+  // So are the temp names of a run killed before its artifacts were committed ("NAME.tmp-PID").
+  for (const fs::path d : {fs::path(out_dir), fs::path(out_dir) / "surfaces"})
+    for (auto& e : fs::directory_iterator(d, stale)) {
+      const std::string n = e.path().filename().string();
+      const auto at = n.rfind(".tmp-");
+      if (at != std::string::npos && at + 5 < n.size() && n.find_first_not_of("0123456789", at + 5) == std::string::npos) fs::remove(e.path(), stale);
+    }
   given.check();
   // One heap for every thread: the parallel stages' workers allocate (voxel parts, kept
   // points), and a thread arena's top is never given back by malloc_trim, so each stage's
