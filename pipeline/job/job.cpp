@@ -244,6 +244,13 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   // A spill file left in this folder by a run killed with -9 is of no use, and as large as the inputs.
   std::error_code stale;
   fs::remove(fs::path(out_dir) / "points.spill.tmp", stale);
+  // So are the temp names of a run killed before its artifacts were committed ("NAME.tmp-PID").
+  for (const fs::path d : {fs::path(out_dir), fs::path(out_dir) / "surfaces"})
+    for (auto& e : fs::directory_iterator(d, stale)) {
+      const std::string n = e.path().filename().string();
+      const auto at = n.rfind(".tmp-");
+      if (at != std::string::npos && at + 5 < n.size() && n.find_first_not_of("0123456789", at + 5) == std::string::npos) fs::remove(e.path(), stale);
+    }
   given.check();
   // One heap for every thread: the parallel stages' workers allocate (voxel parts, kept
   // points), and a thread arena's top is never given back by malloc_trim, so each stage's
@@ -252,6 +259,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   mallopt(M_ARENA_MAX, 1);
   JobOptions opt = given;  // the whole job is validated before heavy work
   fs::create_directories(out_dir);
+  // Every artifact is flushed in one go at the end (a crash before leaves temp names only).
+  ArtifactBatch batch(out_dir);
   json timings = json::object(), memory = json::object();
   RssSampler rss;
   auto stage = [&](const char* name, auto&& fn) {
@@ -497,6 +506,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   res.model["stats"]["peak_rss_mb_by_stage"] = memory;
   res.model["stats"]["peak_rss_mb"] = peak_rss_mb();
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");
+  loaded.points.reset();  // the spill file goes first: the flush would write it back for nothing
+  batch.commit();
   res.artifacts.insert(res.artifacts.begin(), {"model.json", "plan.png", "model.glb", "model.obj", "model.mtl", "model.ifc"});
   return res;
 }
