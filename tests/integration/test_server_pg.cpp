@@ -304,6 +304,17 @@ void three_daemons_one_queue(int njobs, const std::vector<Kill>& kills, bool ran
       if (!interrupted.count(r[0])) out.push_back(r[0]);
     return out;
   };
+  // On a quiet machine the other daemons may drain the queue while the first kill's lease
+  // runs out: the next kill needs jobs still to come, so the queue is topped up.
+  const std::size_t most = static_cast<std::size_t>(njobs) + 12;
+  auto top_up = [&]() {
+    if (ids.size() >= most || Cluster::query(url, "SELECT COUNT(*) FROM jobs WHERE status = 'accepted'")[0][0] != "0") return;
+    for (int k = 0; k < 3; ++k) {
+      const int i = static_cast<int>(ids.size() % in.ply.size());
+      ids.push_back(d[(ids.size() + 1) % 3]->job(uploads[i], in.origin[i]));
+      input_of.push_back(i);
+    }
+  };
   for (const Kill& kill : kills) {
     Daemon& v = *d[static_cast<std::size_t>(kill.daemon)];
     const std::string node = v.node();
@@ -311,10 +322,12 @@ void three_daemons_one_queue(int njobs, const std::vector<Kill>& kills, bool ran
     // again if the job ended meanwhile).
     bool hit = false;
     for (int tries = 0; tries < 20 && !hit; ++tries) {
+      top_up();
       std::vector<std::string> mine;
       for (int t = 0; t < 3000 && mine.empty(); ++t) {
         mine = running_of(node);
         if (mine.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        if (t % 50 == 49) top_up();  // the others took the last queued jobs
       }
       ASSERT_FALSE(mine.empty()) << "no job ran on daemon " << kill.daemon;
       if (random_moments) {
@@ -353,6 +366,7 @@ void three_daemons_one_queue(int njobs, const std::vector<Kill>& kills, bool ran
     }
   }
 
+  njobs = static_cast<int>(ids.size());
   int retried = 0;
   for (int k = 0; k < njobs; ++k) {
     json s = d[static_cast<std::size_t>(k % 3)]->wait(ids[static_cast<std::size_t>(k)], {"successful", "failed"}, {}, 300);
