@@ -47,6 +47,19 @@ const Candidate* exact(const std::vector<Candidate>& cs, int x0, int x1, int y0,
   return nullptr;
 }
 
+// A merged scene (no origins, 6 cm spacing) generated into tmp/scene, reconstructed into
+// tmp/out with the default options; returns the eval report.
+json merged_scene_report(const rt_test::TempDir& tmp, const std::string& preset, int seed) {
+  SynthOptions so;
+  so.preset = preset, so.seed = seed, so.merged = true, so.spacing = 0.06;
+  const std::string scene = tmp.file("scene"), out = tmp.file("out");
+  run_synth(so, scene);
+  JobInputs in;
+  in.manifest = scene + "/scans.json";
+  run_job(in, JobOptions{}, out);
+  return run_eval(scene + "/truth.json", out + "/model.json");
+}
+
 }  // namespace
 
 TEST(Openings, FourteenFeaturesOfTheTrueWindowCandidate) {
@@ -187,14 +200,8 @@ TEST(OpeningScenes, PrecisionRecallKindAndSizeOnUnseenSeeds) {
 // since no viewpoint is known.
 TEST(OpeningScenes, MergedOfficeWithoutOrigins) {
   rt_test::TempDir tmp;
-  SynthOptions so;
-  so.preset = "office", so.seed = 7, so.merged = true, so.spacing = 0.06;
-  const std::string scene = tmp.file("scene"), out = tmp.file("out");
-  run_synth(so, scene);
-  JobInputs in;
-  in.manifest = scene + "/scans.json";
-  run_job(in, JobOptions{}, out);
-  const json rep = run_eval(scene + "/truth.json", out + "/model.json");
+  const json rep = merged_scene_report(tmp, "office", 7);
+  const std::string out = tmp.file("out");
   const json& w = rep["surfaces"]["wall"];
   EXPECT_EQ(w["matched"], w["truth"]) << rep["surfaces"].dump(1);
   EXPECT_EQ(w["spurious"], 0);
@@ -222,14 +229,7 @@ TEST(OpeningScenes, MergedOfficeWithoutOrigins) {
 // column's shadow beside it reads as gap.)
 TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
   rt_test::TempDir tmp;
-  SynthOptions so;
-  so.preset = "basement", so.seed = 7, so.merged = true, so.spacing = 0.06;
-  const std::string scene = tmp.file("scene"), out = tmp.file("out");
-  run_synth(so, scene);
-  JobInputs in;
-  in.manifest = scene + "/scans.json";
-  run_job(in, JobOptions{}, out);
-  const json rep = run_eval(scene + "/truth.json", out + "/model.json");
+  const json rep = merged_scene_report(tmp, "basement", 7);
   const json& o = rep["openings"];
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
   bool window = false;
