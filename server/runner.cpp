@@ -6,6 +6,7 @@
 #include <pthread.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -338,6 +339,7 @@ void Runner::run(const Job& j) {
     throw std::runtime_error("pipe: " + std::string(std::strerror(errno)));
   }
   const bool admission = cfg_.job_memory_mb > 0;
+  const int nice_value = cfg_.job_nice;
   const std::string log = (dir / "job.log").string(), dir_s = dir.string(), threads_s = std::to_string(cfg_.job_threads),
                     memory_s = std::to_string(cfg_.job_memory_mb);
   const int logfd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
@@ -366,6 +368,10 @@ void Runner::run(const Job& j) {
     ::sigprocmask(SIG_SETMASK, &old, nullptr);  // the child has one thread
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (::getppid() != parent) ::_exit(127);
+    // Below the daemon: status reads, claims and lease renewals must not queue behind a
+    // job's compute on a busy machine (the job's throughput hardly changes: it still gets
+    // every cycle the daemon does not use).
+    if (nice_value > 0) ::setpriority(PRIO_PROCESS, 0, nice_value);
     ::dup2(pipefd[1], 1);
     ::dup2(grantfd[0], 0);
     if (logfd >= 0) ::dup2(logfd, 2);

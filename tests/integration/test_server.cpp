@@ -21,6 +21,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 
@@ -471,6 +472,24 @@ TEST(Server, CancelARunningJob) {
   const std::string uid = d.upload(scenes().big);
   const std::string jid = d.job(uid, scenes().big_origin);
   ASSERT_EQ(d.wait(jid, {"running", "successful", "failed"})["status"], "running");
+  // The job process runs below the daemon (job_nice, default 10): /proc/PID/stat field 19.
+  // "running" is written at the claim, just before the fork: look for a few seconds.
+  int nice = -100;
+  for (int tries = 0; tries < 50 && nice == -100; ++tries) {
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator("/proc", ec)) {
+      const std::string cmd = slurp(e.path().string() + "/cmdline");
+      if (cmd.find("run-job") == std::string::npos || cmd.find(jid) == std::string::npos) continue;
+      const std::string stat = slurp(e.path().string() + "/stat");
+      if (stat.rfind(')') == std::string::npos) continue;
+      std::istringstream rest(stat.substr(stat.rfind(')') + 2));  // fields from 3 on
+      std::string f;
+      for (int k = 3; k <= 19 && rest >> f; ++k)
+        if (k == 19) nice = std::stoi(f);
+    }
+    if (nice == -100) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(nice, 10);
   Response r = d.request(http::verb::delete_, "/v1/jobs/" + jid);
   ASSERT_EQ(r.status, 200);
   EXPECT_EQ(r.js()["status"], "dismissed");
@@ -793,6 +812,10 @@ TEST(ServerConfig, ExampleConfigLoadsAndEnvironmentOverrides) {
   EXPECT_EQ(c.port(), 9999);
   EXPECT_EQ(c.job_threads, 1);
   unsetenv("ROOMTRACE_JOB_THREADS");
+  EXPECT_EQ(c.job_nice, 10);
+  c.job_nice = 20;
+  EXPECT_THROW(c.check(), std::exception);
+  c.job_nice = 10;
   setenv("ROOMTRACE_MAX_QUEUE", "many", 1);
   EXPECT_THROW(roomtrace::server::load_config(example), std::exception);
   unsetenv("ROOMTRACE_MAX_QUEUE");
