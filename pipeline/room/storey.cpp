@@ -492,40 +492,17 @@ void trace_free_space(const PointCloud& cloud, const std::vector<std::optional<V
   }
 }
 
-}  // namespace
 
-Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::vector<std::optional<Vec3d>>& scan_origins, const RoomOptions& opt) {
-  opt.check();
-  std::vector<Vec3d> origins;
-  for (auto& o : scan_origins)
-    if (o) origins.push_back(*o);
-  const double t0 = now_seconds();
-  Storey st;
-  StoreySummary& sum = st.summary;
+[[noreturn]] void fail_storey(const PlanesResult& pr, const std::string& what) {
+  throw RoomError("room: " + what + " (planes seen: " + plane_list(pr) + ")");
+}
+
+// ---- plan maps: the grid over the floor and ceiling points, ceiling heights ----------------
+// Outliers seen through windows stay out of the grid.
+PlanMaps make_plan_maps(const PointCloud& cloud, const PlanesResult& pr, const Levels& lv, const std::vector<int>& vert,
+                        const std::vector<Vec3d>& origins, const RoomOptions& opt, StoreySummary& sum) {
   const auto& planes = pr.planes;
-  sum.planes_in = static_cast<int>(planes.size());
-  std::map<std::string, int> discarded;
-  const double ce = std::cos(opt.angle_epsilon_deg * M_PI / 180), se = std::sin(opt.angle_epsilon_deg * M_PI / 180);
-  std::vector<int> horiz, vert;
-  for (int k = 0; k < static_cast<int>(planes.size()); ++k) {
-    const double nz = std::fabs(planes[k].normal[2]);
-    if (nz >= ce) horiz.push_back(k);
-    else if (nz <= se) vert.push_back(k);
-    else ++discarded["tilted (neither horizontal nor vertical)"];
-  }
-  sum.horizontal = static_cast<int>(horiz.size()), sum.vertical = static_cast<int>(vert.size());
-  sum.other = sum.planes_in - sum.horizontal - sum.vertical;
-  auto fail = [&](const std::string& what) { throw RoomError("room: " + what + " (planes seen: " + plane_list(pr) + ")"); };
-
-  // Levels.
-  Levels lv = find_levels(cloud, planes, horiz, origins, opt);
-  if (lv.floor_layers.empty())
-    fail(std::string("no interior found: no floor (no horizontal plane of at least ") + std::to_string(opt.min_floor_area) + " m²" +
-         (origins.empty() ? "" : " under the scanners") + ")");
-  sum.floor_z = lv.floor_z;
-  if (vert.empty()) fail("no interior found: no vertical plane (wall) at all");
-
-  // Plan maps over the floor and ceiling points (outliers seen through windows stay out).
+  auto fail = [&](const std::string& what) { fail_storey(pr, what); };
   PlanMaps maps;
   {
     double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
@@ -593,12 +570,12 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
                            std::to_string(maps.ceil_default));
   }
   if (maps.ceil_default - lv.floor_z < 1.0) fail("floor and ceiling only " + std::to_string(maps.ceil_default - lv.floor_z) + " m apart");
+  return maps;
+}
 
-  // Candidates.
-  std::vector<Candidate> cands = find_candidates(cloud, planes, vert, maps, lv.floor_z, opt, discarded);
-  sum.candidates = static_cast<int>(cands.size());
-  if (cands.size() < 3) fail("no interior found: only " + std::to_string(cands.size()) + " wall candidate(s) reach from floor to ceiling");
-
+// ---- coverage: floor, ceiling and furniture tops per cell, free space from the scanners ----
+void add_coverage(const PointCloud& cloud, const std::vector<Plane>& planes, const Levels& lv, const std::vector<Candidate>& cands,
+                  const std::vector<std::optional<Vec3d>>& scan_origins, const RoomOptions& opt, PlanMaps& maps) {
   // Floor and ceiling coverage, without the strip along each wall: a floor plane's inliers
   // include the foot of every wall (within its distance tolerance), which would cover the
   // inside of a wall.
@@ -623,8 +600,11 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   add_hits(lv.ceiling_layers, maps.ceil_hits);
   add_hits(lv.mid_layers, maps.top_hits);
   trace_free_space(cloud, scan_origins, maps);
+}
 
-  // Complex.
+// ---- complex: the candidates' lines and the closing lines, as a cell complex ---------------
+plan::Complex plan_complex(const std::vector<Candidate>& cands, const PlanMaps& maps, const std::vector<Vec3d>& origins, const RoomOptions& opt) {
+  const std::size_t ncell = maps.grid.size();
   std::vector<plan::Segment> segs;
   for (std::size_t k = 0; k < cands.size(); ++k) {
     const Candidate& c = cands[k];
@@ -662,10 +642,21 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       for (double b : {b0 - m, b1 + m}) line(b * n - 1e4 * t, b * n + 1e4 * t);
     }
   }
-  const plan::Complex cx = plan::build_complex(segs, maps.grid);
-  const int nf = static_cast<int>(cx.face_area.size());
-  sum.faces = nf;
+  return plan::build_complex(segs, maps.grid);
+}
 
+// ---- evidence: per face (seen inside, the cut's data costs), per edge (wall support) -------
+struct Evidence {
+  std::vector<double> cells, evidence, cost_in, cost_out;  // per face
+  std::vector<bool> forced;                                 // per face: holds a scanner
+  std::vector<double> support, door_share, elen, edge_cost;  // per edge
+  std::vector<int> edge_cand;                                // per edge: its best candidate (< 0: a closing line)
+};
+
+Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const std::vector<Candidate>& cands, const std::vector<Vec3d>& origins,
+                         const RoomOptions& opt) {
+  const std::size_t ncell = maps.grid.size();
+  const int nf = static_cast<int>(cx.face_area.size());
   // Evidence per face: the share of its cells over floor, under ceiling, or crossed by rays.
   std::vector<double> cells(nf, 0), seen(nf, 0);
   for (std::size_t k = 0; k < ncell; ++k) {
@@ -686,7 +677,6 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     cost_in[f] = A * (1 - e), cost_out[f] = A * e;
   }
   for (auto& o : origins) {
-    st.scanners.push_back({o[0], o[1]});
     const long k = maps.grid.index(o[0], o[1]);
     if (k >= 0 && cx.cell_face[k] >= 0 && evidence[cx.cell_face[k]] > 0.3) forced[cx.cell_face[k]] = true;
   }
@@ -712,9 +702,25 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   }
   std::vector<double> edge_cost(cx.edges.size());
   for (std::size_t k = 0; k < cx.edges.size(); ++k) edge_cost[k] = opt.smoothness * elen[k] * std::max(0.0, 1 - support[k]);
+  return {std::move(cells), std::move(evidence), std::move(cost_in), std::move(cost_out), std::move(forced),
+          std::move(support), std::move(door_share), std::move(elen), std::move(edge_cost), std::move(edge_cand)};
+}
 
-  // Cut: inside or outside.
-  std::vector<bool> in = plan::cut_inside(cx, cost_in, cost_out, edge_cost, forced);
+// ---- rooms: inside faces joined into regions -----------------------------------------------
+struct Proto {
+  std::vector<int> faces;
+  double area = 0;
+  std::vector<P2> poly;
+  std::vector<int> edge_cands;  // candidate per polygon edge (polygon[k] → polygon[k+1])
+  double open_length = 0;       // m of outline to the outside with no wall seen
+  double seen_through = 0;      // m of that open outline beyond which the scanners saw floor or free space
+  bool closed = false;          // part of the outline lies on a closing line
+};
+
+std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const std::vector<bool>& in, const RoomOptions& opt,
+                              std::vector<int>& face_room, std::map<std::string, int>& discarded) {
+  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand] = ev;
+  const int nf = static_cast<int>(cx.face_area.size());
   // Rooms: inside faces joined across edges that carry no wall (and no door).
   std::vector<int> parent(nf);
   std::iota(parent.begin(), parent.end(), 0);
@@ -754,21 +760,8 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   std::map<int, std::vector<int>> comps;
   for (int f = 0; f < nf; ++f)
     if (in[f]) comps[root(f)].push_back(f);
-  int inside_faces = 0;
-  for (int f = 0; f < nf; ++f) inside_faces += in[f];
-  sum.inside_faces = inside_faces;
-
-  struct Proto {
-    std::vector<int> faces;
-    double area = 0;
-    std::vector<P2> poly;
-    std::vector<int> edge_cands;  // candidate per polygon edge (polygon[k] → polygon[k+1])
-    double open_length = 0;       // m of outline to the outside with no wall seen
-    double seen_through = 0;      // m of that open outline beyond which the scanners saw floor or free space
-    bool closed = false;          // part of the outline lies on a closing line
-  };
   std::vector<Proto> protos;
-  std::vector<int> face_room(nf, -1);
+  face_room.assign(nf, -1);
   for (auto& [r, fs] : comps) {
     Proto p;
     p.faces = fs;
@@ -780,6 +773,13 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     for (int f : fs) face_room[f] = static_cast<int>(protos.size());
     protos.push_back(std::move(p));
   }
+  return protos;
+}
+
+// ---- outlines: each region's boundary as a polygon, one edge per wall ----------------------
+void trace_outlines(const plan::Complex& cx, const Evidence& ev, const std::vector<bool>& in, const std::vector<int>& face_room,
+                    const PlanMaps& maps, const RoomOptions& opt, std::vector<Proto>& protos) {
+  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand] = ev;
   // Each room's outline: its boundary edges chained counter-clockwise (room on the left);
   // the largest loop is the outline, smaller ones are holes (columns: clutter).
   for (int ri = 0; ri < static_cast<int>(protos.size()); ++ri) {
@@ -868,7 +868,13 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
       std::rotate(p.edge_cands.begin(), p.edge_cands.begin() + static_cast<std::ptrdiff_t>(first), p.edge_cands.end());
     }
   }
+}
 
+// ---- surfaces: per region a room with its floor, ceiling and walls -------------------------
+void room_surfaces(const PointCloud& cloud, const std::vector<Plane>& planes, const Levels& lv, const PlanMaps& maps,
+                   const std::vector<Candidate>& cands, const RoomOptions& opt, std::vector<Proto>& protos, Storey& st,
+                   std::map<std::string, int>& discarded) {
+  StoreySummary& sum = st.summary;
   // Surfaces per room.
   auto layer_fit = [&](const Layer& L, const std::vector<P2>& poly, std::vector<std::uint32_t>& idx) {
     for (int k : L.planes)
@@ -997,10 +1003,10 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     for (auto& w : room.summary.warnings) sum.warnings.push_back(w);
     st.rooms.push_back(std::move(room));
   }
-  if (st.rooms.empty())
-    fail("no interior found: " + std::to_string(cands.size()) + " wall candidates and a floor at z = " + std::to_string(lv.floor_z) +
-         " enclose no room (an open side, or no floor or ceiling between the walls)");
+}
 
+// ---- elements: one wall element per wall of the building -----------------------------------
+void wall_elements(Storey& st, const RoomOptions& opt) {
   // Wall elements: facing walls of other rooms, parallel and a wall's thickness behind a face,
   // are one wall with it. Longest faces first, so a corridor's wall collects every office
   // face behind it and the wall between them is written once.
@@ -1056,6 +1062,10 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     el.a = {ea.x(), ea.y()}, el.b = {eb.x(), eb.y()};
     st.walls.push_back(std::move(el));
   }
+}
+
+// ---- door gaps: the plan's passages between rooms ------------------------------------------
+void door_gaps(Storey& st, const std::vector<Candidate>& cands, const RoomOptions& opt) {
   // Door gaps: the rooms on both sides of each candidate's door gap.
   auto room_at = [&](const Vector2d& q) {
     for (std::size_t r = 0; r < st.rooms.size(); ++r)
@@ -1084,6 +1094,61 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
           dup = true;
       if (!dup) st.links.push_back(l);
     }
+}
+
+}  // namespace
+
+// The chain of steps; each above is one function with its result.
+Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::vector<std::optional<Vec3d>>& scan_origins, const RoomOptions& opt) {
+  opt.check();
+  std::vector<Vec3d> origins;
+  for (auto& o : scan_origins)
+    if (o) origins.push_back(*o);
+  const double t0 = now_seconds();
+  Storey st;
+  StoreySummary& sum = st.summary;
+  const auto& planes = pr.planes;
+  sum.planes_in = static_cast<int>(planes.size());
+  std::map<std::string, int> discarded;
+  const double ce = std::cos(opt.angle_epsilon_deg * M_PI / 180), se = std::sin(opt.angle_epsilon_deg * M_PI / 180);
+  std::vector<int> horiz, vert;
+  for (int k = 0; k < static_cast<int>(planes.size()); ++k) {
+    const double nz = std::fabs(planes[k].normal[2]);
+    if (nz >= ce) horiz.push_back(k);
+    else if (nz <= se) vert.push_back(k);
+    else ++discarded["tilted (neither horizontal nor vertical)"];
+  }
+  sum.horizontal = static_cast<int>(horiz.size()), sum.vertical = static_cast<int>(vert.size());
+  sum.other = sum.planes_in - sum.horizontal - sum.vertical;
+  auto fail = [&](const std::string& what) { fail_storey(pr, what); };
+
+  const Levels lv = find_levels(cloud, planes, horiz, origins, opt);
+  if (lv.floor_layers.empty())
+    fail(std::string("no interior found: no floor (no horizontal plane of at least ") + std::to_string(opt.min_floor_area) + " m²" +
+         (origins.empty() ? "" : " under the scanners") + ")");
+  sum.floor_z = lv.floor_z;
+  if (vert.empty()) fail("no interior found: no vertical plane (wall) at all");
+  PlanMaps maps = make_plan_maps(cloud, pr, lv, vert, origins, opt, sum);
+  const std::vector<Candidate> cands = find_candidates(cloud, planes, vert, maps, lv.floor_z, opt, discarded);
+  sum.candidates = static_cast<int>(cands.size());
+  if (cands.size() < 3) fail("no interior found: only " + std::to_string(cands.size()) + " wall candidate(s) reach from floor to ceiling");
+  add_coverage(cloud, planes, lv, cands, scan_origins, opt, maps);
+  const plan::Complex cx = plan_complex(cands, maps, origins, opt);
+  sum.faces = static_cast<int>(cx.face_area.size());
+  const Evidence ev = gather_evidence(cx, maps, cands, origins, opt);
+  for (auto& o : origins) st.scanners.push_back({o[0], o[1]});
+  // Cut: inside or outside.
+  const std::vector<bool> in = plan::cut_inside(cx, ev.cost_in, ev.cost_out, ev.edge_cost, ev.forced);
+  sum.inside_faces = static_cast<int>(std::count(in.begin(), in.end(), true));
+  std::vector<int> face_room;
+  std::vector<Proto> protos = join_rooms(cx, ev, in, opt, face_room, discarded);
+  trace_outlines(cx, ev, in, face_room, maps, opt, protos);
+  room_surfaces(cloud, planes, lv, maps, cands, opt, protos, st, discarded);
+  if (st.rooms.empty())
+    fail("no interior found: " + std::to_string(cands.size()) + " wall candidates and a floor at z = " + std::to_string(lv.floor_z) +
+         " enclose no room (an open side, or no floor or ceiling between the walls)");
+  wall_elements(st, opt);
+  door_gaps(st, cands, opt);
   sum.rooms = static_cast<int>(st.rooms.size());
   for (auto& [why, n] : discarded) sum.discarded.push_back({why, n});
   sum.seconds = now_seconds() - t0;

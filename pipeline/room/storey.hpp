@@ -1,11 +1,12 @@
 #pragma once
-// The storey (stage `room`): every room of one storey as a labelled plan. Steps, each a
-// function in storey.cpp: levels (floor and ceiling layers), candidates (vertical planes
-// with their vertical coverage profile: beams, ducts, shelf fronts are no boundary),
-// complex (CGAL arrangement of the candidates), evidence (floor/ceiling coverage and free
-// space from scanner rays per face, wall support per edge), cut (inside/outside by
-// max-flow), rooms (faces split at walls and door gaps), surfaces (per room floor, ceiling,
-// walls), elements (walls shared by two rooms, doors joining rooms).
+// The storey (stage `room`): every room of one storey as a labelled plan. build_storey is a
+// chain of steps, each a function of storey.cpp with its own result: levels (floor and ceiling
+// layers), plan maps (grid, ceiling heights), candidates (vertical planes with their vertical
+// coverage profile: beams, ducts, shelf fronts are no boundary), coverage (floor/ceiling/top
+// hits, free space from scanner rays), complex (CGAL arrangement of the candidates' lines and
+// the closing lines), evidence (per face and per edge), cut (inside/outside by max-flow),
+// rooms (faces joined across edges with no wall or door), outlines, surfaces (per room floor,
+// ceiling, walls), elements (walls shared by two rooms), door gaps (passages joining rooms).
 #include <optional>
 #include <string>
 #include <vector>
