@@ -28,6 +28,7 @@ Run add_synth(CLI::App& app) {
       ->check(CLI::IsMember({"ply", "e57"}))->capture_default_str();
   sub->add_flag("--merged", o->merged, "write one merged cloud (merged.ply) as mapping systems deliver it: no origins, cropped to the rooms, "
                                        "resampled to --spacing, window panes recessed 5-20 cm behind the wall plane");
+  sub->add_flag("--doors-to-ceiling", o->doors_to_ceiling, "every door's hole reaches the ceiling (no lintel over it)");
   sub->add_option("--spacing", o->spacing, "with --merged: resample spacing in metres")->capture_default_str();
   sub->add_option("--crop-margin", o->crop_margin, "with --merged: keep points this far outside the rooms, metres")->capture_default_str();
   sub->add_option("-o,--out", *out, "output folder")->required();

@@ -163,6 +163,7 @@ struct Candidate {
   double s0 = 0;  // start of bin 0 along t
   std::vector<std::uint8_t> bins;
   std::vector<std::array<double, 2>> barrier, doors;  // along t: wall (seen or bridged) and door gaps
+  std::vector<std::array<double, 2>> necks;           // along t: door-wide gaps between walls, no lintel seen
   double wall_len = 0;
   double lo = 0, hi = 0;  // extent of the barrier along t
 };
@@ -361,6 +362,10 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
         c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});
       } else if (gap <= opt.max_gap && gap <= len_a + len_b && !floor_seen_on(c, g0, g1, kBin)) {
         c.barrier.push_back({s0 + g0 * kBin, s0 + g1 * kBin});  // unseen wall (a shelf in front): bridged
+      } else if (gap >= opt.door_min_width && gap <= opt.door_max_width && std::min(len_a, len_b) >= 0.2) {
+        // Door-wide and walled on both sides, but no lintel seen (a door to the ceiling, a
+        // lintel hidden or in another plane): a passage that may split two rooms (join_rooms).
+        c.necks.push_back({s0 + g0 * kBin, s0 + g1 * kBin});
       }
     }
     std::sort(c.barrier.begin(), c.barrier.end());
@@ -651,6 +656,7 @@ struct Evidence {
   std::vector<bool> forced;                                 // per face: holds a scanner
   std::vector<double> support, door_share, elen, edge_cost;  // per edge
   std::vector<int> edge_cand;                                // per edge: its best candidate (< 0: a closing line)
+  std::vector<double> neck_share;                            // per edge: the share of it in a candidate's neck
 };
 
 Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const std::vector<Candidate>& cands, const std::vector<Vec3d>& origins,
@@ -702,8 +708,20 @@ Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const st
   }
   std::vector<double> edge_cost(cx.edges.size());
   for (std::size_t k = 0; k < cx.edges.size(); ++k) edge_cost[k] = opt.smoothness * elen[k] * std::max(0.0, 1 - support[k]);
-  return {std::move(cells), std::move(evidence), std::move(cost_in), std::move(cost_out), std::move(forced),
-          std::move(support), std::move(door_share), std::move(elen), std::move(edge_cost), std::move(edge_cand)};
+  std::vector<double> neck_share(cx.edges.size(), 0);
+  for (std::size_t k = 0; k < cx.edges.size(); ++k) {
+    const plan::Edge& e = cx.edges[k];
+    if (elen[k] < 1e-9) continue;
+    const P2 &p = cx.vertices[e.v0], &q = cx.vertices[e.v1];
+    for (int ci : e.candidates)
+      if (ci >= 0) {
+        const Candidate& c = cands[ci];
+        const double sp = c.t.dot(Vector2d(p[0], p[1])), sq = c.t.dot(Vector2d(q[0], q[1]));
+        neck_share[k] = std::max(neck_share[k], covered(c.necks, sp, sq) / elen[k]);
+      }
+  }
+  return {std::move(cells), std::move(evidence), std::move(cost_in), std::move(cost_out), std::move(forced),   std::move(support),
+          std::move(door_share), std::move(elen),    std::move(edge_cost), std::move(edge_cand), std::move(neck_share)};
 }
 
 // ---- rooms: inside faces joined into regions -----------------------------------------------
@@ -718,8 +736,8 @@ struct Proto {
 };
 
 std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const std::vector<bool>& in, const RoomOptions& opt,
-                              std::vector<int>& face_room, std::map<std::string, int>& discarded) {
-  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand] = ev;
+                              std::vector<int>& face_room, std::vector<std::size_t>& split_at, std::map<std::string, int>& discarded) {
+  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand, neck_share] = ev;
   const int nf = static_cast<int>(cx.face_area.size());
   // Rooms: inside faces joined across edges that carry no wall (and no door).
   std::vector<int> parent(nf);
@@ -741,6 +759,7 @@ std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const
   // A wall's seen run may stop a bin short of the wall it meets, and another line crossing there
   // leaves a few cm of unsupported edge at the corner: a gap that narrow between two walls is no
   // passage (a door is door_min_width or more), so it joins no rooms.
+  std::vector<std::size_t> necks;  // edges in a neck, decided once the rest is joined
   std::vector<char> vwall(cx.vertices.size(), 0);
   for (std::size_t k = 0; k < cx.edges.size(); ++k)
     if (support[k] >= 0.5) vwall[cx.edges[k].v0] = vwall[cx.edges[k].v1] = 1;
@@ -755,7 +774,30 @@ std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const
     // (A sliver with no cell centre in it has no evidence of its own and joins.)
     auto weak = [&](int f) { return cells[f] > 0 && evidence[f] < 0.5 && cx.face_area[f] < opt.min_room_area; };
     if ((weak(e.left) && !strip(e.left)) || (weak(e.right) && !strip(e.right))) continue;
+    if (neck_share[k] >= 0.5) {
+      necks.push_back(k);
+      continue;
+    }
     parent[root(e.left)] = root(e.right);
+  }
+  // Rooms are split at door-wide gaps in a wall line too (offices off an open area through
+  // doors whose lintel is not seen), but only between two room-sized regions: the inside of
+  // a wall at its doorway, or a closet of a square metre, joins across.
+  {
+    std::vector<double> area(nf, 0);
+    for (int f = 0; f < nf; ++f)
+      if (in[f]) area[root(f)] += cx.face_area[f];
+    const double room_sized = 2 * opt.min_room_area;
+    for (std::size_t k : necks) {
+      const int a = root(cx.edges[k].left), b = root(cx.edges[k].right);
+      if (a == b) continue;
+      if (area[a] >= room_sized && area[b] >= room_sized) {
+        split_at.push_back(k);
+        continue;
+      }
+      parent[a] = b;
+      area[b] += area[a];
+    }
   }
   std::map<int, std::vector<int>> comps;
   for (int f = 0; f < nf; ++f)
@@ -779,7 +821,7 @@ std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const
 // ---- outlines: each region's boundary as a polygon, one edge per wall ----------------------
 void trace_outlines(const plan::Complex& cx, const Evidence& ev, const std::vector<bool>& in, const std::vector<int>& face_room,
                     const PlanMaps& maps, const RoomOptions& opt, std::vector<Proto>& protos) {
-  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand] = ev;
+  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand, neck_share] = ev;
   // Each room's outline: its boundary edges chained counter-clockwise (room on the left);
   // the largest loop is the outline, smaller ones are holes (columns: clutter).
   for (int ri = 0; ri < static_cast<int>(protos.size()); ++ri) {
@@ -1065,35 +1107,39 @@ void wall_elements(Storey& st, const RoomOptions& opt) {
 }
 
 // ---- door gaps: the plan's passages between rooms ------------------------------------------
-void door_gaps(Storey& st, const std::vector<Candidate>& cands, const RoomOptions& opt) {
+// open_gaps: (candidate, neck) pairs that split two rooms (no lintel seen: kind "open").
+void door_gaps(Storey& st, const std::vector<Candidate>& cands, const std::vector<std::pair<int, std::array<double, 2>>>& open_gaps,
+               const RoomOptions& opt) {
   // Door gaps: the rooms on both sides of each candidate's door gap.
   auto room_at = [&](const Vector2d& q) {
     for (std::size_t r = 0; r < st.rooms.size(); ++r)
       if (in_poly(st.rooms[r].polygon, q.x(), q.y())) return static_cast<int>(r);
     return -1;
   };
-  for (const Candidate& c : cands)
-    for (auto& g : c.doors) {
-      const Vector2d mid = -c.d * c.n + 0.5 * (g[0] + g[1]) * c.t;
-      int ra = -1, rb = -1;
-      for (double off = 0.15; off <= opt.max_wall_thickness + 0.4 && (ra < 0 || rb < 0); off += 0.1) {
-        if (ra < 0) ra = room_at(mid + off * c.n);
-        if (rb < 0) rb = room_at(mid - off * c.n);
-      }
-      if (ra < 0 && rb < 0) continue;
-      if (ra == rb) continue;
-      RoomLink l;
-      l.kind = "door";
-      l.a = ra >= 0 ? st.rooms[ra].id : st.rooms[rb].id;
-      l.b = (ra >= 0 && rb >= 0) ? st.rooms[rb].id : "outside";
-      l.at = {mid.x(), mid.y()};
-      l.width = g[1] - g[0];
-      bool dup = false;
-      for (auto& o : st.links)
-        if (std::hypot(o.at[0] - l.at[0], o.at[1] - l.at[1]) < opt.max_wall_thickness + 0.3 && ((o.a == l.a && o.b == l.b) || (o.a == l.b && o.b == l.a)))
-          dup = true;
-      if (!dup) st.links.push_back(l);
+  auto add = [&](const Candidate& c, const std::array<double, 2>& g, const char* kind) {
+    const Vector2d mid = -c.d * c.n + 0.5 * (g[0] + g[1]) * c.t;
+    int ra = -1, rb = -1;
+    for (double off = 0.15; off <= opt.max_wall_thickness + 0.4 && (ra < 0 || rb < 0); off += 0.1) {
+      if (ra < 0) ra = room_at(mid + off * c.n);
+      if (rb < 0) rb = room_at(mid - off * c.n);
     }
+    if (ra < 0 && rb < 0) return;
+    if (ra == rb) return;
+    RoomLink l;
+    l.kind = kind;
+    l.a = ra >= 0 ? st.rooms[ra].id : st.rooms[rb].id;
+    l.b = (ra >= 0 && rb >= 0) ? st.rooms[rb].id : "outside";
+    l.at = {mid.x(), mid.y()};
+    l.width = g[1] - g[0];
+    bool dup = false;
+    for (auto& o : st.links)
+      if (std::hypot(o.at[0] - l.at[0], o.at[1] - l.at[1]) < opt.max_wall_thickness + 0.3 && ((o.a == l.a && o.b == l.b) || (o.a == l.b && o.b == l.a)))
+        dup = true;
+    if (!dup) st.links.push_back(l);
+  };
+  for (const Candidate& c : cands)
+    for (auto& g : c.doors) add(c, g, "door");
+  for (auto& [ci, g] : open_gaps) add(cands[ci], g, "open");
 }
 
 }  // namespace
@@ -1141,14 +1187,28 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   const std::vector<bool> in = plan::cut_inside(cx, ev.cost_in, ev.cost_out, ev.edge_cost, ev.forced);
   sum.inside_faces = static_cast<int>(std::count(in.begin(), in.end(), true));
   std::vector<int> face_room;
-  std::vector<Proto> protos = join_rooms(cx, ev, in, opt, face_room, discarded);
+  std::vector<std::size_t> split_at;  // neck edges that split two rooms
+  std::vector<Proto> protos = join_rooms(cx, ev, in, opt, face_room, split_at, discarded);
   trace_outlines(cx, ev, in, face_room, maps, opt, protos);
   room_surfaces(cloud, planes, lv, maps, cands, opt, protos, st, discarded);
   if (st.rooms.empty())
     fail("no interior found: " + std::to_string(cands.size()) + " wall candidates and a floor at z = " + std::to_string(lv.floor_z) +
          " enclose no room (an open side, or no floor or ceiling between the walls)");
   wall_elements(st, opt);
-  door_gaps(st, cands, opt);
+  // The necks that split rooms, once each.
+  std::vector<std::pair<int, std::array<double, 2>>> open_gaps;
+  for (std::size_t k : split_at) {
+    const plan::Edge& e = cx.edges[k];
+    const P2 &p = cx.vertices[e.v0], &q = cx.vertices[e.v1];
+    for (int ci : e.candidates) {
+      if (ci < 0) continue;
+      const double sm = cands[ci].t.dot(Vector2d(0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])));
+      for (auto& g : cands[ci].necks)
+        if (sm >= g[0] && sm <= g[1] && std::find(open_gaps.begin(), open_gaps.end(), std::make_pair(ci, g)) == open_gaps.end())
+          open_gaps.push_back({ci, g});
+    }
+  }
+  door_gaps(st, cands, open_gaps, opt);
   sum.rooms = static_cast<int>(st.rooms.size());
   for (auto& [why, n] : discarded) sum.discarded.push_back({why, n});
   sum.seconds = now_seconds() - t0;

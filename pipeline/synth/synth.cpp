@@ -341,6 +341,11 @@ SynthSummary run_synth(const SynthOptions& opt, const std::string& dir) {
   const double t0 = now_seconds();
   std::mt19937_64 rng(mix(opt.seed, 0x5eed));
   SceneSpec spec = make_preset(opt.preset, rng, opt.rooms);
+  if (opt.doors_to_ceiling)
+    for (auto& r : spec.rooms)
+      for (auto& wall_ops : r.openings)
+        for (auto& o : wall_ops)
+          if (o.kind == "door") o.height = r.ceiling_z - r.floor_z;
   if (opt.merged) {
     // Panes from their own stream: the scene itself stays the one the seed gives unmerged.
     std::mt19937_64 prng(mix(opt.seed, 0x9a9e));

@@ -25,6 +25,7 @@ struct SynthOptions {
   // `spacing`, window glass returned by a pane recessed 5-20 cm behind the wall plane, open
   // door leaves swung into the room. The truth stays the scanned scene's.
   bool merged = false;
+  bool doors_to_ceiling = false;  // every door's hole reaches the ceiling: no lintel over it (a doorway to the ceiling)
   double spacing = 0.06;        // m, merged: one point per cube of this edge (the one nearest its centre)
   double crop_margin = 0.25;    // m, merged: points farther than this outside every room are dropped
   void check() const;           // throws OptionError naming the field

@@ -67,7 +67,7 @@ TEST(RealData, TlsMultiroomSample3RoomsApart) {
   RT_REQUIRE_SHARED_DATA();
   rt_test::TempDir d;
   json m = run_default("tls_multiroom/sample3.ply", d);
-  EXPECT_GE(m["rooms"].size(), 11u);
+  EXPECT_GE(m["rooms"].size(), 12u);  // 11 before necks split rooms
   // Overlap by rasterising every room at 10 cm: a cell in two rooms is shared floor.
   double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
   for (auto& r : m["rooms"])

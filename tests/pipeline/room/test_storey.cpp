@@ -24,10 +24,10 @@ struct StoreyRun {
   Storey storey;
 };
 // synth → planes → storey → model.json → eval (the room stage alone: no occlusion or openings).
-StoreyRun run_storey(const std::string& preset, std::uint64_t seed, int rooms = 0, double step_deg = 0.3) {
+StoreyRun run_storey(const std::string& preset, std::uint64_t seed, int rooms = 0, double step_deg = 0.3, bool doors_to_ceiling = false) {
   rt_test::TempDir d;
   SynthOptions so;
-  so.preset = preset, so.seed = seed, so.step_deg = step_deg, so.cell = 0.1, so.rooms = rooms;
+  so.preset = preset, so.seed = seed, so.step_deg = step_deg, so.cell = 0.1, so.rooms = rooms, so.doors_to_ceiling = doors_to_ceiling;
   run_synth(so, d.path().string());
   std::vector<io::Scan> scans = load_inputs(JobInputs{{}, d.file("scans.json"), "", ""});
   std::vector<std::optional<Vec3d>> origins;
@@ -77,6 +77,17 @@ TEST(Storey, CorridorEveryRoomItsWallsAndItsDoor) {
 // Corridor seed 5204 (3 offices a side): the 23 cm wall between the corridor and the south
 // offices was an eighth "room", its inside lit by floor cells at its edges and the rays
 // through its doors. No room is narrower than a wall.
+// Doorways to the ceiling (no lintel: the plan sees no door gap, only a door-wide neck
+// between two walls): still every office its own room, joined to the corridor.
+TEST(Storey, DoorwaysWithoutLintelStillSplitRooms) {
+  StoreyRun r = run_storey("corridor", 5101, 0, 0.3, true);
+  const json& rm = r.report["rooms"];
+  EXPECT_EQ(rm["model"], rm["truth"]) << rm.dump();
+  EXPECT_EQ(rm["matched"], rm["truth"]) << rm.dump();
+  EXPECT_GE(rm["min_iou"].get<double>(), 0.9) << rm.dump();
+  EXPECT_EQ(r.report["surfaces"]["wall"]["spurious"], 0);
+}
+
 TEST(Storey, TheInsideOfAThickWallIsNoRoom) {
   StoreyRun r = run_storey("corridor", 5204, 0, SynthOptions{}.step_deg);  // at the generator's own step
   const json& rm = r.report["rooms"];
