@@ -383,8 +383,9 @@ SceneSpec beams(Jitter& j) {
   // A tall shelf standing 0.2 m off the north wall; a cabinet row against the east wall.
   against_wall(s.extra, p[2], p[3], j(0.6, 0.2), W * 0.4, 0.4, j(2.3, 0.1), true, 0.2, 0.7);
   against_wall(s.extra, p[1], p[2], j(0.5, 0.1), D - 1.2, 0.6, 0.9, false);
-  // A free-standing column, floor to ceiling.
-  const double cxp = W * 0.5 + j(0, 0.3), cyp = D * 0.55 + j(0, 0.2);
+  // A free-standing column, floor to ceiling, east of the scanner: west of it, it stood in
+  // the only scanner's line to the door, which no method could then find.
+  const double cxp = W * 0.62 + j(0, 0.3), cyp = D * 0.6 + j(0, 0.2);
   s.extra.push_back(box({cxp - 0.2, cyp - 0.2, 0}, {cxp + 0.2, cyp + 0.2, H}, clutter, next_instance++));
   table(s.extra, W * 0.3, D * 0.5, 1.6, 0.8, 0.74);
   s.rooms.push_back(r);
