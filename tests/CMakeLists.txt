@@ -26,6 +26,7 @@ add_executable(roomtrace_unit_tests
   pipeline/planes/test_planes.cpp
   pipeline/room/test_room.cpp
   pipeline/room/test_storey.cpp
+  pipeline/room/test_storey_steps.cpp
   pipeline/occlusion/test_occlusion.cpp
   pipeline/openings/test_openings.cpp
   pipeline/reconstruct/test_inpaint.cpp

@@ -13,10 +13,13 @@
 
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/room/plan_complex.hpp"
+#include "pipeline/room/storey_steps.hpp"
 
 namespace roomtrace {
 using Eigen::Vector2d;
 using Eigen::Vector3d;
+using storey_steps::Candidate;
+using storey_steps::PlanMaps;
 
 namespace {
 
@@ -151,35 +154,6 @@ Levels find_levels(const PointCloud& cloud, const std::vector<Plane>& planes, co
   return L;
 }
 
-// ---- candidates: vertical planes with their coverage profile ----------------------------
-enum Bin : std::uint8_t { none = 0, partial = 1, wall = 2, lintel = 3 };
-struct Candidate {
-  Vector2d n, t;  // unit normal and direction in plan; n·p + d = 0
-  double d = 0;
-  Vector3d n3 = Vector3d::UnitX();  // the refit plane (3D unit normal, d3)
-  double d3 = 0, rms = 0;
-  std::vector<int> planes;
-  std::vector<std::uint32_t> inliers;
-  double s0 = 0;  // start of bin 0 along t
-  std::vector<std::uint8_t> bins;
-  std::vector<std::array<double, 2>> barrier, doors;  // along t: wall (seen or bridged) and door gaps
-  std::vector<std::array<double, 2>> necks;           // along t: door-wide gaps between walls, no lintel seen
-  double wall_len = 0;
-  double lo = 0, hi = 0;  // extent of the barrier along t
-};
-
-
-struct PlanMaps {
-  plan::Grid grid;
-  std::vector<std::uint16_t> floor_hits, ceil_hits, free_hits, top_hits;
-  std::vector<float> ceil_z;  // highest ceiling point per cell, NaN where none
-  std::vector<std::uint8_t> raw_floor;  // any floor point in the cell (walls' feet too)
-  double ceil_default = 0;    // median ceiling height (no local one known)
-};
-
-// The ceiling height on one side of a wall (side ±1 along n), 15-50 cm from it: the highest
-// ceiling point there (a shelf's top board is no ceiling); the storey's median ceiling
-// where none was seen. Rooms on the two sides may differ.
 // The ceiling height on one side of a wall (side ±1 along n), 15-50 cm from it: the highest
 // ceiling point there (a shelf's top board is no ceiling); NaN where none was seen.
 double local_ceiling(const PlanMaps& m, const Vector2d& q, const Vector2d& n, double side) {
@@ -193,6 +167,10 @@ double local_ceiling(const PlanMaps& m, const Vector2d& q, const Vector2d& n, do
   return best;
 }
 
+}  // namespace
+
+// ---- candidates: vertical planes with their coverage profile ----------------------------
+namespace storey_steps {
 std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vector<Plane>& planes, const std::vector<int>& vert, const PlanMaps& maps,
                                        double floor_z, const RoomOptions& opt, std::map<std::string, int>& discarded) {
   // Coplanar pieces (one wall seen on both sides of a door, or split by clutter) are one candidate.
@@ -374,6 +352,9 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
   }
   return out;
 }
+}  // namespace storey_steps
+
+namespace {
 
 // Length of [a, b] covered by the sorted (possibly overlapping) intervals.
 double covered(const std::vector<std::array<double, 2>>& iv, double a, double b) {
@@ -1047,7 +1028,10 @@ void room_surfaces(const PointCloud& cloud, const std::vector<Plane>& planes, co
   }
 }
 
+}  // namespace
+
 // ---- elements: one wall element per wall of the building -----------------------------------
+namespace storey_steps {
 void wall_elements(Storey& st, const RoomOptions& opt) {
   // Wall elements: facing walls of other rooms, parallel and a wall's thickness behind a face,
   // are one wall with it. Longest faces first, so a corridor's wall collects every office
@@ -1142,9 +1126,11 @@ void door_gaps(Storey& st, const std::vector<Candidate>& cands, const std::vecto
   for (auto& [ci, g] : open_gaps) add(cands[ci], g, "open");
 }
 
-}  // namespace
+}  // namespace storey_steps
 
 // The chain of steps; each above is one function with its result.
+using namespace storey_steps;
+
 Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::vector<std::optional<Vec3d>>& scan_origins, const RoomOptions& opt) {
   opt.check();
   std::vector<Vec3d> origins;

@@ -1,0 +1,59 @@
+#pragma once
+// Steps of build_storey (storey.cpp) that are tested on their own: their types and results.
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "pipeline/room/plan_complex.hpp"
+#include "pipeline/room/storey.hpp"
+
+namespace roomtrace::storey_steps {
+
+// Per bin of a candidate's length: what its points show against the ceiling on either side.
+enum Bin : std::uint8_t { none = 0, partial = 1, wall = 2, lintel = 3 };
+
+// A wall candidate: coplanar vertical pieces, refit, with its vertical coverage profile.
+struct Candidate {
+  Eigen::Vector2d n, t;  // unit normal and direction in plan; n·p + d = 0
+  double d = 0;
+  Eigen::Vector3d n3 = Eigen::Vector3d::UnitX();  // the refit plane (3D unit normal, d3)
+  double d3 = 0, rms = 0;
+  std::vector<int> planes;
+  std::vector<std::uint32_t> inliers;
+  double s0 = 0;  // start of bin 0 along t
+  std::vector<std::uint8_t> bins;
+  std::vector<std::array<double, 2>> barrier, doors;  // along t: wall (seen or bridged) and door gaps
+  std::vector<std::array<double, 2>> necks;           // along t: door-wide gaps between walls, no lintel seen
+  double wall_len = 0;
+  double lo = 0, hi = 0;  // extent of the barrier along t
+};
+
+// The plan grid and what was seen over each cell.
+struct PlanMaps {
+  plan::Grid grid;
+  std::vector<std::uint16_t> floor_hits, ceil_hits, free_hits, top_hits;
+  std::vector<float> ceil_z;            // highest ceiling point per cell, NaN where none
+  std::vector<std::uint8_t> raw_floor;  // any floor point in the cell (walls' feet too)
+  double ceil_default = 0;              // median ceiling height (no local one known)
+};
+
+// candidates: the vertical planes `vert` merged into candidates with their profile, door
+// gaps, bridged gaps and necks; a face only under the ceiling (beam, duct) or short of it
+// (furniture) is counted in `discarded` and is no candidate.
+std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vector<Plane>& planes, const std::vector<int>& vert, const PlanMaps& maps,
+                                       double floor_z, const RoomOptions& opt, std::map<std::string, int>& discarded);
+
+// elements: each room face with the faces of other rooms parallel and a wall's thickness
+// behind it is one wall element (st.walls).
+void wall_elements(Storey& st, const RoomOptions& opt);
+
+// door gaps: a link per candidate door gap (and per neck in open_gaps, kind "open") between
+// the rooms on its two sides, or a room and the outside (st.links).
+void door_gaps(Storey& st, const std::vector<Candidate>& cands, const std::vector<std::pair<int, std::array<double, 2>>>& open_gaps,
+               const RoomOptions& opt);
+
+}  // namespace roomtrace::storey_steps

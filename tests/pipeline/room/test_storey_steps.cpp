@@ -1,0 +1,104 @@
+// Steps of the storey on their own: a wall's profile (door gap under a lintel, a doorway with
+// no lintel, a beam that is no wall), wall elements from two rooms' faces, door links.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "pipeline/room/storey_steps.hpp"
+
+using namespace roomtrace;
+using namespace roomtrace::storey_steps;
+
+namespace {
+// x extent in plan of an interval along a candidate.
+std::array<double, 2> x_range(const Candidate& c, const std::array<double, 2>& g) {
+  const double a = (-c.d * c.n + g[0] * c.t).x(), b = (-c.d * c.n + g[1] * c.t).x();
+  return {std::min(a, b), std::max(a, b)};
+}
+
+RoomSurface face(const std::string& id, double x0, double y0, double x1, double y1, std::array<double, 3> n) {
+  RoomSurface w;
+  w.id = id, w.kind = "wall", w.normal = n, w.d = -(n[0] * x0 + n[1] * y0);
+  w.corners = {{x0, y0, 0}, {x0, y0, 2.8}, {x1, y1, 2.8}, {x1, y1, 0}};
+  return w;
+}
+
+RoomModel box(const std::string& id, double x0, double y0, double x1, double y1) {
+  RoomModel r;
+  r.id = id;
+  r.polygon = {{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}};
+  return r;
+}
+}  // namespace
+
+TEST(StoreySteps, CandidateProfileFindsTheDoorGapTheNeckAndNoBeam) {
+  // A 6 m wall at y = 0, 2.8 m high: a door x 1.0-1.9 under a lintel from 2.05 m, a doorway
+  // x 3.5-4.4 to the ceiling; a beam's face at y = 3, only 2.4-2.8 m.
+  PointCloud cloud;
+  cloud.set_offset({0, 0, 0});
+  std::vector<Plane> planes(2);
+  planes[0].normal = {0, 1, 0}, planes[0].d = 0, planes[0].centroid = {3, 0, 1.4};
+  planes[1].normal = {0, 1, 0}, planes[1].d = -3, planes[1].centroid = {3, 3, 2.6};
+  for (double x = 0.025; x < 6; x += 0.05)
+    for (double z = 0.025; z < 2.8; z += 0.05) {
+      if (x > 1.0 && x < 1.9 && z < 2.05) continue;
+      if (x > 3.5 && x < 4.4) continue;
+      planes[0].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
+      cloud.add_world(x, 0, z);
+    }
+  for (double x = 0.025; x < 6; x += 0.05)
+    for (double z = 2.425; z < 2.8; z += 0.05) {
+      planes[1].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
+      cloud.add_world(x, 3, z);
+    }
+  PlanMaps maps;
+  maps.grid = {-1, -1, 0.1, 80, 60};
+  maps.ceil_z.assign(maps.grid.size(), 2.8f);
+  maps.raw_floor.assign(maps.grid.size(), 1);  // the floor seen everywhere, also through both gaps
+  maps.ceil_default = 2.8;
+  std::map<std::string, int> discarded;
+  const std::vector<Candidate> c = find_candidates(cloud, planes, {0, 1}, maps, 0.0, RoomOptions{}, discarded);
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_EQ(discarded["vertical, only under the ceiling (beam, duct, bulkhead)"], 1);
+  ASSERT_EQ(c[0].doors.size(), 1u);
+  const auto door = x_range(c[0], c[0].doors[0]);
+  EXPECT_NEAR(door[0], 1.0, 0.1);
+  EXPECT_NEAR(door[1], 1.9, 0.1);
+  ASSERT_EQ(c[0].necks.size(), 1u);
+  const auto neck = x_range(c[0], c[0].necks[0]);
+  EXPECT_NEAR(neck[0], 3.5, 0.1);
+  EXPECT_NEAR(neck[1], 4.4, 0.1);
+  EXPECT_NEAR(c[0].wall_len, 6 - 0.9 - 0.9, 0.25);
+}
+
+TEST(StoreySteps, TwoRoomsFacesBackToBackAreOneWallElementWithItsThickness) {
+  Storey st;
+  st.rooms = {box("R1", 0, 0, 4, 3), box("R2", 0, 3.12, 4, 6)};
+  st.rooms[0].surfaces = {face("R1.W3", 4, 3, 0, 3, {0, -1, 0}), face("R1.W4", 0, 3, 0, 0, {1, 0, 0})};
+  st.rooms[1].surfaces = {face("R2.W1", 0, 3.12, 4, 3.12, {0, 1, 0})};
+  wall_elements(st, RoomOptions{});
+  ASSERT_EQ(st.walls.size(), 2u);
+  const WallElement& shared = st.walls[0].faces.size() == 2 ? st.walls[0] : st.walls[1];
+  ASSERT_EQ(shared.faces.size(), 2u);
+  EXPECT_EQ(shared.faces[0] == "R1.W3" ? shared.faces[1] : shared.faces[0], "R2.W1");
+  EXPECT_NEAR(shared.thickness, 0.12, 1e-6);
+}
+
+TEST(StoreySteps, ANeckBetweenTwoRoomsIsAnOpenLinkAndADoorGapADoor) {
+  Storey st;
+  st.rooms = {box("R1", 0, 0, 4, 3), box("R2", 0, 3.12, 4, 6)};
+  Candidate c;
+  c.n = {0, 1}, c.d = -3.06, c.t = {-1, 0};
+  c.doors = {{-1.0, -0.1}};  // x 0.1-1.0
+  wall_elements(st, RoomOptions{});
+  door_gaps(st, {c}, {{0, {-2.5, -1.6}}}, RoomOptions{});  // the neck: x 1.6-2.5
+  ASSERT_EQ(st.links.size(), 2u);
+  EXPECT_EQ(st.links[0].kind, "door");
+  EXPECT_EQ(st.links[1].kind, "open");
+  EXPECT_NEAR(st.links[1].at[0], 2.05, 1e-9);
+  EXPECT_NEAR(st.links[1].width, 0.9, 1e-9);
+  for (const RoomLink& l : st.links) {
+    EXPECT_TRUE((l.a == "R1" && l.b == "R2") || (l.a == "R2" && l.b == "R1")) << l.a << " " << l.b;
+  }
+}
