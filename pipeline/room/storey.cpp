@@ -11,6 +11,7 @@
 #include <sstream>
 #include <unordered_set>
 
+#include "pipeline/core/parallel.hpp"
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/room/plan_complex.hpp"
 #include "pipeline/room/storey_steps.hpp"
@@ -457,8 +458,15 @@ void trace_free_space(const PointCloud& cloud, const std::vector<std::optional<V
   const Attribute* sid = cloud.find("scan_id");
   if (!sid && !(scan_origins.size() == 1 && scan_origins[0])) return;
   const std::size_t stride = std::max<std::size_t>(1, cloud.size() / 400000);
-  {
-    for (std::size_t i = 0; i < cloud.size(); i += stride) {
+  // The rays on every core, each part counting into its own map; the parts' saturated sums
+  // saturated again are the serial counts (min(a + b, cap) = min(total, cap)).
+  const std::size_t rays = (cloud.size() + stride - 1) / stride;
+  const int parts = std::max(1, std::min(thread_count(0), static_cast<int>(rays / 20000)));
+  std::vector<std::vector<std::uint16_t>> part_hits(static_cast<std::size_t>(parts - 1), std::vector<std::uint16_t>(g.size(), 0));
+  parallel_for(static_cast<std::size_t>(parts), parts, [&](std::size_t part) {
+    std::vector<std::uint16_t>& hits = part == 0 ? m.free_hits : part_hits[part - 1];
+    const std::size_t r0 = rays * part / parts, r1 = rays * (part + 1) / parts;
+    for (std::size_t i = r0 * stride; i < r1 * stride && i < cloud.size(); i += stride) {
       const std::size_t sk = sid ? static_cast<std::size_t>(sid->data[i]) : 0;
       if (sk >= scan_origins.size() || !scan_origins[sk]) continue;
       const Vec3d& o = *scan_origins[sk];
@@ -471,11 +479,13 @@ void trace_free_space(const PointCloud& cloud, const std::vector<std::optional<V
       for (double s = 0; s < stop; s += 0.5 * g.cell) {
         const long k = g.index(o[0] + dx * s / L, o[1] + dy * s / L);
         if (k < 0) break;
-        if (k != last && m.free_hits[static_cast<std::size_t>(k)] < 65535) ++m.free_hits[static_cast<std::size_t>(k)];
+        if (k != last && hits[static_cast<std::size_t>(k)] < 65535) ++hits[static_cast<std::size_t>(k)];
         last = k;
       }
     }
-  }
+  });
+  for (auto& ph : part_hits)
+    for (std::size_t k = 0; k < g.size(); ++k) m.free_hits[k] = static_cast<std::uint16_t>(std::min(65535, m.free_hits[k] + ph[k]));
 }
 
 
