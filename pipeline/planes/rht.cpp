@@ -1,12 +1,58 @@
 // Randomized Hough Transform (Borrmann et al. 2011) with the ball accumulator.
+#include <algorithm>
 #include <cmath>
-#include <unordered_map>
+#include <cstdint>
+#include <vector>
 
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/planes/plane_common.hpp"
 
 namespace roomtrace {
 namespace {
+
+// The far blocks' vote counts by key, open addressing with linear probing: with a node per
+// key and a division per lookup, std::unordered_map was half of the sampling loop's own time
+// on `large` (the hall spans several blocks). A cleared count keeps its slot at 0, which
+// votes exactly like a key never seen.
+class SparseVotes {
+ public:
+  std::uint16_t& at(std::uint64_t key) {
+    if (2 * (size_ + 1) > keys_.size()) grow();
+    const std::size_t h = find(keys_, key);
+    if (keys_[h] == kEmpty) keys_[h] = key, votes_[h] = 0, ++size_;
+    return votes_[h];
+  }
+  void clear(std::uint64_t key) {
+    if (keys_.empty()) return;
+    const std::size_t h = find(keys_, key);
+    if (keys_[h] == key) votes_[h] = 0;
+  }
+
+ private:
+  // No key: its block would lie 32767 blocks out in both x and y.
+  static constexpr std::uint64_t kEmpty = ~0ull;
+  static std::size_t find(const std::vector<std::uint64_t>& keys, std::uint64_t key) {
+    std::uint64_t k = key ^ (key >> 31);
+    k *= 0x9e3779b97f4a7c15ull;
+    const std::size_t mask = keys.size() - 1;
+    std::size_t h = (k ^ (k >> 29)) & mask;
+    while (keys[h] != kEmpty && keys[h] != key) h = (h + 1) & mask;
+    return h;
+  }
+  void grow() {
+    std::vector<std::uint64_t> k(std::max<std::size_t>(1 << 16, keys_.size() * 2), kEmpty);
+    std::vector<std::uint16_t> v(k.size());
+    for (std::size_t i = 0; i < keys_.size(); ++i)
+      if (keys_[i] != kEmpty) {
+        const std::size_t h = find(k, keys_[i]);
+        k[h] = keys_[i], v[h] = votes_[i];
+      }
+    keys_.swap(k), votes_.swap(v);
+  }
+  std::vector<std::uint64_t> keys_;
+  std::vector<std::uint16_t> votes_;
+  std::size_t size_ = 0;
+};
 
 // Equal-area cells on the sphere of normals: latitude slices of one step, each with a
 // number of longitude bins proportional to its circumference; ρ binned uniformly.
@@ -46,19 +92,19 @@ class BallAccumulator {
   // hundreds of blocks, most with a few thousand touched cells).
   int vote_far(std::uint64_t block, const Eigen::Vector3d& n, double rho, std::uint64_t& key) {
     key = block << 32 | cell_of(n, rho);
-    std::uint16_t& v = far_[key];
+    std::uint16_t& v = far_.at(key);
     if (v < 65535) ++v;
     return v;
   }
   void clear_cell(std::size_t cell) { votes_[cell] = 0; }
-  void clear_far(std::uint64_t key) { far_.erase(key); }
+  void clear_far(std::uint64_t key) { far_.clear(key); }
 
  private:
   double dphi_, drho_;
   int nphi_, nrho_;
   std::vector<int> ntheta_, offset_;
   std::vector<std::uint16_t> votes_;
-  std::unordered_map<std::uint64_t, std::uint16_t> far_;
+  SparseVotes far_;
 };
 
 }  // namespace
