@@ -575,9 +575,25 @@ void add_coverage(const PointCloud& cloud, const std::vector<Plane>& planes, con
   // Floor and ceiling coverage, without the strip along each wall: a floor plane's inliers
   // include the foot of every wall (within its distance tolerance), which would cover the
   // inside of a wall.
-  auto near_wall = [&](const Vector3d& q) {
-    for (const Candidate& c : cands)
-      if (std::fabs(c.n.x() * q.x() + c.n.y() * q.y() + c.d) < opt.wall_margin) {
+  // Each candidate listed in the 8 x 8-cell blocks its strip's box (a cell of slack) touches:
+  // a point is tested against those only, the same test (a storey has a hundred candidates).
+  const plan::Grid& g = maps.grid;
+  const int B = 8, bnx = (g.nx + B - 1) / B, bny = (g.ny + B - 1) / B;
+  std::vector<std::vector<int>> block_cands(static_cast<std::size_t>(bnx) * bny);
+  for (int k = 0; k < static_cast<int>(cands.size()); ++k) {
+    const Candidate& c = cands[k];
+    const double m = opt.wall_margin + g.cell;
+    const Vector2d a = -c.d * c.n + (c.lo - opt.wall_margin) * c.t, b = -c.d * c.n + (c.hi + opt.wall_margin) * c.t;
+    auto blk = [&](double v, double v0, int n) { return std::clamp(static_cast<int>(std::floor((v - v0) / (B * g.cell))), 0, n - 1); };
+    const int i0 = blk(std::min(a.x(), b.x()) - m, g.x0, bnx), i1 = blk(std::max(a.x(), b.x()) + m, g.x0, bnx);
+    const int j0 = blk(std::min(a.y(), b.y()) - m, g.y0, bny), j1 = blk(std::max(a.y(), b.y()) + m, g.y0, bny);
+    for (int j = j0; j <= j1; ++j)
+      for (int i = i0; i <= i1; ++i) block_cands[static_cast<std::size_t>(j) * bnx + i].push_back(k);
+  }
+  auto near_wall = [&](const Vector3d& q, long cell) {
+    const std::size_t bk = static_cast<std::size_t>(cell / g.nx / B) * bnx + static_cast<std::size_t>(cell % g.nx / B);
+    for (int k : block_cands[bk])
+      if (const Candidate& c = cands[k]; std::fabs(c.n.x() * q.x() + c.n.y() * q.y() + c.d) < opt.wall_margin) {
         const double s = c.t.dot(Vector2d(q.x(), q.y()));
         if (s >= c.lo - opt.wall_margin && s <= c.hi + opt.wall_margin) return true;
       }
@@ -589,7 +605,7 @@ void add_coverage(const PointCloud& cloud, const std::vector<Plane>& planes, con
         for (auto i : planes[k].inliers) {
           const Vector3d q = pt(cloud, i);
           const long c = maps.grid.index(q.x(), q.y());
-          if (c >= 0 && hits[c] < 65535 && !near_wall(q)) ++hits[c];
+          if (c >= 0 && hits[c] < 65535 && !near_wall(q, c)) ++hits[c];
         }
   };
   add_hits(lv.floor_layers, maps.floor_hits);
