@@ -182,11 +182,12 @@ bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double 
 
 }  // namespace
 
-double point_spacing(const PointSource& cloud, std::size_t samples) {
+SpacingMeasures measure_spacing(const PointSource& cloud, std::size_t samples) {
+  SpacingMeasures out;
   const std::size_t n = cloud.size();
-  if (n < 2) return 0;
+  if (n < 2) return out;
   // Cells sized so that a cell holds a few dozen points (a pass per size tried, one set of
-  // cells held at a time), then the nearest neighbour of evenly strided samples among the 27
+  // cells held at a time), then the neighbours of evenly strided samples among the 27
   // cells around each.
   double h = 0.2;
   for (int round = 0; round < 5; ++round) {
@@ -206,18 +207,29 @@ double point_spacing(const PointSource& cloud, std::size_t samples) {
   for (std::size_t i = 0; i < n; i += stride) idx.push_back(i);
   const std::vector<float> at = cloud.fetch(idx);
   std::vector<double> best(idx.size(), 1e300);
+  std::vector<int> within(idx.size(), 0);
   for_each_near(cloud, at, h, [&](std::uint32_t s, const float* q) {
     const float* p = &at[3 * s];
     const double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
     if (d2 > 1e-12 && d2 < best[s]) best[s] = d2;
+    if (d2 > 1e-12 && d2 <= h * h) ++within[s];
   });
-  std::vector<double> nn;
-  for (double b : best)
-    if (b < h * h) nn.push_back(std::sqrt(b));
-  if (nn.empty()) return h;
-  std::nth_element(nn.begin(), nn.begin() + nn.size() / 2, nn.end());
-  return nn[nn.size() / 2];
+  std::vector<double> nn, area;
+  for (std::size_t s = 0; s < best.size(); ++s) {
+    if (best[s] < h * h) nn.push_back(std::sqrt(best[s]));
+    // On a surface k neighbours within h say pi h^2 / k of it per point.
+    if (within[s] > 0) area.push_back(h * std::sqrt(M_PI / within[s]));
+  }
+  auto median = [](std::vector<double>& v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  out.nearest = nn.empty() ? h : median(nn);
+  out.surface = area.empty() ? h : median(area);
+  return out;
 }
+
+double point_spacing(const PointSource& cloud, std::size_t samples) { return measure_spacing(cloud, samples).nearest; }
 
 Vec3d estimate_origin(const RoomModel& room, double height) {
   std::vector<Vector2d> poly;
@@ -523,10 +535,12 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
   // by the one pass; rooms whose grids share an anchor share one grid.
   const bool estimated = std::any_of(rps.begin(), rps.end(), [](const RoomPass& r) { return r.res.summary.origin_estimated; });
   // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
-  // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve.
+  // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve. The surface
+  // per point, not the nearest neighbour: a cloud resampled per 6 cm cube has pairs 2 cm
+  // apart across cube faces, and at 3.6 cm voxels a column was a sieve (its shadow a door).
   double voxel = opt.voxel, spacing = 0;
   if (estimated) {
-    spacing = point_spacing(full, 4000);
+    spacing = measure_spacing(full, 4000).surface;
     voxel = std::clamp(1.25 * spacing, opt.voxel, std::max(opt.voxel, 0.8 * opt.distance));
   }
   std::vector<std::pair<Vector3d, Vector3d>> boxes;  // per grid, local

@@ -64,7 +64,7 @@ struct OcclusionSummary {
   std::size_t cells = 0, rays = 0, voxel_steps = 0;
   int scanners = 0;
   bool origin_estimated = false;
-  double spacing = 0;  // m, median nearest-neighbour distance of the points (measured when no origin is known)
+  double spacing = 0;  // m, surface per point of the cloud, square-rooted (measured when no origin is known)
   double voxel = 0;    // m, the voxel the rays walked
   double seconds = 0, ray_seconds = 0;
   std::vector<std::string> warnings;
@@ -100,6 +100,13 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
 
 // Median nearest-neighbour distance of about `samples` evenly strided points (m; 0 for fewer
 // than two points).
+struct SpacingMeasures {
+  double nearest = 0;  // m, median nearest-neighbour distance
+  double surface = 0;  // m, sqrt of the surface per point (neighbours within a radius, median):
+                       // a cloud resampled one point per 6 cm cube has neighbours 2-3 cm apart
+                       // across cube faces, yet a point per ~5 cm of surface
+};
+SpacingMeasures measure_spacing(const PointSource& cloud, std::size_t samples);
 double point_spacing(const PointSource& cloud, std::size_t samples);
 inline double point_spacing(const PointCloud& cloud, std::size_t samples) { return point_spacing(CloudPoints(cloud), samples); }
 
