@@ -39,6 +39,7 @@ void OpeningOptions::check() const {
   if (!(door_floor_tolerance >= 0)) bad("door_floor_tolerance", door_floor_tolerance, "must be >= 0");
   if (!(recess > 0)) bad("recess", recess, "must be positive");
   if (!(pier > 0)) bad("pier", pier, "must be positive");
+  if (!(min_head >= 0)) bad("min_head", min_head, "must be zero or positive");
   if (!(shadow_cover > 0 && shadow_cover <= 1)) bad("shadow_cover", shadow_cover, "must be in (0, 1]");
   if (!(sieve_cols > 0 && sieve_cols <= 1)) bad("sieve_cols", sieve_cols, "must be in (0, 1]");
   if (!(sieve_rows > 0 && sieve_rows <= 1)) bad("sieve_rows", sieve_rows, "must be in (0, 1]");
@@ -670,8 +671,12 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       for (int j = j0; j < j1; ++j) rows += front.sum(i0, j, i1, j + 1) > 0;
       return cols >= opt.sieve_cols * (i1 - i0) && rows >= opt.sieve_rows * (j1 - j0);
     };
+    // A door has a head: a point-less rectangle from the floor to the wall's top is what a
+    // column or a tall cabinet hid from wherever the scanners stood (the virtual viewpoint is
+    // not one of them), not a door.
+    const int head = static_cast<int>(std::ceil(opt.min_head / w.cell));
     for (auto& c : cands) {
-      const bool shade = shadows && shadow(c);
+      const bool shade = shadows && (shadow(c) || (c.y0 * w.cell <= opt.door_floor_tolerance && c.y1 > w.H - head));
       if (shade) c.accepted = false;
       // Door-sized (as wide as the narrowest door, 1.6 m high at least), and only without
       // origins: with them the rays already tell a gap from a shadow.
@@ -838,6 +843,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           }
         if (occupied > 0 && off >= 0.6 * occupied) f.y0 = yf;
       }
+      if (shadows && (f.y0 - yf) * c <= opt.door_floor_tolerance && f.y1 > w.H - head) continue;  // floor to top: no head, no door
       Opening o;
       o.u0 = f.x0 * c, o.u1 = f.x1 * c, o.v0 = f.y0 * c, o.v1 = f.y1 * c;
       o.width = o.u1 - o.u0, o.height = o.v1 - o.v0;

@@ -225,12 +225,33 @@ TEST(OpeningScenes, MergedOfficeWithoutOrigins) {
 
 // A merged basement (one scan, no origins, 6 cm): the open shelving along the north wall
 // is no door (before: a 1.7 x 2.3 m "door" behind the shelves), and the window behind its
-// pipe is found with its size. (The door of this scene is still found too wide: the
-// column's shadow beside it reads as gap.)
+// pipe is found with its size. (The door of this scene, beside the column's shadow, was
+// found too wide; since the shadow is no door it is missed.)
 TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
   rt_test::TempDir tmp;
   const json rep = merged_scene_report(tmp, "basement", 7);
   const json& o = rep["openings"];
+  EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
+  bool window = false;
+  for (auto& m : o["matches"])
+    if (m["kind_truth"] == "window") {
+      window = m["kind_model"] == "window";
+      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
+      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
+    }
+  EXPECT_TRUE(window) << o.dump(1);
+}
+
+// A merged basement whose column stands between the scanner and the door wall (seed 2):
+// the column's shadow, floor to ceiling, was a 1.1 x 2.5 m "door" (rays through 3.6 cm
+// voxels slipped past the column, and nothing asked for a door's head), and the open
+// shelving's top a window. Now every opening found is a true one and the window keeps its
+// size. (The door itself, half in the virtual viewpoint's column shadow, is still missed.)
+TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 2);
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
   bool window = false;
   for (auto& m : o["matches"])
