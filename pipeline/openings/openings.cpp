@@ -681,7 +681,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       // Door-sized (as wide as the narrowest door, 1.6 m high at least), and only without
       // origins: with them the rays already tell a gap from a shadow.
       if (!c.accepted && shadows && !shade && c.y0 == 0 && (c.x1 - c.x0) * w.cell >= 0.6 && c.y1 * w.cell >= 1.6 &&
-          c.f[11] + c.f[10] >= 0.85 && c.f[11] >= 0.2 && c.f[9] <= 0.05 && c.f[14] >= 0.7 && leaf_memo.size() < 400) {
+          c.f[11] + c.f[10] >= 0.85 && c.f[9] <= 0.05 && c.f[14] >= 0.7 && leaf_memo.size() < 400) {
         auto [l, r] = leaves(c);
         if (l || r) c.accepted = true, c.decision = std::max(c.decision, 0.01);
       }
