@@ -223,6 +223,20 @@ TEST(OpeningScenes, MergedOfficeWithoutOrigins) {
   EXPECT_GT(unobserved, 0.0);
 }
 
+namespace {
+// The scene's window is found as a window, its width and height within 5 cm.
+void expect_window_with_its_size(const json& o) {
+  bool window = false;
+  for (auto& m : o["matches"])
+    if (m["kind_truth"] == "window") {
+      window = m["kind_model"] == "window";
+      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
+      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
+    }
+  EXPECT_TRUE(window) << o.dump(1);
+}
+}  // namespace
+
 // A merged basement (one scan, no origins, 6 cm): the open shelving along the north wall
 // is no door (before: a 1.7 x 2.3 m "door" behind the shelves), and the window behind its
 // pipe is found with its size. (The door of this scene, beside the column's shadow, was
@@ -232,14 +246,7 @@ TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
   const json rep = merged_scene_report(tmp, "basement", 7);
   const json& o = rep["openings"];
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
-  bool window = false;
-  for (auto& m : o["matches"])
-    if (m["kind_truth"] == "window") {
-      window = m["kind_model"] == "window";
-      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
-      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
-    }
-  EXPECT_TRUE(window) << o.dump(1);
+  expect_window_with_its_size(o);
 }
 
 // A merged basement whose column stands between the scanner and the door wall (seed 2):
@@ -253,14 +260,7 @@ TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   const json& o = rep["openings"];
   EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
-  bool window = false;
-  for (auto& m : o["matches"])
-    if (m["kind_truth"] == "window") {
-      window = m["kind_model"] == "window";
-      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
-      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
-    }
-  EXPECT_TRUE(window) << o.dump(1);
+  expect_window_with_its_size(o);
 }
 
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
