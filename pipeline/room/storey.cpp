@@ -759,9 +759,13 @@ std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const
   for (std::size_t k = 0; k < cx.edges.size(); ++k)
     for (int f : {cx.edges[k].left, cx.edges[k].right})
       if (f >= 0) perim[f] += elen[k], walled[f] += support[k] >= 0.5 ? elen[k] : 0.0;
+  // A strip narrower than twice wall_margin may have no evidence at all: its floor points
+  // are the wall's feet, and the rays stop short of the wall (storey seeds 5014, 5015: a
+  // south office's wall line drawn on 8-9 cm in front of a north office's wall).
   auto strip = [&](int f) {
     const double w = perim[f] > 0 ? walled[f] / perim[f] : 0;
-    return evidence[f] >= 0.25 && w >= 0.3 && w <= 0.6;
+    const bool narrow = perim[f] > 0 && 2 * cx.face_area[f] / perim[f] < 2 * opt.wall_margin;
+    return (evidence[f] >= 0.25 || narrow) && w >= 0.3 && w <= 0.6;
   };
   // A wall's seen run may stop a bin short of the wall it meets, and another line crossing there
   // leaves a few cm of unsupported edge at the corner: a gap that narrow between two walls is no

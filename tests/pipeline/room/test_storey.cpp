@@ -88,6 +88,18 @@ TEST(Storey, DoorwaysWithoutLintelStillSplitRooms) {
   EXPECT_EQ(r.report["surfaces"]["wall"]["spurious"], 0);
 }
 
+// A south office's wall line drawn on across the corridor runs 8-9 cm in front of a north
+// office's wall: the strip between them has no floor evidence of its own (the wall's feet
+// are masked, the rays stop short of the wall) and was left out, the room's wall put on the
+// line in front (9.2 cm off on corridor seed 5103, 9.1 on storey 5015).
+TEST(Storey, ANarrowStripAlongAWallIsTheRoomsFloor) {
+  StoreyRun r = run_storey("corridor", 5103);
+  const json& rm = r.report["rooms"];
+  EXPECT_EQ(rm["matched"], rm["truth"]) << rm.dump();
+  EXPECT_LE(r.report["surfaces"]["max_offset_cm"].get<double>(), 2.0);
+  EXPECT_EQ(r.report["surfaces"]["wall"]["spurious"], 0);
+}
+
 TEST(Storey, TheInsideOfAThickWallIsNoRoom) {
   StoreyRun r = run_storey("corridor", 5204, 0, SynthOptions{}.step_deg);  // at the generator's own step
   const json& rm = r.report["rooms"];
