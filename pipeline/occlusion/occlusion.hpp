@@ -98,15 +98,16 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
                                              const std::vector<std::optional<Vec3d>>& scan_origins, const OcclusionOptions& opt,
                                              const Context& ctx = {}, const std::function<void(const PointChunk&)>& also = {});
 
-// Median nearest-neighbour distance of about `samples` evenly strided points (m; 0 for fewer
-// than two points).
 struct SpacingMeasures {
   double nearest = 0;  // m, median nearest-neighbour distance
   double surface = 0;  // m, sqrt of the surface per point (neighbours within a radius, median):
                        // a cloud resampled one point per 6 cm cube has neighbours 2-3 cm apart
                        // across cube faces, yet a point per ~5 cm of surface
 };
+// Both measures over about `samples` evenly strided points (0 for fewer than two points).
 SpacingMeasures measure_spacing(const PointSource& cloud, std::size_t samples);
+// Median nearest-neighbour distance of about `samples` evenly strided points (m; 0 for fewer
+// than two points).
 double point_spacing(const PointSource& cloud, std::size_t samples);
 inline double point_spacing(const PointCloud& cloud, std::size_t samples) { return point_spacing(CloudPoints(cloud), samples); }
 

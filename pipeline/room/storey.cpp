@@ -172,6 +172,9 @@ double local_ceiling(const PlanMaps& m, const Vector2d& q, const Vector2d& n, do
 
 // ---- candidates: vertical planes with their coverage profile ----------------------------
 namespace storey_steps {
+// Per bin of a candidate's length: what its points show against the ceiling on either side.
+enum Bin : std::uint8_t { none = 0, partial = 1, wall = 2, lintel = 3 };
+
 std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vector<Plane>& planes, const std::vector<int>& vert, const PlanMaps& maps,
                                        double floor_z, const RoomOptions& opt, std::map<std::string, int>& discarded) {
   // Coplanar pieces (one wall seen on both sides of a door, or split by clutter) are one candidate.
@@ -488,7 +491,6 @@ void trace_free_space(const PointCloud& cloud, const std::vector<std::optional<V
     for (std::size_t k = 0; k < g.size(); ++k) m.free_hits[k] = static_cast<std::uint16_t>(std::min(65535, m.free_hits[k] + ph[k]));
 }
 
-
 [[noreturn]] void fail_storey(const PlanesResult& pr, const std::string& what) {
   throw RoomError("room: " + what + " (planes seen: " + plane_list(pr) + ")");
 }
@@ -693,8 +695,9 @@ Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const st
     const long k = maps.grid.index(o[0], o[1]);
     if (k >= 0 && cx.cell_face[k] >= 0 && evidence[cx.cell_face[k]] > 0.3) forced[cx.cell_face[k]] = true;
   }
-  // Wall support per edge: the share of its length on a candidate's barrier (seen, bridged, door).
-  std::vector<double> support(cx.edges.size(), 0), door_share(cx.edges.size(), 0), elen(cx.edges.size(), 0);
+  // Wall support per edge: the share of its length on a candidate's barrier (seen, bridged, door);
+  // and the most of it in any candidate's neck.
+  std::vector<double> support(cx.edges.size(), 0), door_share(cx.edges.size(), 0), elen(cx.edges.size(), 0), neck_share(cx.edges.size(), 0);
   std::vector<int> edge_cand(cx.edges.size(), -1);
   for (std::size_t k = 0; k < cx.edges.size(); ++k) {
     const plan::Edge& e = cx.edges[k];
@@ -711,22 +714,11 @@ Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const st
       const double s = covered(c.barrier, sp, sq) / elen[k];
       if (s > support[k]) support[k] = s, edge_cand[k] = ci, door_share[k] = covered(c.doors, sp, sq) / elen[k];
       if (edge_cand[k] < 0) edge_cand[k] = ci;
+      neck_share[k] = std::max(neck_share[k], covered(c.necks, sp, sq) / elen[k]);
     }
   }
   std::vector<double> edge_cost(cx.edges.size());
   for (std::size_t k = 0; k < cx.edges.size(); ++k) edge_cost[k] = opt.smoothness * elen[k] * std::max(0.0, 1 - support[k]);
-  std::vector<double> neck_share(cx.edges.size(), 0);
-  for (std::size_t k = 0; k < cx.edges.size(); ++k) {
-    const plan::Edge& e = cx.edges[k];
-    if (elen[k] < 1e-9) continue;
-    const P2 &p = cx.vertices[e.v0], &q = cx.vertices[e.v1];
-    for (int ci : e.candidates)
-      if (ci >= 0) {
-        const Candidate& c = cands[ci];
-        const double sp = c.t.dot(Vector2d(p[0], p[1])), sq = c.t.dot(Vector2d(q[0], q[1]));
-        neck_share[k] = std::max(neck_share[k], covered(c.necks, sp, sq) / elen[k]);
-      }
-  }
   return {std::move(cells), std::move(evidence), std::move(cost_in), std::move(cost_out), std::move(forced),   std::move(support),
           std::move(door_share), std::move(elen),    std::move(edge_cost), std::move(edge_cand), std::move(neck_share)};
 }
@@ -1058,6 +1050,23 @@ void room_surfaces(const PointCloud& cloud, const std::vector<Plane>& planes, co
   }
 }
 
+// The candidate necks the split edges lie in, once each.
+std::vector<std::pair<int, std::array<double, 2>>> split_necks(const plan::Complex& cx, const std::vector<Candidate>& cands,
+                                                               const std::vector<std::size_t>& split_at) {
+  std::vector<std::pair<int, std::array<double, 2>>> out;
+  for (std::size_t k : split_at) {
+    const plan::Edge& e = cx.edges[k];
+    const P2 &p = cx.vertices[e.v0], &q = cx.vertices[e.v1];
+    for (int ci : e.candidates) {
+      if (ci < 0) continue;
+      const double sm = cands[ci].t.dot(Vector2d(0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])));
+      for (auto& g : cands[ci].necks)
+        if (sm >= g[0] && sm <= g[1] && std::find(out.begin(), out.end(), std::make_pair(ci, g)) == out.end()) out.push_back({ci, g});
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 // ---- elements: one wall element per wall of the building -----------------------------------
@@ -1211,20 +1220,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
     fail("no interior found: " + std::to_string(cands.size()) + " wall candidates and a floor at z = " + std::to_string(lv.floor_z) +
          " enclose no room (an open side, or no floor or ceiling between the walls)");
   wall_elements(st, opt);
-  // The necks that split rooms, once each.
-  std::vector<std::pair<int, std::array<double, 2>>> open_gaps;
-  for (std::size_t k : split_at) {
-    const plan::Edge& e = cx.edges[k];
-    const P2 &p = cx.vertices[e.v0], &q = cx.vertices[e.v1];
-    for (int ci : e.candidates) {
-      if (ci < 0) continue;
-      const double sm = cands[ci].t.dot(Vector2d(0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])));
-      for (auto& g : cands[ci].necks)
-        if (sm >= g[0] && sm <= g[1] && std::find(open_gaps.begin(), open_gaps.end(), std::make_pair(ci, g)) == open_gaps.end())
-          open_gaps.push_back({ci, g});
-    }
-  }
-  door_gaps(st, cands, open_gaps, opt);
+  door_gaps(st, cands, split_necks(cx, cands, split_at), opt);
   sum.rooms = static_cast<int>(st.rooms.size());
   for (auto& [why, n] : discarded) sum.discarded.push_back({why, n});
   sum.seconds = now_seconds() - t0;

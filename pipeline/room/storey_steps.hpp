@@ -13,9 +13,6 @@
 
 namespace roomtrace::storey_steps {
 
-// Per bin of a candidate's length: what its points show against the ceiling on either side.
-enum Bin : std::uint8_t { none = 0, partial = 1, wall = 2, lintel = 3 };
-
 // A wall candidate: coplanar vertical pieces, refit, with its vertical coverage profile.
 struct Candidate {
   Eigen::Vector2d n, t;  // unit normal and direction in plan; n·p + d = 0
@@ -25,7 +22,7 @@ struct Candidate {
   std::vector<int> planes;
   std::vector<std::uint32_t> inliers;
   double s0 = 0;  // start of bin 0 along t
-  std::vector<std::uint8_t> bins;
+  std::vector<std::uint8_t> bins;  // per bin: none, partial, wall or lintel (storey.cpp)
   std::vector<std::array<double, 2>> barrier, doors;  // along t: wall (seen or bridged) and door gaps
   std::vector<std::array<double, 2>> necks;           // along t: door-wide gaps between walls, no lintel seen
   double wall_len = 0;
