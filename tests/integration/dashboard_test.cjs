@@ -58,6 +58,27 @@ async function newPage(browser, origin, viewport = { width: 1280, height: 800 })
   page.on('pageerror', (e) => page.log.errors.push(`pageerror: ${e.message}`));
   page.on('requestfailed', (r) => { if (!/^blob:/.test(r.url()) && r.failure()?.errorText !== 'net::ERR_ABORTED') page.log.errors.push(`requestfailed: ${r.url()} ${r.failure()?.errorText}`); });
   page.origin = origin;
+  // Every status a job's row shows, from the moment the row appears: polling from the test
+  // misses a state the page showed for less than one poll (a tiny job claimed at once).
+  await ctx.addInitScript(() => {
+    const log = (window.__rtStatus = {});
+    const note = (el) => {
+      const { id, status } = el.dataset || {};
+      if (!id || !status) return;
+      const seen = (log[id] ||= []);
+      if (seen[seen.length - 1] !== status) seen.push(status);
+    };
+    new MutationObserver((ms) => {
+      for (const m of ms) {
+        if (m.type === 'attributes') note(m.target);
+        for (const n of m.addedNodes || []) {
+          if (n.nodeType !== 1) continue;
+          if (n.matches('li[data-id]')) note(n);
+          n.querySelectorAll?.('li[data-id]').forEach(note);
+        }
+      }
+    }).observe(document, { subtree: true, childList: true, attributes: true, attributeFilter: ['data-status'] });
+  });
   return page;
 }
 
@@ -83,12 +104,11 @@ async function submit(page, files) {
 // Watches a job's row until it reaches a final state; returns the distinct statuses seen.
 async function watch(page, id) {
   return page.evaluate(async ({ id, timeout }) => {
-    const seen = [];
     const t0 = performance.now();
     for (;;) {
-      const s = document.querySelector(`#jobs li[data-id="${id}"]`)?.dataset.status;
-      if (s && seen[seen.length - 1] !== s) seen.push(s);
-      if (s === 'successful' || s === 'failed' || s === 'dismissed') return seen;
+      const seen = window.__rtStatus?.[id] || [];
+      const s = seen[seen.length - 1];
+      if (s === 'successful' || s === 'failed' || s === 'dismissed') return seen.slice();
       if (performance.now() - t0 > timeout) return seen.concat('timeout');
       await new Promise((r) => setTimeout(r, 50));
     }
