@@ -183,12 +183,45 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
   const double ma = std::cos(opt.merge_angle_deg * M_PI / 180);
   std::vector<Candidate> cands;
   std::vector<std::array<double, 2>> extent;  // per candidate, along its t
+  // A plane's extent along t over its solid stretch: the points of a perpendicular wall or of
+  // a ceiling within the inlier distance make thin strips where they cross the line (across a
+  // corridor, say), which would make two rooms' walls nearly in line look like they meet.
   auto span = [&](const Plane& p, const Vector2d& t) {
-    std::array<double, 2> e{1e300, -1e300};
+    constexpr double kBin = 0.2;
+    std::vector<double> sv;
+    sv.reserve(p.inliers.size());
     for (auto i : p.inliers) {
       const Vector3d q = pt(cloud, i);
-      const double sv = t.dot(Vector2d(q.x(), q.y()));
-      e[0] = std::min(e[0], sv), e[1] = std::max(e[1], sv);
+      sv.push_back(t.dot(Vector2d(q.x(), q.y())));
+    }
+    const auto [lo, hi] = std::minmax_element(sv.begin(), sv.end());
+    const double s0 = *lo;
+    std::vector<int> cnt(static_cast<std::size_t>((*hi - s0) / kBin) + 1, 0);
+    for (double v : sv) ++cnt[static_cast<std::size_t>((v - s0) / kBin)];
+    std::vector<int> filled;
+    for (int c : cnt)
+      if (c) filled.push_back(c);
+    std::nth_element(filled.begin(), filled.begin() + filled.size() / 2, filled.end());
+    const double solid = 0.35 * filled[filled.size() / 2];
+    // Solid runs of two bins or more (a crossing strip is one bin wide); all solid bins when
+    // no run is that long.
+    std::size_t f = cnt.size(), l = 0, f1 = cnt.size(), l1 = 0;
+    for (std::size_t a = 0; a < cnt.size();) {
+      if (cnt[a] < solid) {
+        ++a;
+        continue;
+      }
+      std::size_t b = a;
+      while (b + 1 < cnt.size() && cnt[b + 1] >= solid) ++b;
+      f1 = std::min(f1, a), l1 = std::max(l1, b);
+      if (b > a) f = std::min(f, a), l = std::max(l, b);
+      a = b + 1;
+    }
+    if (f > l) f = f1, l = l1;
+    std::array<double, 2> e{1e300, -1e300};
+    for (double v : sv) {
+      const auto bin = static_cast<std::size_t>((v - s0) / kBin);
+      if (bin >= f && bin <= l) e[0] = std::min(e[0], v), e[1] = std::max(e[1], v);
     }
     return e;
   };

@@ -1,5 +1,5 @@
 // Steps of the storey on their own: a wall's profile (door gap under a lintel, a doorway with
-// no lintel, a beam that is no wall), wall elements from two rooms' faces, door links.
+// no lintel, a beam that is no wall), walls nearly in line kept apart, wall elements from two rooms' faces, door links.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -70,6 +70,40 @@ TEST(StoreySteps, CandidateProfileFindsTheDoorGapTheNeckAndNoBeam) {
   EXPECT_NEAR(neck[0], 3.5, 0.1);
   EXPECT_NEAR(neck[1], 4.4, 0.1);
   EXPECT_NEAR(c[0].wall_len, 6 - 0.9 - 0.9, 0.25);
+}
+
+TEST(StoreySteps, TwoRoomsWallsNearlyInLineAcrossACorridorStayTwoCandidates) {
+  // x = 0: a room's wall y 0-4.5; across a corridor (y 4.6-6.5) another room's wall, 3.7 cm
+  // off that line, y 6.6-15. The longer wall's plane also holds the strips where the
+  // corridor's ceiling and its two walls cross its line (points within the inlier distance).
+  PointCloud cloud;
+  cloud.set_offset({0, 0, 0});
+  std::vector<Plane> planes(2);
+  planes[0].normal = {1, 0, 0}, planes[0].d = -0.037, planes[0].centroid = {0.037, 10.8, 1.4};
+  planes[1].normal = {1, 0, 0}, planes[1].d = 0, planes[1].centroid = {0, 2.25, 1.4};
+  auto add = [&](int k, double x, double y, double z) {
+    planes[k].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
+    cloud.add_world(x, y, z);
+  };
+  for (double z = 0.025; z < 2.8; z += 0.05) {
+    for (double y = 6.625; y < 15; y += 0.05) add(0, 0.037, y, z);
+    for (double y = 0.025; y < 4.5; y += 0.05) add(1, 0, y, z);
+    for (double x = 0.025; x < 0.055; x += 0.02) add(0, x, 4.6, z), add(0, x, 6.5, z);  // the corridor's walls
+  }
+  for (double y = 4.6; y < 6.5; y += 0.03) add(0, 0.04, y, 2.6);  // its suspended ceiling
+  PlanMaps maps;
+  maps.grid = {-1, -1, 0.1, 30, 170};
+  maps.ceil_z.assign(maps.grid.size(), 2.8f);
+  maps.raw_floor.assign(maps.grid.size(), 1);
+  maps.ceil_default = 2.8;
+  std::map<std::string, int> discarded;
+  const std::vector<Candidate> c = find_candidates(cloud, planes, {0, 1}, maps, 0.0, RoomOptions{}, discarded);
+  ASSERT_EQ(c.size(), 2u);
+  std::vector<double> at;
+  for (const auto& k : c) at.push_back(std::fabs(k.d));
+  std::sort(at.begin(), at.end());
+  EXPECT_NEAR(at[0], 0.0, 0.005);  // each room's wall where its own points are
+  EXPECT_NEAR(at[1], 0.037, 0.005);
 }
 
 TEST(StoreySteps, TwoRoomsFacesBackToBackAreOneWallElementWithItsThickness) {
