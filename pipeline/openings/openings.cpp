@@ -40,6 +40,7 @@ void OpeningOptions::check() const {
   if (!(recess > 0)) bad("recess", recess, "must be positive");
   if (!(pier > 0)) bad("pier", pier, "must be positive");
   if (!(min_head >= 0)) bad("min_head", min_head, "must be zero or positive");
+  if (!(door_min_height >= 0)) bad("door_min_height", door_min_height, "must be zero or positive");
   if (!(shadow_cover > 0 && shadow_cover <= 1)) bad("shadow_cover", shadow_cover, "must be in (0, 1]");
   if (!(sieve_cols > 0 && sieve_cols <= 1)) bad("sieve_cols", sieve_cols, "must be in (0, 1]");
   if (!(sieve_rows > 0 && sieve_rows <= 1)) bad("sieve_rows", sieve_rows, "must be in (0, 1]");
@@ -661,6 +662,25 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       const int i0 = static_cast<int>(std::ceil(c.x0 * w.cell / fb)), i1 = static_cast<int>(std::floor(c.x1 * w.cell / fb));
       const int j0 = static_cast<int>(std::ceil(c.y0 * w.cell / fb)), j1 = static_cast<int>(std::floor(c.y1 * w.cell / fb));
       if (i1 <= i0 || j1 <= j0) return false;
+      // A tall band with nothing before it between two covered ones lies in neither's shadow
+      // from a viewpoint between their heights: a chair before a door and a curtain rail over
+      // it hide its bottom and its top, not the gap between. (Covered below only, the band may
+      // be the shadow of a cabinet seen from lower down.)
+      {
+        std::vector<char> bare(static_cast<std::size_t>(j1 - j0));
+        for (int j = j0; j < j1; ++j) bare[j - j0] = front.sum(i0, j, i1, j + 1) <= 0.1 * (i1 - i0);
+        const int tall = std::max(3, (j1 - j0) / 3);
+        for (int a = 0, n = j1 - j0; a < n;) {
+          if (!bare[a]) {
+            ++a;
+            continue;
+          }
+          int b = a;
+          while (b < n && bare[b]) ++b;
+          if (b - a >= tall && a > 0 && b < n) return false;
+          a = b;
+        }
+      }
       if (front.sum(i0, j0, i1, j1) >= opt.shadow_cover * (i1 - i0) * (j1 - j0)) return true;
       // A sieve in front (open shelving: boards across, side panels up, the wall seen
       // between them): something stands before nearly every column and before half the rows
@@ -736,6 +756,11 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           if (w.occ.sum(f.x0, 0, f.x1, f.y0) < 0.25 * below) f.y0 = 0;
         }
       }
+      // No origin known: a floor-reaching rectangle lower than a door is furniture's shadow or
+      // a window whose sill it hides, not a door (with origins the rays tell).
+      if (shadows)
+        finals.erase(std::remove_if(finals.begin(), finals.end(), [&](const Candidate& f) { return f.y0 == 0 && f.y1 * w.cell < opt.door_min_height; }),
+                     finals.end());
       // Overlaps: the better one stays.
       std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.score > b.score; });
       std::vector<Candidate> kept;

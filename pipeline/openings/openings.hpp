@@ -23,6 +23,7 @@ struct OpeningOptions {
   double line_gap = 0.06;                     // m, Hough gap bridged inside a segment
   double min_side_support = 0.5;              // fraction of each candidate side on edge pixels
   double door_floor_tolerance = 0.10;         // m, an opening whose bottom is this close to the floor is a door
+  double door_min_height = 1.6;               // m, no origin known: a floor-reaching opening lower than this is none
   double leaf_coverage = 0.5;                 // fraction of a door-wide, door-high face beside a gap that a door leaf covers
   double shadow_cover = 0.4;                  // no origin known: a rectangle this much covered (10 cm bins) by points
                                               // 0.1-1.5 m in front of it is a shadow, not an opening

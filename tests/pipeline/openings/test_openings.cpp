@@ -287,3 +287,28 @@ TEST(RealData, ScanNet0451DoorsApartAreTwo) {
   EXPECT_TRUE(two);
   EXPECT_FALSE(merged);
 }
+
+// ScanNet scene0451_01, the default command: the door at y 2.75-3.72 m in the wall x = 0.3 m
+// has a chair before its lower half and a curtain rail over its head; the point-less band
+// between, with nothing in front of it, is no shadow, so the door is found. No floor-reaching
+// "door" is lower than a door (the furniture before a window's lower wall).
+TEST(RealData, ScanNet0451DoorBehindAChairIsFound) {
+  RT_REQUIRE_SHARED_DATA();
+  rt_test::TempDir d;
+  JobInputs in;
+  in.files = {rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt"};
+  const json m = run_job(in, JobOptions{}, d.path().string()).model;
+  int found = 0, low = 0;
+  for (auto& r : m["rooms"])
+    for (auto& s : r["surfaces"])
+      for (auto& op : s.value("openings", json::array())) {
+        if (op["kind"] != "door") continue;
+        const auto& c = op["corners"];
+        const double ya = c[0][1].get<double>(), yb = c[2][1].get<double>();
+        const double y0 = std::min(ya, yb), y1 = std::max(ya, yb), x = c[0][0].get<double>(), h = op["height"].get<double>();
+        low += h < 1.6;
+        found += x < 0.6 && y0 > 2.5 && y0 < 2.9 && y1 > 3.5 && y1 < 3.9 && h > 1.8;
+      }
+  EXPECT_EQ(found, 1);
+  EXPECT_EQ(low, 0);
+}
