@@ -47,6 +47,51 @@ namespace {
 Vector3d v3(const Vec3d& a) { return {a[0], a[1], a[2]}; }
 Vec3d a3(const Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
+// What one scanner measured: the farthest return (cm) per direction bin, 0 where none.
+// A ray from outside a room crosses walls whose far, grazing shells a voxel walk slips
+// through (storey: office scanners looking out of their windows "saw" the wing's outer
+// wall behind its cabinets and made doors there); the scanner's own returns say where its
+// sight really ended.
+struct RangeImage {
+  static constexpr double kBin = 0.25 * M_PI / 180;  // rad, about a laser's step
+  int W = 0, H = 0;
+  double el0 = 0;
+  std::vector<std::uint16_t> cm;
+  RangeImage(double el_min, double el_max) : W(static_cast<int>(std::ceil(2 * M_PI / kBin))), el0(el_min) {
+    H = static_cast<int>(std::ceil((el_max - el_min) / kBin)) + 1;
+    cm.assign(static_cast<std::size_t>(W) * H, 0);
+  }
+  bool bin(const Vector3d& d, double r, int& i, int& j) const {
+    if (r < 1e-6) return false;
+    const double el = std::asin(std::clamp(d.z() / r, -1.0, 1.0));
+    j = static_cast<int>(std::floor((el - el0) / kBin));
+    i = static_cast<int>(std::floor((std::atan2(d.y(), d.x()) + M_PI) / kBin));
+    if (i >= W) i -= W;
+    return i >= 0 && j >= 0 && j < H;
+  }
+  void add(const Vector3d& d) {
+    const double r = d.norm();
+    int i, j;
+    if (!bin(d, r, i, j)) return;
+    std::uint16_t& c = cm[static_cast<std::size_t>(j) * W + i];
+    c = std::max(c, static_cast<std::uint16_t>(std::clamp(std::lround(r * 100), 1L, 65535L)));
+  }
+  // The farthest return in the ray's bin (or, where its bin caught none, its 8 neighbours'),
+  // m; a negative number when there is none.
+  double reach(const Vector3d& d, double r) const {
+    int i, j;
+    if (!bin(d, r, i, j)) return -1;
+    int best = cm[static_cast<std::size_t>(j) * W + i];
+    if (best == 0)
+      for (int dj = -1; dj <= 1; ++dj)
+        for (int di = -1; di <= 1; ++di) {
+          const int jj = j + dj, ii = (i + di + W) % W;
+          if (jj >= 0 && jj < H) best = std::max<int>(best, cm[static_cast<std::size_t>(jj) * W + ii]);
+        }
+    return best == 0 ? -1 : best / 100.0;
+  }
+};
+
 bool inside(const std::vector<Vector2d>& poly, double x, double y) {
   bool in = false;
   for (std::size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++)
@@ -269,6 +314,7 @@ namespace {
 struct RoomPass {
   std::vector<Frame> frames;
   std::vector<Vec3d> origins;  // world
+  std::vector<int> scan_of;    // the scan of each origin (-1: estimated)
   std::vector<Vector2d> poly;  // the room's outline in plan
   Vector3d lo, hi, room_mid;   // world, the surfaces' corners
   Vector3f a, b;               // local, the box a point must lie in to touch a surface
@@ -282,10 +328,11 @@ RoomPass start_room(const RoomModel& room, const std::vector<std::optional<Vec3d
   rp.t_start = now_seconds();
   OcclusionSummary& sum = rp.res.summary;
   std::vector<Vec3d>& origins = rp.origins;
-  for (auto& o : scan_origins)
-    if (o) origins.push_back(*o);
+  for (std::size_t k = 0; k < scan_origins.size(); ++k)
+    if (scan_origins[k]) origins.push_back(*scan_origins[k]), rp.scan_of.push_back(static_cast<int>(k));
   if (origins.empty()) {
     origins.push_back(estimate_origin(room, opt.origin_height));
+    rp.scan_of.push_back(-1);
     sum.origin_estimated = true;
     char buf[400];
     std::snprintf(buf, sizeof buf,
@@ -328,7 +375,7 @@ RoomPass start_room(const RoomModel& room, const std::vector<std::optional<Vec3d
 // Rays and sampling gaps, once the points have been through (depth and the occupancy grid).
 // grown: the grid grown by a voxel, made once per grid on first use (rooms share grids).
 void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<const OccupancyGrid&()>& grown, const Vector3d& offv,
-                 const OcclusionOptions& opt, const Context& ctx, int nt) {
+                 const std::vector<std::optional<RangeImage>>& ranges, const OcclusionOptions& opt, const Context& ctx, int nt) {
   const std::vector<Frame>& frames = rp.frames;
   OcclusionResult& res = rp.res;
   OcclusionSummary& sum = res.summary;
@@ -345,8 +392,19 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<co
   // whose sampled shells leak at grazing angles (storey seed 4242: the wall behind a
   // cabinet was "seen" through two walls from the next room's scanner and became a door),
   // so they walk the grid grown by a voxel.
-  std::vector<std::pair<Vector3d, bool>> org;
-  for (auto& o : origins) org.push_back({v3(o) - offv - v3(grid.min_local()), !poly.empty() && !inside(poly, o[0], o[1])});
+  struct Org {
+    Vector3d first;
+    bool second;              // outside the room
+    const RangeImage* range;  // outside: what this scanner measured, when known
+  };
+  std::vector<Org> org;
+  for (std::size_t k = 0; k < origins.size(); ++k) {
+    const auto& o = origins[k];
+    const bool out = !poly.empty() && !inside(poly, o[0], o[1]);
+    const int sc = rp.scan_of[k];
+    const RangeImage* ri = out && sc >= 0 && static_cast<std::size_t>(sc) < ranges.size() && ranges[sc] ? &*ranges[sc] : nullptr;
+    org.push_back({v3(o) - offv - v3(grid.min_local()), out, ri});
+  }
   bool any_outside = false;
   for (auto& o : org) any_outside = any_outside || o.second;
   const OccupancyGrid* thick = any_outside ? &grown() : nullptr;
@@ -382,7 +440,7 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<co
       if (lab != static_cast<std::uint8_t>(CellLabel::empty)) continue;
       const Vector3d p = o + (i + 0.5) * c * u + (f.grid.height - r - 0.5) * c * v;
       bool seen_empty = false, seen_surface = false, was_blocked = false;
-      for (const auto& [s, outside] : org) {
+      for (const auto& [s, outside, range] : org) {
         const OccupancyGrid& g = outside ? *thick : grid;
         Vector3d dir = p - s;
         const double T = dir.norm();
@@ -393,6 +451,16 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<co
         if (cosi < 1e-3) continue;
         const double t1 = T - opt.distance / cosi, t0 = std::min(0.05, std::max(t1, 0.0));
         ++rays;
+        // From outside the room: the scanner's own returns in that direction ended well
+        // short of the cell (deeper than a door's reveal in front of it, which a bin's
+        // neighbouring return may graze), so it did not see it, whatever gaps the walk found.
+        if (range) {
+          const double got = range->reach(dir * T, T);
+          if (got >= 0 && got < T - 1.5 * opt.distance / cosi) {
+            was_blocked = true;
+            continue;
+          }
+        }
         if (t1 <= t0 || !blocked(g, s.data(), dir.data(), t0, t1, steps)) {
           // Arrived: material within `distance` of the surface along the ray (a reveal, a
           // spot between samples) means the scanner saw the surface here.
@@ -612,6 +680,15 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
       for (const Surf& sf : surfs[r]) own[q][r].emplace_back(sf.f->grid.width, sf.f->grid.height, std::numeric_limits<float>::quiet_NaN());
   }
   const std::size_t depth_jobs = groups * parts;
+  // Scanners standing outside some room: what each measured, per direction.
+  std::vector<std::optional<RangeImage>> ranges(local_origin.size());
+  if (scans)
+    for (const RoomPass& rp : rps)
+      for (std::size_t k = 0; k < rp.origins.size(); ++k) {
+        const int sc = rp.scan_of[k];
+        if (sc >= 0 && !ranges[sc] && !rp.poly.empty() && !inside(rp.poly, rp.origins[k][0], rp.origins[k][1]))
+          ranges[sc].emplace(opt.fov_min_deg * M_PI / 180, opt.fov_max_deg * M_PI / 180);
+      }
   std::size_t seen = 0;
   full.for_each([&](const PointChunk& c) {
     ctx.check_cancel();
@@ -624,9 +701,15 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     // Jobs over the chunk: each grid's bits, then the surfaces' depth by (group, part), on
     // every core.
     const std::size_t per = (c.n + parts - 1) / parts;
-    parallel_for(grids.size() + depth_jobs, nt, [&](std::size_t job) {
+    RangeImage* ri = so && scans && ranges[c.scan] ? &*ranges[c.scan] : nullptr;
+    parallel_for(grids.size() + depth_jobs + 1, nt, [&](std::size_t job) {
       if (job < grids.size()) {
         for (std::size_t j = 0; j < c.n; ++j) grids[job].add(c.xyz + 3 * j);
+        return;
+      }
+      if (job == grids.size() + depth_jobs) {
+        if (ri)
+          for (std::size_t j = 0; j < c.n; ++j) ri->add(Vector3d(c.xyz[3 * j], c.xyz[3 * j + 1], c.xyz[3 * j + 2]) - **so);
         return;
       }
       const std::size_t group = (job - grids.size()) % groups, part = (job - grids.size()) / groups;
@@ -689,7 +772,7 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     finish_room(rp, grids[gi], [&]() -> const OccupancyGrid& {
       if (!grown[gi]) grown[gi] = grids[gi].dilated();
       return *grown[gi];
-    }, offv, opt, ctx, nt);
+    }, offv, ranges, opt, ctx, nt);
     out.push_back(std::move(rp.res));
     // The last room of a grid frees it (and its grown copy).
     if (std::find(grid_of.begin() + r + 1, grid_of.end(), gi) == grid_of.end()) grids[gi] = OccupancyGrid(), grown[gi].reset();
