@@ -287,3 +287,87 @@ TEST(RealData, ScanNet0451DoorsApartAreTwo) {
   EXPECT_TRUE(two);
   EXPECT_FALSE(merged);
 }
+
+namespace {
+
+// A 4 x 3 x 2.5 m room (walls CCW from (0,0): W1 y = 0, W3 y = 3), surfaces as build_room
+// writes them.
+RoomModel box_room_4x3() {
+  RoomModel r;
+  const double W = 4, D = 3, H = 2.5;
+  r.polygon = {{0, 0}, {W, 0}, {W, D}, {0, D}};
+  r.floor_z = 0, r.ceiling_z = H;
+  for (int k = 0; k < 4; ++k) {
+    auto a = r.polygon[k], b = r.polygon[(k + 1) % 4];
+    const double L = std::hypot(b[0] - a[0], b[1] - a[1]), dx = (b[0] - a[0]) / L, dy = (b[1] - a[1]) / L;
+    RoomSurface s;
+    s.id = "R1.W" + std::to_string(k + 1), s.kind = "wall", s.normal = {-dy, dx, 0};
+    s.d = -(s.normal[0] * a[0] + s.normal[1] * a[1]);
+    s.corners = {{a[0], a[1], 0}, {a[0], a[1], H}, {b[0], b[1], H}, {b[0], b[1], 0}};
+    r.surfaces.push_back(s);
+  }
+  RoomSurface f;
+  f.id = "R1.F", f.kind = "floor", f.normal = {0, 0, 1}, f.d = 0, f.corners = {{0, 0, 0}, {W, 0, 0}, {W, D, 0}, {0, D, 0}};
+  RoomSurface c = f;
+  c.id = "R1.C", c.kind = "ceiling", c.normal = {0, 0, -1}, c.d = H, c.corners = {{0, D, H}, {W, D, H}, {W, 0, H}, {0, 0, H}};
+  r.surfaces.push_back(f), r.surfaces.push_back(c);
+  return r;
+}
+
+}  // namespace
+
+// Storey seeds 5020-5031: office scanners looking out of their windows met the wing's outer
+// wall at a grazing angle, its outside face sampled only where they saw it; their rays
+// slipped between those samples to the inside face behind a cabinet, which became a
+// 1.0-1.7 m "door" in 11 of 12 scenes. Here: a room whose cabinet hides part of wall 3 from
+// its own scanner, and a scanner 14 m off outside that sees only the 25 cm thick wall's
+// outside face (its returns every 0.3°). Wall 3 has no opening; wall 1 keeps its window.
+TEST(OpeningScenes, WallBehindACabinetSeenOnlyFromOutsideIsNoDoor) {
+  PointCloud pts;
+  const double W = 4, D = 3, H = 2.5, s = 0.01;
+  auto window = [](double x, double z) { return x >= 1.4 && x <= 2.6 && z >= 1.0 && z <= 2.0; };
+  auto behind_cabinet = [](double x, double z) { return x >= 1.52 && x <= 2.68 && z <= 1.88; };
+  for (double x = 0; x <= W; x += s)
+    for (double z = 0; z <= H; z += s) {
+      if (!window(x, z)) pts.add_world(x, 0, z);
+      if (!behind_cabinet(x, z)) pts.add_world(x, D, z);
+    }
+  for (double y = 0; y <= D; y += s)
+    for (double z = 0; z <= H; z += s) pts.add_world(0, y, z), pts.add_world(W, y, z);
+  for (double x = 0; x <= W; x += s)
+    for (double y = 0; y <= D; y += s) pts.add_world(x, y, 0), pts.add_world(x, y, H);
+  // The cabinet against wall 3: x 1.5-2.7, 45 cm deep, 1.9 m high (front, top, sides).
+  for (double x = 1.5; x <= 2.7; x += s) {
+    for (double z = 0; z <= 1.9; z += s) pts.add_world(x, 2.55, z);
+    for (double y = 2.55; y <= D; y += s) pts.add_world(x, y, 1.9);
+  }
+  for (double y = 2.55; y <= D; y += s)
+    for (double z = 0; z <= 1.9; z += s) pts.add_world(1.5, y, z), pts.add_world(2.7, y, z);
+  const std::size_t inside_scan = pts.size();
+  // The second scan: wall 3's outside face (y = 3.25) where the outside scanner's rays meet it.
+  const Vec3d out{-12.0, 5.5, 1.4};
+  for (double az = -90; az <= 0; az += 0.3)
+    for (double el = -40; el <= 40; el += 0.3) {
+      const double a = az * M_PI / 180, e = el * M_PI / 180;
+      const double dx = std::cos(e) * std::cos(a), dy = std::cos(e) * std::sin(a), dz = std::sin(e);
+      if (dy > -1e-6) continue;
+      const double t = (D + 0.25 - out[1]) / dy, x = out[0] + t * dx, z = out[2] + t * dz;
+      if (x >= -0.25 && x <= W + 0.25 && z >= 0 && z <= H) pts.add_world(x, D + 0.25, z);
+    }
+  pts.scan_starts = {0, inside_scan};
+  const RoomModel room = box_room_4x3();
+  OcclusionResult occ = label_occlusion(pts, room, {Vec3d{2.0, 1.0, 1.5}, out}, {});
+  OpeningsResult r = detect_openings(occ, room, OpeningOptions{}, {}, &pts);
+  for (const auto& w : r.walls) {
+    if (w.surface == "R1.W3") {
+      for (const auto& o : w.openings) ADD_FAILURE() << "R1.W3: a " << o.kind << " " << o.width << " x " << o.height << " m at u " << o.u0;
+    } else if (w.surface == "R1.W1") {
+      ASSERT_EQ(w.openings.size(), 1u);
+      EXPECT_EQ(w.openings[0].kind, "window");
+      EXPECT_NEAR(w.openings[0].width, 1.2, 0.05);
+      EXPECT_NEAR(w.openings[0].height, 1.0, 0.05);
+    } else {
+      EXPECT_TRUE(w.openings.empty()) << w.surface;
+    }
+  }
+}
