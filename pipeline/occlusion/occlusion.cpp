@@ -680,14 +680,18 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
       for (const Surf& sf : surfs[r]) own[q][r].emplace_back(sf.f->grid.width, sf.f->grid.height, std::numeric_limits<float>::quiet_NaN());
   }
   const std::size_t depth_jobs = groups * parts;
-  // Scanners standing outside some room: what each measured, per direction.
+  // Scanners standing outside some room: what each measured, per direction (about 1.2 MB a
+  // scan; past 128 MB, an RGB-D sweep's hundreds of frames, the rest walk the voxels alone).
   std::vector<std::optional<RangeImage>> ranges(local_origin.size());
+  std::size_t range_bytes = 0;
   if (scans)
     for (const RoomPass& rp : rps)
       for (std::size_t k = 0; k < rp.origins.size(); ++k) {
         const int sc = rp.scan_of[k];
-        if (sc >= 0 && !ranges[sc] && !rp.poly.empty() && !inside(rp.poly, rp.origins[k][0], rp.origins[k][1]))
+        if (sc >= 0 && !ranges[sc] && !rp.poly.empty() && !inside(rp.poly, rp.origins[k][0], rp.origins[k][1]) && range_bytes < (128u << 20)) {
           ranges[sc].emplace(opt.fov_min_deg * M_PI / 180, opt.fov_max_deg * M_PI / 180);
+          range_bytes += ranges[sc]->cm.size() * sizeof(std::uint16_t);
+        }
       }
   std::size_t seen = 0;
   full.for_each([&](const PointChunk& c) {
