@@ -315,7 +315,7 @@ struct RoomPass {
   std::vector<Frame> frames;
   std::vector<Vec3d> origins;  // world
   std::vector<int> scan_of;    // the scan of each origin (-1: estimated)
-  std::vector<Vector2d> poly;  // the room's outline in plan
+  std::vector<char> outside;   // per origin: it stands outside the room's outline
   Vector3d lo, hi, room_mid;   // world, the surfaces' corners
   Vector3f a, b;               // local, the box a point must lie in to touch a surface
   bool need_behind = false;
@@ -344,9 +344,11 @@ RoomPass start_room(const RoomModel& room, const std::vector<std::optional<Vec3d
   }
   std::vector<Vector2d> poly;
   for (auto& p : room.polygon) poly.push_back({p[0], p[1]});
-  for (auto& o : origins) {
+  for (auto& o : origins) rp.outside.push_back(!poly.empty() && !inside(poly, o[0], o[1]));
+  for (std::size_t k = 0; k < origins.size(); ++k) {
+    const Vec3d& o = origins[k];
     char buf[200];
-    if (!poly.empty() && !inside(poly, o[0], o[1])) {
+    if (rp.outside[k]) {
       std::snprintf(buf, sizeof buf, "scanner origin (%.2f, %.2f, %.2f) is outside the room outline: its rays cross walls, so cells seen only by it are occluded",
                     o[0], o[1], o[2]);
       sum.warnings.push_back(buf);
@@ -367,7 +369,6 @@ RoomPass start_room(const RoomModel& room, const std::vector<std::optional<Vec3d
     for (auto& c : s.corners) lo = lo.cwiseMin(v3(c)), hi = hi.cwiseMax(v3(c));
   }
   rp.lo = lo, rp.hi = hi, rp.room_mid = 0.5 * (lo + hi);
-  rp.poly = std::move(poly);
   rp.need_behind = sum.origin_estimated && opt.see_through > 0;
   return rp;
 }
@@ -380,7 +381,6 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<co
   OcclusionResult& res = rp.res;
   OcclusionSummary& sum = res.summary;
   const std::vector<Vec3d>& origins = rp.origins;
-  const std::vector<Vector2d>& poly = rp.poly;
   const bool need_behind = rp.need_behind;
   const Vector3d room_mid = rp.room_mid;
   // Empty or occluded: rays from each scanner to every cell without points.
@@ -393,20 +393,19 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<co
   // cabinet was "seen" through two walls from the next room's scanner and became a door),
   // so they walk the grid grown by a voxel.
   struct Org {
-    Vector3d first;
-    bool second;              // outside the room
+    Vector3d at;
+    bool outside;
     const RangeImage* range;  // outside: what this scanner measured, when known
   };
   std::vector<Org> org;
   for (std::size_t k = 0; k < origins.size(); ++k) {
-    const auto& o = origins[k];
-    const bool out = !poly.empty() && !inside(poly, o[0], o[1]);
     const int sc = rp.scan_of[k];
+    const bool out = rp.outside[k];
     const RangeImage* ri = out && sc >= 0 && static_cast<std::size_t>(sc) < ranges.size() && ranges[sc] ? &*ranges[sc] : nullptr;
-    org.push_back({v3(o) - offv - v3(grid.min_local()), out, ri});
+    org.push_back({v3(origins[k]) - offv - v3(grid.min_local()), out, ri});
   }
   bool any_outside = false;
-  for (auto& o : org) any_outside = any_outside || o.second;
+  for (auto& o : org) any_outside = any_outside || o.outside;
   const OccupancyGrid* thick = any_outside ? &grown() : nullptr;
   const double fov0 = std::sin(opt.fov_min_deg * M_PI / 180), fov1 = std::sin(opt.fov_max_deg * M_PI / 180);
   std::vector<Image<std::uint8_t>> behind;  // need_behind: 1 where a ray through the cell met a point behind it
@@ -421,7 +420,7 @@ void finish_room(RoomPass& rp, const OccupancyGrid& grid, const std::function<co
   const bool first_sight = !opt.surface_hit && !need_behind && !sum.origin_estimated;
   {
     const Vector3d mid = room_mid - offv - v3(grid.min_local());
-    std::stable_sort(org.begin(), org.end(), [&](const auto& a, const auto& b) { return (a.first - mid).squaredNorm() < (b.first - mid).squaredNorm(); });
+    std::stable_sort(org.begin(), org.end(), [&](const auto& a, const auto& b) { return (a.at - mid).squaredNorm() < (b.at - mid).squaredNorm(); });
   }
   const double t_ray = now_seconds();
   parallel_for(rows.size(), nt, [&](std::size_t job) {
@@ -688,7 +687,7 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     for (const RoomPass& rp : rps)
       for (std::size_t k = 0; k < rp.origins.size(); ++k) {
         const int sc = rp.scan_of[k];
-        if (sc >= 0 && !ranges[sc] && !rp.poly.empty() && !inside(rp.poly, rp.origins[k][0], rp.origins[k][1]) && range_bytes < (128u << 20)) {
+        if (sc >= 0 && !ranges[sc] && rp.outside[k] && range_bytes < (128u << 20)) {
           ranges[sc].emplace(opt.fov_min_deg * M_PI / 180, opt.fov_max_deg * M_PI / 180);
           range_bytes += ranges[sc]->cm.size() * sizeof(std::uint16_t);
         }
