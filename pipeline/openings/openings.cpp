@@ -666,20 +666,15 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       // from a viewpoint between their heights: a chair before a door and a curtain rail over
       // it hide its bottom and its top, not the gap between. (Covered below only, the band may
       // be the shadow of a cabinet seen from lower down.)
-      {
-        std::vector<char> bare(static_cast<std::size_t>(j1 - j0));
-        for (int j = j0; j < j1; ++j) bare[j - j0] = front.sum(i0, j, i1, j + 1) <= 0.1 * (i1 - i0);
-        const int tall = std::max(3, (j1 - j0) / 3);
-        for (int a = 0, n = j1 - j0; a < n;) {
-          if (!bare[a]) {
-            ++a;
-            continue;
-          }
-          int b = a;
-          while (b < n && bare[b]) ++b;
-          if (b - a >= tall && a > 0 && b < n) return false;
-          a = b;
+      const int tall = std::max(3, (j1 - j0) / 3);
+      bool covered_below = false;
+      for (int j = j0, bare = 0; j < j1; ++j) {
+        if (front.sum(i0, j, i1, j + 1) <= 0.1 * (i1 - i0)) {
+          ++bare;
+          continue;
         }
+        if (covered_below && bare >= tall) return false;
+        covered_below = true, bare = 0;
       }
       if (front.sum(i0, j0, i1, j1) >= opt.shadow_cover * (i1 - i0) * (j1 - j0)) return true;
       // A sieve in front (open shelving: boards across, side panels up, the wall seen
