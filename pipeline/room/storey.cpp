@@ -1102,6 +1102,53 @@ std::vector<std::pair<int, std::array<double, 2>>> split_necks(const plan::Compl
 
 }  // namespace
 
+// ---- run ends: a wall stopping short of the wall it meets ----------------------------------
+namespace storey_steps {
+void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt) {
+  const double cross = std::cos(30 * M_PI / 180);
+  std::vector<std::array<double, 2>> add_barrier, add_neck;  // per candidate end, applied after
+  std::vector<std::pair<int, std::array<double, 2>>> bars, necks;
+  for (int ci = 0; ci < static_cast<int>(cands.size()); ++ci) {
+    const Candidate& c = cands[ci];
+    for (int dir : {-1, 1}) {
+      const double end = dir < 0 ? c.lo : c.hi;
+      // The seen run at this end: a short stub (a door jamb's return) closes nothing.
+      double run = 0;
+      for (auto& b : c.barrier)
+        if (dir < 0 ? b[0] <= c.lo + 1e-9 : b[1] >= c.hi - 1e-9) run = std::max(run, b[1] - b[0]);
+      if (run < 0.2) continue;
+      double best = 1e300;
+      for (int oi = 0; oi < static_cast<int>(cands.size()); ++oi) {
+        if (oi == ci) continue;
+        const Candidate& o = cands[oi];
+        const double tn = o.n.dot(c.t);
+        if (std::fabs(c.t.dot(o.t)) > cross || std::fabs(tn) < 1e-9) continue;
+        // Where c's line meets o's line, along c.
+        const double s = (-o.d + c.d * o.n.dot(c.n)) / tn;
+        const double g = dir * (s - end);
+        if (g <= 0 || g > opt.door_max_width || g >= best) continue;
+        const Vector2d q = -c.d * c.n + s * c.t;
+        const double so = o.t.dot(q);
+        if (covered(o.barrier, so - 0.1, so + 0.1) < 0.1) continue;  // o stands there
+        best = g;
+      }
+      if (best > opt.door_max_width) continue;
+      const std::array<double, 2> gap = dir < 0 ? std::array<double, 2>{end - best, end} : std::array<double, 2>{end, end + best};
+      // Narrower than any door: no passage (the run's last points short of the corner, a
+      // cabinet's side); door-wide: a passage by the corner that may split two rooms.
+      if (best < opt.door_min_width) bars.push_back({ci, gap});
+      else necks.push_back({ci, gap});
+    }
+  }
+  for (auto& [ci, g] : bars) cands[ci].barrier.push_back(g);
+  for (auto& [ci, g] : necks) cands[ci].necks.push_back(g);
+  for (auto& c : cands) {
+    std::sort(c.barrier.begin(), c.barrier.end());
+    c.lo = c.barrier.front()[0], c.hi = c.barrier.back()[1];
+  }
+}
+}  // namespace storey_steps
+
 // ---- elements: one wall element per wall of the building -----------------------------------
 namespace storey_steps {
 void wall_elements(Storey& st, const RoomOptions& opt) {
@@ -1233,7 +1280,8 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   sum.floor_z = lv.floor_z;
   if (vert.empty()) fail("no interior found: no vertical plane (wall) at all");
   PlanMaps maps = make_plan_maps(cloud, pr, lv, vert, origins, opt, sum);
-  const std::vector<Candidate> cands = find_candidates(cloud, planes, vert, maps, lv.floor_z, opt, discarded);
+  std::vector<Candidate> cands = find_candidates(cloud, planes, vert, maps, lv.floor_z, opt, discarded);
+  close_run_ends(cands, opt);
   sum.candidates = static_cast<int>(cands.size());
   if (cands.size() < 3) fail("no interior found: only " + std::to_string(cands.size()) + " wall candidate(s) reach from floor to ceiling");
   add_coverage(cloud, planes, lv, cands, scan_origins, opt, maps);

@@ -44,6 +44,11 @@ struct PlanMaps {
 std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vector<Plane>& planes, const std::vector<int>& vert, const PlanMaps& maps,
                                        double floor_z, const RoomOptions& opt, std::map<std::string, int>& discarded);
 
+// run ends: where a candidate's seen run stops short of a crossing candidate that stands
+// there, the gap is bridged when narrower than door_min_width, else (up to door_max_width) a
+// neck: a passage by the corner.
+void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt);
+
 // elements: each room face with the faces of other rooms parallel and a wall's thickness
 // behind it is one wall element (st.walls).
 void wall_elements(Storey& st, const RoomOptions& opt);

@@ -59,15 +59,16 @@ TEST(RealData, TlsMultiroomDefaultPicksSparse) {
   }
 }
 
-// The larger laser floor: walls a bin short of the wall they meet leave a few cm of corner
-// that no one passes through; the rooms behind them are rooms of their own (10 before that
-// rule, 11 now, about 15-16 enclosed by full-height walls in a slice under the ceiling), and
-// no two rooms share floor.
+// The larger laser floor: walls stopping short of the wall they meet leave a corner gap, too
+// narrow for a door (closed) or a door by the corner (a passage that splits two rooms); the
+// rooms behind them are rooms of their own (10 before the narrowest gaps were closed, 12 before
+// the corner gaps, 15 now; about 15-16 are enclosed by full-height walls in a slice under
+// the ceiling), and no two rooms share floor.
 TEST(RealData, TlsMultiroomSample3RoomsApart) {
   RT_REQUIRE_SHARED_DATA();
   rt_test::TempDir d;
   json m = run_default("tls_multiroom/sample3.ply", d);
-  EXPECT_GE(m["rooms"].size(), 12u);  // 11 before necks split rooms
+  EXPECT_GE(m["rooms"].size(), 15u);  // 12 before corner gaps closed rooms
   // Overlap by rasterising every room at 10 cm: a cell in two rooms is shared floor.
   double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
   for (auto& r : m["rooms"])

@@ -136,3 +136,31 @@ TEST(StoreySteps, ANeckBetweenTwoRoomsIsAnOpenLinkAndADoorGapADoor) {
     EXPECT_TRUE((l.a == "R1" && l.b == "R2") || (l.a == "R2" && l.b == "R1")) << l.a << " " << l.b;
   }
 }
+
+TEST(StoreySteps, AWallStoppingShortOfTheWallItMeetsIsClosedOrAPassageByTheCorner) {
+  // A wall at x = 0, y 0-4; walls along x that stop short of it: y = 2 at x 0.45 (its last
+  // points short of the corner), y = 3 at x 1.0 (a door by the corner), y = 1 at x 2.0 (open
+  // floor), and y = 5 at x 0.5, past the end of the wall at x = 0 (nothing stands there).
+  auto wall = [](Eigen::Vector2d n, double d, std::array<double, 2> run) {
+    Candidate c;
+    c.n = n, c.d = d, c.t = {-n.y(), n.x()};
+    c.barrier = {run};
+    c.lo = run[0], c.hi = run[1];
+    return c;
+  };
+  // Along y = k the direction is t = (-1, 0): x 0.45-3 is s -3 to -0.45.
+  std::vector<Candidate> c = {wall({1, 0}, 0, {0, 4}), wall({0, 1}, -2, {-3, -0.45}), wall({0, 1}, -3, {-3, -1.0}),
+                              wall({0, 1}, -1, {-3, -2.0}), wall({0, 1}, -5, {-3, -0.5})};
+  close_run_ends(c, RoomOptions{});
+  EXPECT_NEAR(x_range(c[1], {c[1].lo, c[1].hi})[0], 0.0, 1e-9);  // bridged to the corner
+  EXPECT_TRUE(c[1].necks.empty());
+  ASSERT_EQ(c[2].necks.size(), 1u);  // a door-wide passage by the corner
+  EXPECT_NEAR(x_range(c[2], c[2].necks[0])[0], 0.0, 1e-9);
+  EXPECT_NEAR(x_range(c[2], c[2].necks[0])[1], 1.0, 1e-9);
+  EXPECT_NEAR(x_range(c[2], {c[2].lo, c[2].hi})[0], 1.0, 1e-9);
+  for (int k : {3, 4}) {
+    EXPECT_TRUE(c[k].necks.empty()) << k;
+    EXPECT_EQ(c[k].barrier.size(), 1u) << k;
+  }
+  EXPECT_EQ(c[0].barrier.size(), 1u);  // the wall at x = 0 meets nothing past its ends
+}
