@@ -3,12 +3,13 @@
 
 For labelled clouds such as ScanNet (text columns x y z ... class instance): each door or
 window instance is projected onto the model wall it lies on (nearest plane, most points
-inside the wall), its 2nd-98th percentile box is the true opening; instances whose boxes
+inside the wall, at most --max-distance in front of it or --max-recess behind it), its
+2nd-98th percentile box is the true opening; instances whose boxes
 overlap on one wall (a door leaf and its frame) are one opening. A model opening matches
 a true one at IoU >= 0.5.
 
 usage: instance_openings_eval.py MODEL.json CLOUD.txt [--door 8] [--window 9]
-       [--class-col 6] [--instance-col 7]
+       [--class-col 6] [--instance-col 7] [--max-distance 0.4] [--max-recess 1.0]
 """
 import argparse, json, sys
 
@@ -30,7 +31,11 @@ def main():
     ap.add_argument('model'); ap.add_argument('cloud')
     ap.add_argument('--door', type=int, default=8); ap.add_argument('--window', type=int, default=9)
     ap.add_argument('--class-col', type=int, default=6); ap.add_argument('--instance-col', type=int, default=7)
-    ap.add_argument('--max-distance', type=float, default=0.4, help='m, an instance farther from every wall is not on one')
+    ap.add_argument('--max-distance', type=float, default=0.4, help='m, an instance farther in front of every wall (in the room) is not on one')
+    ap.add_argument('--max-recess', type=float, default=1.0,
+                    help='m, how far behind a wall (outside the room, within its extent) an instance may be and still be that '
+                         "wall's: a door set deep in a reveal, or at the back of an alcove between built-in cabinets, is "
+                         'reached through the wall\'s face (its opening is there)')
     a = ap.parse_args()
     m = json.load(open(a.model))
     walls = [s for r in m['rooms'] for s in r['surfaces'] if s['kind'] == 'wall']
@@ -48,12 +53,15 @@ def main():
         for w in walls:
             n, d, g = w['plane']['normal'], w['plane']['d'], w['grid']
             o = [g['origin'][k] - off[k] for k in range(3)] if False else g['origin']
-            dist = sorted(abs(n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d) for p in pts)
-            md = dist[len(dist) // 2]
+            # Signed, + into the room (the schema's normals face it): in front an instance may
+            # be a leaf swung open or another object, behind it lies in the wall's reveal.
+            dist = sorted(n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d for p in pts)
+            sd = dist[len(dist) // 2]
+            md = abs(sd)
             uv = [(sum((p[k] - o[k]) * g['u'][k] for k in range(3)), sum((p[k] - o[k]) * g['v'][k] for k in range(3))) for p in pts]
             W, H = g['width'] * g['cell'], g['height'] * g['cell']
             inside = sum(1 for u, v in uv if -0.1 <= u <= W + 0.1 and -0.1 <= v <= H + 0.1) / len(uv)
-            if inside >= 0.5 and md <= a.max_distance and (best is None or md < best[0]):
+            if inside >= 0.5 and -a.max_recess <= sd <= a.max_distance and (best is None or md < best[0]):
                 best = (md, w['id'], uv)
         kind = 'door' if c == a.door else 'window'
         if best is None:
