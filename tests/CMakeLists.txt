@@ -112,3 +112,7 @@ foreach(what compose k8s)
            ${PROJECT_SOURCE_DIR})
   set_tests_properties(deploy_${what} PROPERTIES TIMEOUT 180)
 endforeach()
+
+# tools/instance_openings_eval.py's wall assignment (the ScanNet figures in the README use it).
+add_test(NAME tools_instance_openings_eval COMMAND ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tools/test_instance_openings_eval.py ${PROJECT_SOURCE_DIR})
+set_tests_properties(tools_instance_openings_eval PROPERTIES TIMEOUT 60)
