@@ -82,7 +82,6 @@ Run add_train(CLI::App& app) {
   return [a]() {
     const fs::path tmp = fs::temp_directory_path() / ("roomtrace-train-" + std::to_string(::getpid()));
     std::vector<std::array<float, kOpeningFeatures>> pos, neg;
-    JobOptions jo;
     int used = 0;
     std::mt19937_64 rng(a->seed);
     std::vector<std::pair<std::string, bool>> kinds;
@@ -106,6 +105,19 @@ Run add_train(CLI::App& app) {
           if (s.cloud.origin) known.push_back(*s.cloud.origin);
         }
         PointCloud all = merge_scans(scans);
+        // The options `reconstruct` would run this cloud with (profile auto: measured spacing
+        // and noise): a merged cloud resampled to 6 cm is labelled on 7 cm cells there, and
+        // candidates from the laser profile's 2 cm grid (a sieve) taught the SVM walls it never sees.
+        JobOptions jo;
+        jo.ingest.level = false;  // the generator's frame is z-up, and its truth is in it
+        {
+          std::vector<std::optional<Vec3d>> lv = origins;
+          const IngestResult ing = ingest_cloud(all, lv, dir.string(), jo.ingest);
+          std::string why;
+          apply_profile(pick_profile(ing.measures, why), jo, std::max(0.02, ing.measures.spacing));
+          scale_to_spacing(ing.measures.spacing, jo);
+          scale_to_extent(ing.measures.extent, jo);
+        }
         PointCloud reduced = voxel_reduce(all, jo.voxel);
         const json truth = load_json_file((dir / "truth.json").string());
         RoomModel room;
