@@ -863,7 +863,11 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           }
         if (occupied > 0 && off >= 0.6 * occupied) f.y0 = yf;
       }
-      if (shadows && (f.y0 - yf) * c <= opt.door_floor_tolerance && f.y1 > w.H - head) continue;  // floor to top: no head, no door
+      // No origin known, no head, no opening: floor to top is a column's shadow (above), and a
+      // point-less band up to the wall's top is where the scan stopped short of the ceiling
+      // (ScanNet 0451's sweeps end 0.4-0.5 m under it: cabinet tops and wall tops became
+      // "windows"), not a window: a window has wall above it too.
+      if (shadows && f.y1 > w.H - head) continue;
       Opening o;
       o.u0 = f.x0 * c, o.u1 = f.x1 * c, o.v0 = f.y0 * c, o.v1 = f.y1 * c;
       o.width = o.u1 - o.u0, o.height = o.v1 - o.v0;

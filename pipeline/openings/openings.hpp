@@ -29,8 +29,8 @@ struct OpeningOptions {
                                               // 0.1-1.5 m in front of it is a shadow, not an opening
   double sieve_cols = 0.8, sieve_rows = 0.5;  // no origin known: a rectangle with points 0.1-1.5 m in front of this share of
                                               // its 10 cm columns and of its rows is behind open shelving, not an opening
-  double min_head = 0.15;                     // m, no origin known: a floor-reaching rectangle whose top is nearer the wall's
-                                              // top than this is a floor-to-ceiling object's shadow (a column), not a door
+  double min_head = 0.15;                     // m, no origin known: an opening's top is at least this far under the wall's top
+                                              // (floor to top: a column's shadow; a band up to the top: the scan stopped short)
   double pier = 0.16;                         // m, a band of plane-measured wall this wide across a rectangle splits it
   double recess = 0.045;                      // m, a cell whose nearest point lies deeper than this behind the wall plane is
                                               // recessed (a window pane), not wall: thinner than occlusion.distance

@@ -314,6 +314,30 @@ TEST(RealData, ScanNet0451DoorBehindAChairIsFound) {
   EXPECT_EQ(low, 0);
 }
 
+// ScanNet scene0451_01, the default command: the sweeps stop 0.4-0.5 m under the ceiling, so
+// the tops of the walls and of the wardrobes along R1.W4 are point-less bands; a band up to a
+// wall's top is no window (a window has wall above it). Before: a 0.9 x 0.6 m "window" over the
+// wardrobes. The window-less walls have none, and the three doors of R1.W3 stay.
+TEST(RealData, ScanNet0451NoWindowUpToTheWallTop) {
+  RT_REQUIRE_SHARED_DATA();
+  rt_test::TempDir d;
+  JobInputs in;
+  in.files = {rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt"};
+  const json m = run_job(in, JobOptions{}, d.path().string()).model;
+  int headless = 0, doors_w3 = 0;
+  for (auto& r : m["rooms"])
+    for (auto& s : r["surfaces"]) {
+      if (s["kind"] != "wall") continue;
+      const double top = s["grid"]["height"].get<int>() * s["grid"]["cell"].get<double>();
+      for (auto& op : s.value("openings", json::array())) {
+        headless += op["rect_uv"][3].get<double>() > top - 0.15;
+        doors_w3 += s["id"] == "R1.W3" && op["kind"] == "door";
+      }
+    }
+  EXPECT_EQ(headless, 0);
+  EXPECT_EQ(doors_w3, 3);
+}
+
 using rt_test::box_room;
 
 // Storey seeds 5020-5031: office scanners looking out of their windows met the wing's outer
