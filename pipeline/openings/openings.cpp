@@ -64,6 +64,7 @@ struct WallImages {
   cv::Mat gray;                   // top-down: the 8-bit depth/label image the edges come from
   cv::Mat edges;                  // top-down (image convention), 0/255
   cv::Mat edges_v, edges_h;       // the edge pixels whose gradient is mostly along x (vertical lines) / y
+  bool no_origin = false;         // seen from no known origin (a merged or RGB-D cloud): labels from a virtual viewpoint
   // occupied, occluded, empty, "opening-like" (empty or recessed), wall, measured wall cells
   // (not sampling gaps) and their depth, depth moments, edges
   Integral occ, occl, emp, open_like, wall, mwall, mwz, n, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz, ecol, erow;
@@ -81,6 +82,7 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
   w.lab.resize(static_cast<std::size_t>(w.W) * w.H);
   w.depth.resize(w.lab.size());
   const bool has_blocked = s.blocked.width == w.W && s.blocked.height == w.H;
+  w.no_origin = has_blocked;
   const auto unobs = static_cast<std::uint8_t>(CellLabel::unobserved);
   for (int y = 0; y < w.H; ++y)
     for (int x = 0; x < w.W; ++x) {
@@ -423,6 +425,49 @@ std::vector<Candidate> candidates_of(const WallImages& w, const OpeningOptions& 
   for (auto& l : horiz) {
     const double dx = l[2] - l[0], dy = l[3] - l[1];
     if (axis(std::fabs(dx), std::fabs(dy))) pv.push_back({w.H - (l[1] + l[3]) / 2.0, std::fabs(dx)}), kept.push_back(l);  // bottom-up
+  }
+  // No origin known (a cloud resampled to 5-7 cm): an opening's side is a jagged edge band
+  // 3-5 cells wide, which the probabilistic transform spends on slanted segments it then
+  // drops (a merged basement's window behind its pipe had its top and sill but neither
+  // side). There a side is also a run of edge pixels along a 3-cell band (gaps up to line_gap
+  // bridged, at least min_line long) that parts an opening from wall: beside the run, one
+  // side opening-like and the other plane wall (2-4 cells out, past the band) over half its length. Clutter's
+  // edges (furniture before an RGB-D wall, a cabinet's panels) have no wall on either side.
+  if (w.no_origin) {
+    const int need = static_cast<int>(std::ceil(opt.min_line / c)), gap = std::max(1, static_cast<int>(std::lround(opt.line_gap / c)));
+    auto parts = [&](bool vertical, int k, int t0, int t1) {  // boundary between k-1 and k; [t0, t1] along it (bottom-up rows)
+      auto frac = [&](const Integral& I, int a0, int a1) {
+        if (a0 < 0 || (vertical ? a1 > w.W : a1 > w.H)) return 0.0;
+        const double n = static_cast<double>(a1 - a0) * (t1 - t0 + 1);
+        return (vertical ? I.sum(a0, t0, a1, t1 + 1) : I.sum(t0, a0, t1 + 1, a1)) / n;
+      };
+      // 2-4 cells out: the jagged band itself is neither
+      const double open_lo = frac(w.open_like, k - 5, k - 2), open_hi = frac(w.open_like, k + 2, k + 5);
+      const double wall_lo = frac(w.wall, k - 5, k - 2), wall_hi = frac(w.wall, k + 2, k + 5);
+      return (open_lo >= 0.5 && wall_hi >= 0.5) || (open_hi >= 0.5 && wall_lo >= 0.5);
+    };
+    auto runs = [&](const cv::Mat& e, bool vertical, std::vector<Position>& out) {
+      const int n = vertical ? w.W : w.H, len = vertical ? w.H : w.W;
+      for (int k = 1; k + 1 < n; ++k) {
+        int start = -1, last = -1000;
+        auto close = [&] {
+          if (start < 0 || last - start + 1 < need) return;
+          // image rows top-down -> bottom-up rows; horizontal lines: k is an image row
+          const int kk = vertical ? k : w.H - k, t0 = vertical ? w.H - 1 - last : start, t1 = vertical ? w.H - 1 - start : last;
+          if (parts(vertical, kk, t0, t1)) out.push_back({static_cast<double>(kk), static_cast<double>(last - start + 1)});
+        };
+        for (int t = 0; t < len; ++t) {
+          bool on = false;
+          for (int d = -1; d <= 1; ++d) on |= vertical ? e.at<std::uint8_t>(t, k + d) > 0 : e.at<std::uint8_t>(k + d, t) > 0;
+          if (!on) continue;
+          if (t - last > gap + 1) close(), start = t;
+          last = t;
+        }
+        close();
+      }
+    };
+    runs(w.edges_v, true, pu);
+    runs(w.edges_h, false, pv);
   }
   const std::vector<int> xs = positions(pu, opt.max_positions, w.W), ys = positions(pv, opt.max_positions, w.H);
   if (st) st->lines = static_cast<int>(kept.size()), st->positions_u = static_cast<int>(xs.size()), st->positions_v = static_cast<int>(ys.size());
