@@ -9,6 +9,7 @@
 #include <exception>
 #include <thread>
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include "pipeline/core/error.hpp"
@@ -92,8 +93,6 @@ void SpilledPoints::set_rotation(const std::array<std::array<double, 3>, 3>& R) 
 }
 
 void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) const {
-  std::FILE* in = std::fopen(path_.c_str(), "rb");
-  if (!in) throw InputError(path_ + ": cannot reopen the points' spill file: " + std::strerror(errno));
   // The chunks in order (none spans two scans).
   struct Part {
     std::size_t first, n;
@@ -103,6 +102,36 @@ void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) co
   for (std::size_t k = 0, i = 0; k < starts_.size(); ++k)
     for (const std::size_t e = k + 1 < starts_.size() ? starts_[k + 1] : n_; i < e; i += std::min(e - i, kChunk))
       parts.push_back({i, std::min(e - i, kChunk), static_cast<int>(k)});
+  // Unrotated points are handed out where they lie in the page cache, mapped: no copy into a
+  // buffer (the kernel's copy of 345 MB a pass on `large`, five passes), no reading thread.
+  // Each chunk's pages leave this process's mapping once f is done with it (the page cache
+  // keeps them for the next pass): the resident set stays one chunk, not the file.
+  if (!rotated_ && n_ > 0) {
+    const std::size_t bytes = 12 * n_;
+    void* map = MAP_FAILED;
+    if (const int fd = ::open(path_.c_str(), O_RDONLY); fd >= 0) {
+      map = ::mmap(nullptr, bytes, PROT_READ, MAP_SHARED, fd, 0);
+      ::close(fd);
+    }
+    if (map == MAP_FAILED) throw InputError(path_ + ": cannot map the points' spill file: " + std::strerror(errno));
+    struct Unmap {
+      void* m;
+      std::size_t n;
+      ~Unmap() { ::munmap(m, n); }
+    } unmap{map, bytes};
+    const float* all = static_cast<const float*>(map);
+    const std::size_t page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
+    char* base = static_cast<char*>(map);
+    for (std::size_t q = 0; q < parts.size(); ++q) {
+      if (q + 1 < parts.size()) ::madvise(base + 12 * parts[q + 1].first / page * page, 12 * parts[q + 1].n, MADV_WILLNEED);
+      f(PointChunk{parts[q].first, parts[q].n, parts[q].scan, all + 3 * parts[q].first});
+      const std::size_t a = (12 * parts[q].first + page - 1) / page * page, b = 12 * (parts[q].first + parts[q].n) / page * page;
+      if (b > a) ::madvise(base + a, b - a, MADV_DONTNEED);
+    }
+    return;
+  }
+  std::FILE* in = std::fopen(path_.c_str(), "rb");
+  if (!in) throw InputError(path_ + ": cannot reopen the points' spill file: " + std::strerror(errno));
   auto load = [&](const Part& p, float* buf) {
     if (std::fread(buf, 12, p.n, in) != p.n) throw InputError(path_ + ": the points' spill file is shorter than written");
     if (rotated_)
