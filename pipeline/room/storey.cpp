@@ -643,9 +643,13 @@ void add_coverage(const PointCloud& cloud, const std::vector<Plane>& planes, con
           if (c >= 0 && hits[c] < 65535 && !near_wall(q, c)) ++hits[c];
         }
   };
-  add_hits(lv.floor_layers, maps.floor_hits);
-  add_hits(lv.ceiling_layers, maps.ceil_hits);
-  add_hits(lv.mid_layers, maps.top_hits);
+  // The three maps are independent (each its own counts, the rest read only): on every core
+  // (a hall's floor and ceiling hold about as many inliers).
+  parallel_for(3, 0, [&](std::size_t m) {
+    if (m == 0) add_hits(lv.floor_layers, maps.floor_hits);
+    else if (m == 1) add_hits(lv.ceiling_layers, maps.ceil_hits);
+    else add_hits(lv.mid_layers, maps.top_hits);
+  });
   trace_free_space(cloud, scan_origins, maps);
 }
 
