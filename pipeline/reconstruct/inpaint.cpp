@@ -206,27 +206,41 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
   // Progress: the measured points' pass 0-30 %, then each surface's inpainting to 100 %.
   const double total = static_cast<double>(std::max<std::size_t>(1, full.size()));
   // The tests run on every core over parts of each chunk; the kept points are then emitted
-  // in the chunk's order (the file is the same whatever the threads).
+  // in the chunk's order (the file is the same whatever the threads). Encoded records are
+  // handed to the file by one job of the next chunk's pass (in order: one job does it), so
+  // their copy overlaps the tests instead of holding the other cores back between chunks.
   const int nt = thread_count(0);
   struct Kept {
     std::uint32_t j, k;  // point of the chunk, surface
   };
-  std::vector<std::vector<Kept>> kept(static_cast<std::size_t>(nt));
-  std::vector<std::vector<char>> encoded(records ? static_cast<std::size_t>(nt) : 0);
+  // More parts than threads: the handing-over job takes a core's share meanwhile.
+  const std::size_t np = records ? 2 * static_cast<std::size_t>(nt) : static_cast<std::size_t>(nt);
+  std::vector<std::vector<Kept>> kept(2 * np);  // two sets: this chunk's and the last one's
+  std::vector<std::vector<char>> encoded(records ? 2 * np : 0);
   std::vector<float> kind(ns);
   for (std::size_t k = 0; k < ns; ++k) kind[k] = kind_label(occ.surfaces[k].kind);
+  std::size_t chunk_no = 0;
+  bool pending = false;  // the last chunk's records wait in set (chunk_no - 1) & 1
+  auto hand_over = [&](std::size_t set) {
+    for (std::size_t t = set * np; t < (set + 1) * np; ++t) records->append(encoded[t].data(), kept[t].size());
+  };
   full.for_each([&](const PointChunk& c) {
     ctx.check_cancel();
     ctx.progress("reconstruct.inpaint", 30.0 * static_cast<double>(c.first) / total);
-    const std::size_t per = (c.n + nt - 1) / nt;
-    parallel_for(static_cast<std::size_t>(nt) + 1, nt, [&](std::size_t job) {
+    const std::size_t per = (c.n + np - 1) / np, set = chunk_no & 1;
+    parallel_for(np + 2, nt, [&](std::size_t job) {
       if (job == 0) {
         if (also) also(c);
         return;
       }
-      std::vector<Kept>& out = kept[job - 1];
+      if (job == 1) {
+        if (pending) hand_over(set ^ 1);
+        return;
+      }
+      const std::size_t part = job - 2;
+      std::vector<Kept>& out = kept[set * np + part];
       out.clear();
-      for (std::size_t j = (job - 1) * per, e = std::min(c.n, job * per); j < e; ++j) {
+      for (std::size_t j = part * per, e = std::min(c.n, (part + 1) * per); j < e; ++j) {
         const float* q = c.xyz + 3 * j;
         const Vec3d p{off[0] + q[0], off[1] + q[1], off[2] + q[2]};
         for (auto k : near_of(p)) {
@@ -236,7 +250,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
         }
       }
       if (!records) return;
-      std::vector<char>& bytes = encoded[job - 1];
+      std::vector<char>& bytes = encoded[set * np + part];
       bytes.resize(out.size() * records->bytes);
       char* o = bytes.data();
       for (const Kept& h : out) {
@@ -246,19 +260,19 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
         o += records->bytes;
       }
     });
-    for (std::size_t t = 0; t < kept.size(); ++t) {
+    for (std::size_t t = set * np; t < (set + 1) * np; ++t) {
       const auto& part = kept[t];
-      if (records) {
-        records->append(encoded[t].data(), part.size());
-      } else {
+      if (!records)
         for (const Kept& h : part) {
           const float* q = c.xyz + 3 * h.j;
           add(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, kind[h.k], static_cast<float>(h.k), 0.f);
         }
-      }
       sum.measured += part.size();
     }
+    pending = records != nullptr;
+    ++chunk_no;
   });
+  if (pending) hand_over((chunk_no - 1) & 1);
   std::vector<std::vector<Kept>>().swap(kept);
   std::vector<std::vector<char>>().swap(encoded);
   // Each surface's depth is filled on every core (no random numbers drawn there), then its
