@@ -235,20 +235,6 @@ void NeighbourGrid::compact(const Pool& pool) {
     if (pool.pos[i] >= 0) cell_pts_[fill[pool.cell_of[i]]++] = i;
 }
 
-std::int64_t NeighbourGrid::sample_near(std::uint32_t i, std::mt19937_64& rng, const Pool& pool) const {
-  const std::uint32_t c = pool.cell_of[i];
-  const std::uint32_t n0 = neigh_start_[c], nn = neigh_start_[c + 1] - n0;
-  for (int tries = 0; tries < 4; ++tries) {
-    const std::uint64_t r = rng();
-    const std::uint32_t cell = neigh_[n0 + r % nn];
-    const std::uint32_t a = cell_start_[cell], count = cell_start_[cell + 1] - a;
-    if (count == 0) continue;
-    const std::uint32_t j = cell_pts_[a + (r >> 32) % count];
-    if (!pool.mute[j] && j != i) return j;
-  }
-  return -1;
-}
-
 const char* verdict_name(Verdict v) {
   switch (v) {
     case Verdict::accepted: return "accepted";

@@ -40,7 +40,21 @@ class NeighbourGrid {
  public:
   explicit NeighbourGrid(const Pool& pool);  // on the pool's cells
   // A random alive point from the cells around point i (3x3x3 of size `cell`), or -1.
-  std::int64_t sample_near(std::uint32_t i, std::mt19937_64& rng, const Pool& pool) const;
+  // Any generator of 64-bit words (the RHT counts the words it draws).
+  template <class Rng>
+  std::int64_t sample_near(std::uint32_t i, Rng& rng, const Pool& pool) const {
+    const std::uint32_t c = pool.cell_of[i];
+    const std::uint32_t n0 = neigh_start_[c], nn = neigh_start_[c + 1] - n0;
+    for (int tries = 0; tries < 4; ++tries) {
+      const std::uint64_t r = rng();
+      const std::uint32_t cell = neigh_[n0 + r % nn];
+      const std::uint32_t a = cell_start_[cell], count = cell_start_[cell + 1] - a;
+      if (count == 0) continue;
+      const std::uint32_t j = cell_pts_[a + (r >> 32) % count];
+      if (!pool.mute[j] && j != i) return j;
+    }
+    return -1;
+  }
   void compact(const Pool& pool);  // drop assigned points from the cell lists
   // Compacts once a third of the listed points are assigned (sampling skips them meanwhile).
   void maybe_compact(const Pool& pool) {

@@ -1,9 +1,16 @@
 // Randomized Hough Transform (Borrmann et al. 2011) with the ball accumulator.
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <condition_variable>
 #include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <thread>
 #include <vector>
 
+#include "pipeline/core/parallel.hpp"
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/planes/plane_common.hpp"
 
@@ -83,15 +90,13 @@ class BallAccumulator {
     return static_cast<std::size_t>(offset_[k] + t) * nrho_ + r;
   }
   // Votes in the centre block's dense array; returns the cell's new count.
-  int vote(const Eigen::Vector3d& n, double rho, std::size_t& cell) {
-    cell = cell_of(n, rho);
+  int vote(std::size_t cell) {
     if (votes_[cell] < 65535) ++votes_[cell];
     return votes_[cell];
   }
-  // The same cells for a plan block other than the centre one, kept sparse (a storey has
-  // hundreds of blocks, most with a few thousand touched cells).
-  int vote_far(std::uint64_t block, const Eigen::Vector3d& n, double rho, std::uint64_t& key) {
-    key = block << 32 | cell_of(n, rho);
+  // The same cells for a plan block other than the centre one (key: block << 32 | cell),
+  // kept sparse (a storey has hundreds of blocks, most with a few thousand touched cells).
+  int vote_far(std::uint64_t key) {
     std::uint16_t& v = far_.at(key);
     if (v < 65535) ++v;
     return v;
@@ -105,6 +110,110 @@ class BallAccumulator {
   std::vector<int> ntheta_, offset_;
   std::vector<std::uint16_t> votes_;
   SparseVotes far_;
+};
+
+// One iteration's triple, drawn from the pool as it stands: a pure function of the
+// generator's state and the pool (the sampler's chain of cache misses).
+struct Draw {
+  std::uint32_t i1;        // the seed point
+  std::int32_t i2, i3;     // its neighbours, -1: none found
+  std::uint32_t draws;     // generator words used
+};
+
+// Draws the triples ahead on a thread of its own while the pool stands still (between two
+// candidates: 776,584 iterations and 208 candidates on `large`), so the sampler's cache
+// misses overlap the triples' normals and votes. The consumer takes them in order and counts
+// the words each used, so at a candidate its own generator is where one thread's would be;
+// the draws ahead are thrown away and the thread restarts from there once the pool has
+// changed. The planes are those of one thread whatever the timing.
+class Drawer {
+ public:
+  using Fn = std::function<void(std::mt19937_64&, Draw&)>;
+  explicit Drawer(Fn draw) : draw_(std::move(draw)), ring_(kRing), thread_([this] { run(); }) {}
+  ~Drawer() {
+    pause();
+    {
+      std::lock_guard<std::mutex> l(m_);
+      quit_ = true;
+    }
+    cv_.notify_all();
+    thread_.join();
+  }
+  // Starts drawing from `from`; the pool must not change until pause().
+  void start(const std::mt19937_64& from) {
+    head_.store(0, std::memory_order_relaxed), tail_.store(0, std::memory_order_relaxed);
+    seen_head_ = 0, taken_ = 0;
+    {
+      std::lock_guard<std::mutex> l(m_);
+      rng_ = from, halt_.store(false, std::memory_order_relaxed), running_.store(true, std::memory_order_relaxed), go_ = true;
+    }
+    cv_.notify_all();
+  }
+  // The next draw (waits for it).
+  const Draw& next() {
+    if (taken_ == seen_head_)
+      for (int spins = 0; (seen_head_ = head_.load(std::memory_order_acquire)) == taken_; ++spins)
+        if (spins > 64) std::this_thread::yield();
+    const Draw& d = ring_[taken_ % kRing];
+    ++taken_;
+    // The slot before this one is free again; told in batches (the counter's cache line
+    // moves between the cores each time it is written).
+    if ((taken_ & (kBatch - 1)) == 0) tail_.store(taken_ - 1, std::memory_order_release);
+    return d;
+  }
+  // Returns once the thread reads the pool no more.
+  void pause() {
+    halt_.store(true, std::memory_order_relaxed);
+    while (running_.load(std::memory_order_acquire)) std::this_thread::yield();
+  }
+
+ private:
+  // Small: the draws ahead of a candidate are thrown away (208 times on `large`).
+  static constexpr std::size_t kRing = 512, kBatch = 64;
+  void run() {
+    for (;;) {
+      std::mt19937_64 rng;
+      {
+        std::unique_lock<std::mutex> l(m_);
+        cv_.wait(l, [&] { return go_ || quit_; });
+        if (quit_) return;
+        go_ = false, rng = rng_;
+      }
+      std::size_t h = 0, free_to = kRing;
+      while (!halt_.load(std::memory_order_relaxed)) {
+        if (h >= free_to) {
+          free_to = tail_.load(std::memory_order_acquire) + kRing;
+          if (h >= free_to) {
+            std::this_thread::yield();
+            continue;
+          }
+        }
+        draw_(rng, ring_[h % kRing]);
+        if ((++h & 15) == 0) head_.store(h, std::memory_order_release);
+        else if (h < 16) head_.store(h, std::memory_order_release);  // the first ones at once: the consumer waits after a restart
+      }
+      running_.store(false, std::memory_order_release);
+    }
+  }
+  Fn draw_;
+  std::vector<Draw> ring_;
+  alignas(64) std::atomic<std::size_t> head_{0};  // draws made
+  alignas(64) std::atomic<std::size_t> tail_{0};  // draws taken (in batches)
+  alignas(64) std::atomic<bool> halt_{false}, running_{false};
+  std::size_t seen_head_ = 0, taken_ = 0;  // the consumer's
+  std::mutex m_;
+  std::condition_variable cv_;
+  bool go_ = false, quit_ = false;
+  std::mt19937_64 rng_;
+  std::thread thread_;
+};
+
+// A generator that counts the words drawn from it.
+struct Counted {
+  using result_type = std::uint64_t;
+  std::mt19937_64& g;
+  unsigned n = 0;
+  std::uint64_t operator()() { return ++n, g(); }
 };
 
 }  // namespace
@@ -136,6 +245,19 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
   const double dmin2 = opt.min_point_distance * opt.min_point_distance, dmax2 = opt.max_point_distance * opt.max_point_distance;
   std::int64_t since_plane = 0;
   int rejections = 0;
+  auto draw = [&](std::mt19937_64& g, Draw& d) {
+    Counted rng{g};
+    if (pool.voters.size() < 3) return void(d.draws = 0);  // never taken: the loop stops first
+    d.i1 = pool.voters[rng() % pool.voters.size()];
+    d.i2 = static_cast<std::int32_t>(grid.sample_near(d.i1, rng, pool)), d.i3 = static_cast<std::int32_t>(grid.sample_near(d.i1, rng, pool));
+    d.draws = rng.n;
+  };
+  // Two cores or more: the draws on a thread of their own (the same draws, see Drawer).
+  std::unique_ptr<Drawer> ahead;
+  if (thread_count(0) > 1) ahead = std::make_unique<Drawer>(draw);
+  bool drawing = false;  // ahead's thread runs (from `rng` plus `used` words)
+  unsigned long long used = 0;
+  Draw one;
   for (;;) {
     if (sum.iterations >= opt.max_iterations) { sum.stop_reason = "max_iterations"; break; }
     if (since_plane >= opt.stall_iterations) { sum.stop_reason = "stalled (no plane in stall_iterations triples)"; break; }
@@ -148,8 +270,11 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
       ctx.check_cancel();
       ctx.progress("planes.rht", 100.0 * (1.0 - static_cast<double>(pool.alive.size()) / static_cast<double>(cloud.size())));
     }
-    const std::uint32_t i1 = pool.voters[rng() % pool.voters.size()];
-    const std::int64_t i2 = grid.sample_near(i1, rng, pool), i3 = grid.sample_near(i1, rng, pool);
+    if (ahead && !drawing) ahead->start(rng), drawing = true, used = 0;
+    const Draw& d = ahead ? ahead->next() : (draw(rng, one), one);
+    used += d.draws;
+    const std::uint32_t i1 = d.i1;
+    const std::int32_t i2 = d.i2, i3 = d.i3;
     if (i2 < 0 || i3 < 0 || i2 == i3) continue;
     const Eigen::Vector3d p1 = pool.at(i1), p2 = pool.at(i2), p3 = pool.at(i3);
     // Distance criterion: all three pairwise distances within [min, max].
@@ -163,11 +288,13 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
     const bool centre_block = bx == 0 && by == 0;
     double rho = n.dot(p1 - Eigen::Vector3d(bx * B, by * B, 0));
     if (rho < 0) n = -n, rho = -rho;
-    std::size_t cell = 0;
-    std::uint64_t key = 0;
+    const std::size_t cell = acc.cell_of(n, rho);
     const std::uint64_t block = (static_cast<std::uint64_t>(static_cast<std::int64_t>(bx) + 32768) & 0xffff) << 16 |
                                 (static_cast<std::uint64_t>(static_cast<std::int64_t>(by) + 32768) & 0xffff);
-    if ((centre_block ? acc.vote(n, rho, cell) : acc.vote_far(block, n, rho, key)) < opt.accumulator_threshold) continue;
+    const std::uint64_t key = block << 32 | cell;
+    if ((centre_block ? acc.vote(cell) : acc.vote_far(key)) < opt.accumulator_threshold) continue;
+    // A candidate: the pool changes below, the draws made ahead of this one are void.
+    if (drawing) ahead->pause(), rng.discard(used), drawing = false;
     rho = n.dot(p1);  // the plane in the pool's frame
     ++sum.candidates;
     Plane pl;
@@ -194,6 +321,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
     since_plane = 0;
     rejections = 0;
   }
+  ahead.reset();
   sum.seconds = now_seconds() - t0;
   return planes::finish(std::move(out), std::move(sum), pool);
 }

@@ -8,6 +8,7 @@
 #include <random>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/core/parallel.hpp"
 #include "pipeline/io/manifest.hpp"
 #include "pipeline/planes/planes.hpp"
 #include "pipeline/preprocess/voxel.hpp"
@@ -101,6 +102,27 @@ TEST(Rht, SameSeedSamePlanes) {
     EXPECT_EQ(a.planes[k].d, b.planes[k].d);
   }
   EXPECT_EQ(a.summary.iterations, b.summary.iterations);
+}
+
+// The triples are drawn ahead on a second thread when there are two cores (rht.cpp's
+// Drawer): the run must be the one thread's, candidate by candidate.
+TEST(Rht, OneThreadAndTwoGiveTheSamePlanes) {
+  Scene s = make("multiscan", 3);
+  set_max_threads(1);
+  PlanesResult a = detect_planes_rht(s.cloud, RhtOptions{});
+  set_max_threads(2);
+  PlanesResult b = detect_planes_rht(s.cloud, RhtOptions{});
+  set_max_threads(0);
+  ASSERT_GE(a.planes.size(), 6u);  // 4 walls, floor and ceiling at least
+  ASSERT_EQ(a.planes.size(), b.planes.size());
+  for (std::size_t k = 0; k < a.planes.size(); ++k) {
+    EXPECT_EQ(a.planes[k].inliers, b.planes[k].inliers);
+    EXPECT_EQ(a.planes[k].normal, b.planes[k].normal);
+    EXPECT_EQ(a.planes[k].d, b.planes[k].d);
+  }
+  EXPECT_EQ(a.summary.iterations, b.summary.iterations);
+  EXPECT_EQ(a.summary.candidates, b.summary.candidates);
+  EXPECT_GE(a.summary.candidates, static_cast<int>(a.planes.size()));
 }
 
 TEST(Rht, ResultCarriesHullsOutlinesAndSummary) {
