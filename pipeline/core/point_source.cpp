@@ -10,6 +10,7 @@
 #include <thread>
 #include <fcntl.h>
 #include <sys/mman.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "pipeline/core/error.hpp"
@@ -106,10 +107,16 @@ void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) co
   // buffer (the kernel's copy of 345 MB a pass on `large`, five passes), no reading thread.
   // Each chunk's pages leave this process's mapping once f is done with it (the page cache
   // keeps them for the next pass): the resident set stays one chunk, not the file.
-  if (!rotated_ && n_ > 0) {
+  // Only once the file is complete: a mapping read past its end would be a SIGBUS, not an error.
+  if (!rotated_ && n_ > 0 && !f_) {
     const std::size_t bytes = 12 * n_;
     void* map = MAP_FAILED;
     if (const int fd = ::open(path_.c_str(), O_RDONLY); fd >= 0) {
+      struct stat st {};
+      if (::fstat(fd, &st) != 0 || static_cast<std::size_t>(st.st_size) < bytes) {
+        ::close(fd);
+        throw InputError(path_ + ": the points' spill file is shorter than written");
+      }
       map = ::mmap(nullptr, bytes, PROT_READ, MAP_SHARED, fd, 0);
       ::close(fd);
     }
