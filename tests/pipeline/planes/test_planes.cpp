@@ -92,9 +92,8 @@ INSTANTIATE_TEST_SUITE_P(Presets, RhtQuality,
                                             ::testing::Values(1, 2)),
                          [](const auto& i) { return std::get<0>(i.param) + "_seed" + std::to_string(std::get<1>(i.param)); });
 
-TEST(Rht, SameSeedSamePlanes) {
-  Scene s = make("office", 7);
-  PlanesResult a = detect_planes_rht(s.cloud, RhtOptions{}), b = detect_planes_rht(s.cloud, RhtOptions{});
+// Two runs found the same planes, in the same order, after the same iterations.
+static void expect_same_planes(const PlanesResult& a, const PlanesResult& b) {
   ASSERT_EQ(a.planes.size(), b.planes.size());
   for (std::size_t k = 0; k < a.planes.size(); ++k) {
     EXPECT_EQ(a.planes[k].inliers, b.planes[k].inliers);
@@ -102,6 +101,11 @@ TEST(Rht, SameSeedSamePlanes) {
     EXPECT_EQ(a.planes[k].d, b.planes[k].d);
   }
   EXPECT_EQ(a.summary.iterations, b.summary.iterations);
+}
+
+TEST(Rht, SameSeedSamePlanes) {
+  Scene s = make("office", 7);
+  expect_same_planes(detect_planes_rht(s.cloud, RhtOptions{}), detect_planes_rht(s.cloud, RhtOptions{}));
 }
 
 // The triples are drawn ahead on a second thread when there are two cores (rht.cpp's
@@ -114,13 +118,7 @@ TEST(Rht, OneThreadAndTwoGiveTheSamePlanes) {
   PlanesResult b = detect_planes_rht(s.cloud, RhtOptions{});
   set_max_threads(0);
   ASSERT_GE(a.planes.size(), 6u);  // 4 walls, floor and ceiling at least
-  ASSERT_EQ(a.planes.size(), b.planes.size());
-  for (std::size_t k = 0; k < a.planes.size(); ++k) {
-    EXPECT_EQ(a.planes[k].inliers, b.planes[k].inliers);
-    EXPECT_EQ(a.planes[k].normal, b.planes[k].normal);
-    EXPECT_EQ(a.planes[k].d, b.planes[k].d);
-  }
-  EXPECT_EQ(a.summary.iterations, b.summary.iterations);
+  expect_same_planes(a, b);
   EXPECT_EQ(a.summary.candidates, b.summary.candidates);
   EXPECT_GE(a.summary.candidates, static_cast<int>(a.planes.size()));
 }
