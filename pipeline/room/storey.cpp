@@ -335,15 +335,21 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       ++discarded[lint > part ? "vertical, only under the ceiling (beam, duct, bulkhead)" : "vertical, not reaching the ceiling (furniture, shelf)"];
       continue;
     }
-    // Floor seen on the line itself over most of a gap: open floor (the two walls of a
-    // corridor's two sides in line), not a wall hidden behind a shelf.
+    // Floor seen on the line (or a cell to either side of it) over most of a gap: open floor
+    // (the two walls of a corridor's two sides in line), not a wall hidden behind a shelf,
+    // which hides the floor in front of the wall too. A cell aside counts because a shadow
+    // on the floor may run along the line (storey seed 5310: a 20-30 cm band across the
+    // corridor made the gap "unseen" and cut the corridor there).
     auto floor_seen_on = [&](const Candidate& cc, int g0, int g1, double bin) {
       int seen = 0, all = 0;
+      auto floor_at = [&](const Vector2d& q) {
+        const long k = maps.grid.index(q.x(), q.y());
+        return k >= 0 && maps.raw_floor[static_cast<std::size_t>(k)];
+      };
       for (double sg = cc.s0 + g0 * bin; sg < cc.s0 + g1 * bin; sg += 0.5 * maps.grid.cell) {
         const Vector2d q = -cc.d * cc.n + sg * cc.t;
-        const long k = maps.grid.index(q.x(), q.y());
         ++all;
-        seen += k >= 0 && maps.raw_floor[static_cast<std::size_t>(k)];
+        seen += floor_at(q) || floor_at(q + maps.grid.cell * cc.n) || floor_at(q - maps.grid.cell * cc.n);
       }
       return all > 0 && seen * 5 >= all * 2;
     };

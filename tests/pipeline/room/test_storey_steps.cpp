@@ -164,3 +164,40 @@ TEST(StoreySteps, AWallStoppingShortOfTheWallItMeetsIsClosedOrAPassageByTheCorne
   }
   EXPECT_EQ(c[0].barrier.size(), 1u);  // the wall at x = 0 meets nothing past its ends
 }
+
+TEST(StoreySteps, AShadowAlongTheLineAcrossACorridorLeavesTheCorridorOpen) {
+  // Two rooms' walls in line at y = 0 (x 0-3 and 5-8) across a 2 m corridor under a bulkhead
+  // (only 2.4-2.8 m across it). The floor is seen across the corridor but for the cells on
+  // the line (a shadow along it): open floor, not a wall hidden behind a shelf; with the
+  // floor hidden a cell to either side too (what a shelf in front does), the gap is bridged.
+  PointCloud cloud;
+  cloud.set_offset({0, 0, 0});
+  std::vector<Plane> planes(1);
+  planes[0].normal = {0, 1, 0}, planes[0].d = 0, planes[0].centroid = {4, 0, 1.4};
+  for (double x = 0.025; x < 8; x += 0.05)
+    for (double z = 0.025; z < 2.8; z += 0.05) {
+      if (x > 3 && x < 5 && z < 2.4) continue;
+      planes[0].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
+      cloud.add_world(x, 0, z);
+    }
+  auto corridor_bridged = [&](int hidden_rows) {
+    PlanMaps maps;
+    maps.grid = {-1, -1, 0.1, 100, 20};
+    maps.ceil_z.assign(maps.grid.size(), 2.8f);
+    maps.raw_floor.assign(maps.grid.size(), 1);
+    for (int j = 10 - hidden_rows / 2; j <= 10 + hidden_rows / 2; ++j)  // row 10 holds y = 0
+      for (int i = 0; i < 100; ++i) maps.raw_floor[static_cast<std::size_t>(j) * 100 + i] = 0;
+    maps.ceil_default = 2.8;
+    std::map<std::string, int> discarded;
+    const std::vector<Candidate> c = find_candidates(cloud, planes, {0}, maps, 0.0, RoomOptions{}, discarded);
+    EXPECT_EQ(c.size(), 1u);
+    double in_corridor = 0;
+    for (auto& b : c[0].barrier) {
+      const auto x = x_range(c[0], b);
+      in_corridor += std::max(0.0, std::min(x[1], 4.8) - std::max(x[0], 3.2));
+    }
+    return in_corridor > 1.0;
+  };
+  EXPECT_FALSE(corridor_bridged(1));  // the shadow on the line only
+  EXPECT_TRUE(corridor_bridged(3));   // the line and a cell to either side hidden
+}
