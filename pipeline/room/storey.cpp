@@ -1116,8 +1116,7 @@ std::vector<std::pair<int, std::array<double, 2>>> split_necks(const plan::Compl
 namespace storey_steps {
 void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt) {
   const double cross = std::cos(30 * M_PI / 180);
-  std::vector<std::array<double, 2>> add_barrier, add_neck;  // per candidate end, applied after
-  std::vector<std::pair<int, std::array<double, 2>>> bars, necks;
+  std::vector<std::pair<int, std::array<double, 2>>> bars, necks;  // per candidate end, applied after
   for (int ci = 0; ci < static_cast<int>(cands.size()); ++ci) {
     const Candidate& c = cands[ci];
     for (int dir : {-1, 1}) {
@@ -1150,17 +1149,16 @@ void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt) {
       else necks.push_back({ci, gap});
     }
   }
-  for (auto& [ci, g] : bars) cands[ci].barrier.push_back(g);
   for (auto& [ci, g] : necks) cands[ci].necks.push_back(g);
-  for (auto& c : cands) {
+  for (auto& [ci, g] : bars) {
+    Candidate& c = cands[ci];
+    c.barrier.push_back(g);
     std::sort(c.barrier.begin(), c.barrier.end());
     c.lo = c.barrier.front()[0], c.hi = c.barrier.back()[1];
   }
 }
-}  // namespace storey_steps
 
 // ---- elements: one wall element per wall of the building -----------------------------------
-namespace storey_steps {
 void wall_elements(Storey& st, const RoomOptions& opt) {
   // Wall elements: facing walls of other rooms, parallel and a wall's thickness behind a face,
   // are one wall with it. Longest faces first, so a corridor's wall collects every office

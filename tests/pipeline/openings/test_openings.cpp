@@ -293,12 +293,20 @@ TEST(RealData, ScanNet0451DoorsApartAreTwo) {
 // has a chair before its lower half and a curtain rail over its head; the point-less band
 // between, with nothing in front of it, is no shadow, so the door is found. No floor-reaching
 // "door" is lower than a door (the furniture before a window's lower wall).
+// The model of ScanNet scene0451_01 by the default command, made once for the tests below.
+static const json& scannet0451_model() {
+  static const json m = [] {
+    rt_test::TempDir d;
+    JobInputs in;
+    in.files = {rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt"};
+    return run_job(in, JobOptions{}, d.path().string()).model;
+  }();
+  return m;
+}
+
 TEST(RealData, ScanNet0451DoorBehindAChairIsFound) {
   RT_REQUIRE_SHARED_DATA();
-  rt_test::TempDir d;
-  JobInputs in;
-  in.files = {rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt"};
-  const json m = run_job(in, JobOptions{}, d.path().string()).model;
+  const json& m = scannet0451_model();
   int found = 0, low = 0;
   for (auto& r : m["rooms"])
     for (auto& s : r["surfaces"])
@@ -320,10 +328,7 @@ TEST(RealData, ScanNet0451DoorBehindAChairIsFound) {
 // wardrobes. The window-less walls have none, and the three doors of R1.W3 stay.
 TEST(RealData, ScanNet0451NoWindowUpToTheWallTop) {
   RT_REQUIRE_SHARED_DATA();
-  rt_test::TempDir d;
-  JobInputs in;
-  in.files = {rt_test::shared_data() + "/scannet_scene0451_01/scene0451_01_labeled.txt"};
-  const json m = run_job(in, JobOptions{}, d.path().string()).model;
+  const json& m = scannet0451_model();
   int headless = 0, doors_w3 = 0;
   for (auto& r : m["rooms"])
     for (auto& s : r["surfaces"]) {
