@@ -335,21 +335,28 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       ++discarded[lint > part ? "vertical, only under the ceiling (beam, duct, bulkhead)" : "vertical, not reaching the ceiling (furniture, shelf)"];
       continue;
     }
-    // Floor seen on the line (or a cell to either side of it) over most of a gap: open floor
-    // (the two walls of a corridor's two sides in line), not a wall hidden behind a shelf,
-    // which hides the floor in front of the wall too. A cell aside counts because a shadow
-    // on the floor may run along the line (storey seed 5310: a 20-30 cm band across the
-    // corridor made the gap "unseen" and cut the corridor there).
+    // Floor seen on the line, or on both sides of it within 3 cells, over most of a gap:
+    // open floor (the two walls of a corridor's two sides in line), not a wall hidden behind
+    // a shelf or cabinet, which hides the floor in front of the wall (its own side) deeply.
+    // Both sides, because the cell behind a face holds the next room's floor (storey seed
+    // 5320: cabinets made door gaps between offices); within 30 cm because a shadow may
+    // run along the line (seed 5310: a 20-30 cm band across the corridor cut it there).
     auto floor_seen_on = [&](const Candidate& cc, int g0, int g1, double bin) {
       int seen = 0, all = 0;
       auto floor_at = [&](const Vector2d& q) {
         const long k = maps.grid.index(q.x(), q.y());
         return k >= 0 && maps.raw_floor[static_cast<std::size_t>(k)];
       };
-      for (double sg = cc.s0 + g0 * bin; sg < cc.s0 + g1 * bin; sg += 0.5 * maps.grid.cell) {
+      const double c1 = maps.grid.cell;
+      for (double sg = cc.s0 + g0 * bin; sg < cc.s0 + g1 * bin; sg += 0.5 * c1) {
         const Vector2d q = -cc.d * cc.n + sg * cc.t;
         ++all;
-        seen += floor_at(q) || floor_at(q + maps.grid.cell * cc.n) || floor_at(q - maps.grid.cell * cc.n);
+        auto side = [&](double sgn) {
+          for (int k = 1; k <= 3; ++k)
+            if (floor_at(q + sgn * k * c1 * cc.n)) return true;
+          return false;
+        };
+        seen += floor_at(q) || (side(1) && side(-1));
       }
       return all > 0 && seen * 5 >= all * 2;
     };
@@ -430,6 +437,9 @@ void clip_to_box(Vector2d& a, Vector2d& b, const plan::Grid& g) {
   a = a0 + t0 * d, b = a0 + t1 * d;
 }
 
+}  // namespace
+
+namespace storey_steps {
 // Removes walls shorter than min_len from an outline: a short step between two parallel walls
 // (two rooms' lines a few cm apart, a sliver at a corner) goes with the shorter wall beside
 // it, a short cut across a corner goes; the neighbours meet where their lines cross.
@@ -451,6 +461,22 @@ void simplify_outline(std::vector<P2>& poly, std::vector<int>& cand, double min_
     X = {a.x() + t * u.x(), a.y() + t * u.y()};
     return true;
   };
+  // A spike (two edges meeting at under 20 degrees, less than 30 cm apart at their other
+  // ends) is a sliver of the complex between two lines nearly in line, not a room's corner
+  // (sample3: spikes of 0.2-0.9 m into the wall beside): its tip goes.
+  for (bool cut = true; cut && poly.size() > 3;) {
+    cut = false;
+    for (std::size_t i = 0; i < poly.size() && poly.size() > 3; ++i) {
+      const std::size_t n = poly.size(), h = (i + n - 1) % n, j = (i + 1) % n;
+      const Vector2d p(poly[i][0], poly[i][1]), a(poly[h][0], poly[h][1]), b(poly[j][0], poly[j][1]);
+      const Vector2d u = a - p, v = b - p;
+      if (u.norm() < 1e-9 || v.norm() < 1e-9 || (a - b).norm() >= 0.3) continue;
+      if (u.normalized().dot(v.normalized()) < std::cos(20 * M_PI / 180)) continue;
+      poly.erase(poly.begin() + static_cast<std::ptrdiff_t>(i));
+      cand.erase(cand.begin() + static_cast<std::ptrdiff_t>(i));  // the base keeps edge h's candidate
+      cut = true;
+    }
+  }
   for (int guard = 0; guard < 1000 && poly.size() > 3; ++guard) {
     std::size_t i = 0;
     for (std::size_t k = 1; k < poly.size(); ++k)
@@ -460,16 +486,28 @@ void simplify_outline(std::vector<P2>& poly, std::vector<int>& cand, double min_
     P2 X;
     std::vector<std::size_t> drop;  // edges to remove (their start vertices)
     std::size_t a = h, b = j;       // the edges that then meet
+    bool in_line = false;  // a and b then lie on one line: a runs on to b's end
     if (meet(h, j, X)) {
       drop = {i};
     } else {
       // A step: the shorter neighbour goes too, its other neighbour meets the longer one.
       if (len(h) <= len(j)) drop = {h, i}, a = (h + n - 1) % n, b = j;
       else drop = {i, j}, a = h, b = (j + 1) % n;
-      if (poly.size() - drop.size() < 3 || !meet(a, b, X)) break;
+      if (poly.size() - drop.size() < 3) break;
+      if (!meet(a, b, X)) {
+        // Parallel: one wall when they are in line within 5 cm (two candidates of one face
+        // mm apart, storey seed 5320: a 12 cm and a 0 cm wall in the corridor's side),
+        // else a real step that stays.
+        const Vector2d pa(poly[a][0], poly[a][1]), u = dir(a), pb(poly[b][0], poly[b][1]);
+        const double off = std::fabs(u.x() * (pb.y() - pa.y()) - u.y() * (pb.x() - pa.x()));
+        if (off > 0.05 || poly.size() - drop.size() < 4) break;
+        if (len(b) > len(a)) cand[a] = cand[b];
+        drop.push_back(b);
+        in_line = true;
+      }
     }
     // Vertex b (start of edge b) becomes X; the dropped edges' start vertices go.
-    poly[b] = X;
+    if (!in_line) poly[b] = X;
     std::sort(drop.begin(), drop.end());
     for (auto it = drop.rbegin(); it != drop.rend(); ++it) {
       poly.erase(poly.begin() + static_cast<std::ptrdiff_t>(*it));
@@ -477,6 +515,9 @@ void simplify_outline(std::vector<P2>& poly, std::vector<int>& cand, double min_
     }
   }
 }
+}  // namespace storey_steps
+
+namespace {
 
 // ---- free space: scanner rays in plan ------------------------------------------------
 // Each point's ray starts at its own scanner (attribute scan_id; a single known scanner when
@@ -941,7 +982,7 @@ void trace_outlines(const plan::Complex& cx, const Evidence& ev, const std::vect
         p.edge_cands.push_back(ec[i]);
       }
     }
-    simplify_outline(p.poly, p.edge_cands, opt.min_wall_length);
+    storey_steps::simplify_outline(p.poly, p.edge_cands, opt.min_wall_length);
     // The outline starts at its lower-left corner (least x + y; within 5 cm, the lower one),
     // as the generator's rooms do: the loop above starts wherever the arrangement numbered
     // its vertices, so the same room's walls were numbered from different corners by inputs

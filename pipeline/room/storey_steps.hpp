@@ -49,6 +49,11 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
 // neck: a passage by the corner.
 void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt);
 
+// outline: walls shorter than min_len leave a room's outline (a step between two rooms'
+// lines goes with the shorter wall beside it; walls either side of it in line become one);
+// cand holds each edge's candidate.
+void simplify_outline(std::vector<P2>& poly, std::vector<int>& cand, double min_len);
+
 // elements: each room face with the faces of other rooms parallel and a wall's thickness
 // behind it is one wall element (st.walls).
 void wall_elements(Storey& st, const RoomOptions& opt);

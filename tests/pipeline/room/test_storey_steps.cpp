@@ -167,9 +167,9 @@ TEST(StoreySteps, AWallStoppingShortOfTheWallItMeetsIsClosedOrAPassageByTheCorne
 
 TEST(StoreySteps, AShadowAlongTheLineAcrossACorridorLeavesTheCorridorOpen) {
   // Two rooms' walls in line at y = 0 (x 0-3 and 5-8) across a 2 m corridor under a bulkhead
-  // (only 2.4-2.8 m across it). The floor is seen across the corridor but for the cells on
-  // the line (a shadow along it): open floor, not a wall hidden behind a shelf; with the
-  // floor hidden a cell to either side too (what a shelf in front does), the gap is bridged.
+  // (only 2.4-2.8 m across it). The floor is seen across the corridor but for a shadow
+  // along the line (the line and a cell to either side): open floor. A shelf in front hides
+  // the line and its own side deeply while the far side is seen: bridged.
   PointCloud cloud;
   cloud.set_offset({0, 0, 0});
   std::vector<Plane> planes(1);
@@ -180,12 +180,12 @@ TEST(StoreySteps, AShadowAlongTheLineAcrossACorridorLeavesTheCorridorOpen) {
       planes[0].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
       cloud.add_world(x, 0, z);
     }
-  auto corridor_bridged = [&](int hidden_rows) {
+  auto corridor_bridged = [&](int first_row, int last_row) {
     PlanMaps maps;
     maps.grid = {-1, -1, 0.1, 100, 20};
     maps.ceil_z.assign(maps.grid.size(), 2.8f);
     maps.raw_floor.assign(maps.grid.size(), 1);
-    for (int j = 10 - hidden_rows / 2; j <= 10 + hidden_rows / 2; ++j)  // row 10 holds y = 0
+    for (int j = first_row; j <= last_row; ++j)  // row 10 holds y = 0
       for (int i = 0; i < 100; ++i) maps.raw_floor[static_cast<std::size_t>(j) * 100 + i] = 0;
     maps.ceil_default = 2.8;
     std::map<std::string, int> discarded;
@@ -198,6 +198,81 @@ TEST(StoreySteps, AShadowAlongTheLineAcrossACorridorLeavesTheCorridorOpen) {
     }
     return in_corridor > 1.0;
   };
-  EXPECT_FALSE(corridor_bridged(1));  // the shadow on the line only
-  EXPECT_TRUE(corridor_bridged(3));   // the line and a cell to either side hidden
+  EXPECT_FALSE(corridor_bridged(10, 10));  // the shadow on the line only
+  EXPECT_FALSE(corridor_bridged(9, 11));   // a 30 cm band: the line and a cell to either side
+  EXPECT_TRUE(corridor_bridged(10, 15));   // a shelf: the line and 50 cm on one side hidden
+  EXPECT_TRUE(corridor_bridged(5, 10));    // the same on the other side
+}
+
+TEST(StoreySteps, ATallCupboardAgainstAWallIsNoDoorGapThoughTheNextRoomsFloorIsSeen) {
+  // A 6 m wall at y = 0, 2.8 m high, seen only above 2.0 m over x 2.0-3.2 (a tall cupboard
+  // in front of it): a lintel-like strip over a door-wide hole. The cupboard's room (y < 0)
+  // has its floor hidden for 60 cm in front of the wall; the next room's floor (y > 0) is
+  // seen right behind the wall. No door: the gap is the wall hidden, bridged.
+  PointCloud cloud;
+  cloud.set_offset({0, 0, 0});
+  std::vector<Plane> planes(1);
+  planes[0].normal = {0, 1, 0}, planes[0].d = 0, planes[0].centroid = {3, 0, 1.4};
+  for (double x = 0.025; x < 6; x += 0.05)
+    for (double z = 0.025; z < 2.8; z += 0.05) {
+      if (x > 2.0 && x < 3.2 && z < 2.0) continue;
+      planes[0].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
+      cloud.add_world(x, 0, z);
+    }
+  PlanMaps maps;
+  maps.grid = {-1, -1, 0.1, 80, 20};  // row 10 holds y = 0
+  maps.ceil_z.assign(maps.grid.size(), 2.8f);
+  maps.raw_floor.assign(maps.grid.size(), 1);
+  for (int j = 4; j <= 10; ++j)
+    for (int i = 28; i < 44; ++i) maps.raw_floor[static_cast<std::size_t>(j) * 80 + i] = 0;
+  maps.ceil_default = 2.8;
+  std::map<std::string, int> discarded;
+  const std::vector<Candidate> c = find_candidates(cloud, planes, {0}, maps, 0.0, RoomOptions{}, discarded);
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_TRUE(c[0].doors.empty());
+  double barred = 0;
+  for (auto& b : c[0].barrier) {
+    const auto x = x_range(c[0], b);
+    barred += std::max(0.0, std::min(x[1], 3.2) - std::max(x[0], 2.0));
+  }
+  EXPECT_GT(barred, 1.0);  // the cupboard's stretch stays wall
+}
+
+TEST(StoreySteps, AShortStepBetweenTwoFacesInLineLeavesOneWallAndARealStepStays) {
+  // A corridor's side at y = 0 from x 0 to 21, with a 12 cm piece of a second candidate 7 mm
+  // off it at x 13.29-13.41 (storey seed 5320 gave a 12 cm and a 0 cm wall there).
+  std::vector<P2> poly = {{0, 0}, {13.29, 0}, {13.41, 0.007}, {13.41, 0}, {21, 0}, {21, 2}, {0, 2}};
+  std::vector<int> cand = {0, 5, 6, 0, 1, 2, 3};
+  simplify_outline(poly, cand, 0.2);
+  ASSERT_EQ(poly.size(), 4u);
+  EXPECT_EQ(cand[0], 0);  // the side, one edge from x 0 to 21
+  EXPECT_NEAR(poly[0][0], 0, 1e-9);
+  EXPECT_NEAR(poly[1][0], 21, 1e-9);
+  EXPECT_NEAR(poly[1][1], 0, 1e-9);
+  // A 15 cm step between two walls 15 cm apart stays (both walls longer than min_len).
+  std::vector<P2> step = {{0, 0}, {5, 0}, {5, 0.15}, {10, 0.15}, {10, 4}, {0, 4}};
+  std::vector<int> sc = {0, 1, 2, 3, 4, 5};
+  simplify_outline(step, sc, 0.1);
+  EXPECT_EQ(step.size(), 6u);
+  // The same step under min_len goes with the shorter wall beside it: a rectangle.
+  std::vector<P2> s2 = {{0, 0}, {4, 0}, {4, 0.15}, {10, 0.15}, {10, 4}, {0, 4}};
+  std::vector<int> c2 = {0, 1, 2, 3, 4, 5};
+  simplify_outline(s2, c2, 0.2);
+  ASSERT_EQ(s2.size(), 4u);
+  for (auto& p : s2) EXPECT_TRUE(std::fabs(p[1] - 0.15) < 1e-9 || std::fabs(p[1] - 4) < 1e-9) << p[0] << " " << p[1];
+}
+
+TEST(StoreySteps, ASpikeOfTheComplexLeavesTheOutlineAndAnAcuteCornerStays) {
+  // A 5 x 4 m room whose east side carries a 0.8 m sliver at 7 degrees (sample3 had them).
+  std::vector<P2> poly = {{0, 0}, {5, 0}, {5, 2}, {5.8, 2.05}, {5, 2.1}, {5, 4}, {0, 4}};
+  std::vector<int> cand = {0, 1, 2, 3, 1, 4, 5};
+  simplify_outline(poly, cand, 0.2);
+  ASSERT_EQ(poly.size(), 4u);
+  for (auto& p : poly) EXPECT_LE(p[0], 5 + 1e-9);
+  EXPECT_EQ(std::count(cand.begin(), cand.end(), 1), 1);  // the east side is one wall
+  // A wedge-shaped room's 14 degree corner, 2.5 m across at its base, stays.
+  std::vector<P2> wedge = {{0, 0}, {10, 0}, {0, 2.5}, {-1, 1.2}};
+  std::vector<int> wc = {0, 1, 2, 3};
+  simplify_outline(wedge, wc, 0.2);
+  EXPECT_EQ(wedge.size(), 4u);
 }
