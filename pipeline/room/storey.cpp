@@ -21,6 +21,8 @@ using Eigen::Vector2d;
 using Eigen::Vector3d;
 using storey_steps::Candidate;
 using storey_steps::PlanMaps;
+using storey_steps::Evidence;
+using storey_steps::Proto;
 
 namespace {
 
@@ -744,13 +746,6 @@ plan::Complex plan_complex(const std::vector<Candidate>& cands, const PlanMaps& 
 }
 
 // ---- evidence: per face (seen inside, the cut's data costs), per edge (wall support) -------
-struct Evidence {
-  std::vector<double> cells, evidence, cost_in, cost_out;  // per face
-  std::vector<bool> forced;                                 // per face: holds a scanner
-  std::vector<double> support, door_share, elen, edge_cost;  // per edge
-  std::vector<int> edge_cand;                                // per edge: its best candidate (< 0: a closing line)
-  std::vector<double> neck_share;                            // per edge: the share of it in a candidate's neck
-};
 
 Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const std::vector<Candidate>& cands, const std::vector<Vec3d>& origins,
                          const RoomOptions& opt) {
@@ -781,7 +776,8 @@ Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const st
   }
   // Wall support per edge: the share of its length on a candidate's barrier (seen, bridged, door);
   // and the most of it in any candidate's neck.
-  std::vector<double> support(cx.edges.size(), 0), door_share(cx.edges.size(), 0), elen(cx.edges.size(), 0), neck_share(cx.edges.size(), 0);
+  std::vector<double> support(cx.edges.size(), 0), door_share(cx.edges.size(), 0), elen(cx.edges.size(), 0), neck_share(cx.edges.size(), 0),
+      neck_width(cx.edges.size(), 0);
   std::vector<int> edge_cand(cx.edges.size(), -1);
   for (std::size_t k = 0; k < cx.edges.size(); ++k) {
     const plan::Edge& e = cx.edges[k];
@@ -799,28 +795,75 @@ Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const st
       if (s > support[k]) support[k] = s, edge_cand[k] = ci, door_share[k] = covered(c.doors, sp, sq) / elen[k];
       if (edge_cand[k] < 0) edge_cand[k] = ci;
       neck_share[k] = std::max(neck_share[k], covered(c.necks, sp, sq) / elen[k]);
+      for (auto& g : c.necks)
+        if (std::min(g[1], std::max(sp, sq)) - std::max(g[0], std::min(sp, sq)) > 0.5 * elen[k]) neck_width[k] = std::max(neck_width[k], g[1] - g[0]);
     }
   }
   std::vector<double> edge_cost(cx.edges.size());
   for (std::size_t k = 0; k < cx.edges.size(); ++k) edge_cost[k] = opt.smoothness * elen[k] * std::max(0.0, 1 - support[k]);
   return {std::move(cells), std::move(evidence), std::move(cost_in), std::move(cost_out), std::move(forced),   std::move(support),
-          std::move(door_share), std::move(elen),    std::move(edge_cost), std::move(edge_cand), std::move(neck_share)};
+          std::move(door_share), std::move(elen),    std::move(edge_cost), std::move(edge_cand), std::move(neck_share), std::move(neck_width)};
 }
 
 // ---- rooms: inside faces joined into regions -----------------------------------------------
-struct Proto {
-  std::vector<int> faces;
-  double area = 0;
-  std::vector<P2> poly;
-  std::vector<int> edge_cands;  // candidate per polygon edge (polygon[k] → polygon[k+1])
-  double open_length = 0;       // m of outline to the outside with no wall seen
-  double seen_through = 0;      // m of that open outline beyond which the scanners saw floor or free space
-  bool closed = false;          // part of the outline lies on a closing line
-};
 
-std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const std::vector<bool>& in, const RoomOptions& opt,
+}  // namespace
+
+namespace storey_steps {
+// Per inside face, the width of the region it belongs to (root): twice the largest distance
+// from a cell of the region to a cell outside it, by a chamfer distance transform of the plan
+// grid (cells on an edge take a neighbour's region).
+std::vector<double> region_widths(const plan::Complex& cx, const plan::Grid& grid, const std::vector<bool>& in,
+                                  const std::function<int(int)>& root) {
+  const int nx = grid.nx, ny = grid.ny;
+  std::vector<int> label(grid.size(), -1);
+  for (std::size_t k = 0; k < grid.size(); ++k) {
+    const int f = cx.cell_face[k];
+    if (f >= 0 && in[f]) label[k] = root(f);
+  }
+  std::vector<int> filled = label;
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const std::size_t k = static_cast<std::size_t>(j) * nx + i;
+      if (label[k] >= 0 || cx.cell_face[k] >= 0) continue;  // outside, or on an edge
+      for (auto [di, dj] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
+        const int a = i + di, b = j + dj;
+        if (a >= 0 && b >= 0 && a < nx && b < ny && label[static_cast<std::size_t>(b) * nx + a] >= 0) {
+          filled[k] = label[static_cast<std::size_t>(b) * nx + a];
+          break;
+        }
+      }
+    }
+  constexpr float kInf = 1e9f;
+  std::vector<float> dist(grid.size(), kInf);
+  auto at = [&](int i, int j) -> int { return i < 0 || j < 0 || i >= nx || j >= ny ? -1 : filled[static_cast<std::size_t>(j) * nx + i]; };
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const int l = at(i, j);
+      if (l < 0 || at(i - 1, j) != l || at(i + 1, j) != l || at(i, j - 1) != l || at(i, j + 1) != l) dist[static_cast<std::size_t>(j) * nx + i] = 0;
+    }
+  const float d1 = 1.0f, d2 = 1.41421356f;
+  auto relax = [&](int i, int j, int a, int b, float w) {
+    if (a < 0 || b < 0 || a >= nx || b >= ny) return;
+    float& d = dist[static_cast<std::size_t>(j) * nx + i];
+    d = std::min(d, dist[static_cast<std::size_t>(b) * nx + a] + w);
+  };
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) relax(i, j, i - 1, j, d1), relax(i, j, i, j - 1, d1), relax(i, j, i - 1, j - 1, d2), relax(i, j, i + 1, j - 1, d2);
+  for (int j = ny - 1; j >= 0; --j)
+    for (int i = nx - 1; i >= 0; --i) relax(i, j, i + 1, j, d1), relax(i, j, i, j + 1, d1), relax(i, j, i + 1, j + 1, d2), relax(i, j, i - 1, j + 1, d2);
+  std::map<int, double> best;
+  for (std::size_t k = 0; k < grid.size(); ++k)
+    if (filled[k] >= 0) best[filled[k]] = std::max(best[filled[k]], 2 * (dist[k] + 0.5) * grid.cell);
+  std::vector<double> out(cx.face_area.size(), 0);
+  for (std::size_t f = 0; f < out.size(); ++f)
+    if (in[f]) out[f] = best.count(root(static_cast<int>(f))) ? best[root(static_cast<int>(f))] : 0.0;
+  return out;
+}
+
+std::vector<Proto> join_rooms(const plan::Complex& cx, const plan::Grid& grid, const Evidence& ev, const std::vector<bool>& in, const RoomOptions& opt,
                               std::vector<int>& face_room, std::vector<std::size_t>& split_at, std::map<std::string, int>& discarded) {
-  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand, neck_share] = ev;
+  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand, neck_share, neck_width] = ev;
   const int nf = static_cast<int>(cx.face_area.size());
   // Rooms: inside faces joined across edges that carry no wall (and no door).
   std::vector<int> parent(nf);
@@ -870,20 +913,32 @@ std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const
   // Rooms are split at door-wide gaps in a wall line too (offices off an open area through
   // doors whose lintel is not seen), but only between two room-sized regions: the inside of
   // a wall at its doorway, or a closet of a square metre, joins across.
+  // Nor where the passage is about as wide as the narrower region (a corridor going on round
+  // its bend or into a lobby): a door is a constriction.
   {
     std::vector<double> area(nf, 0);
     for (int f = 0; f < nf; ++f)
       if (in[f]) area[root(f)] += cx.face_area[f];
+    const std::vector<double> width = region_widths(cx, grid, in, root);
+    std::vector<double> wid(nf, 0);
+    for (int f = 0; f < nf; ++f)
+      if (in[f]) wid[root(f)] = width[f];
     const double room_sized = 2 * opt.min_room_area;
     for (std::size_t k : necks) {
       const int a = root(cx.edges[k].left), b = root(cx.edges[k].right);
       if (a == b) continue;
-      if (area[a] >= room_sized && area[b] >= room_sized) {
+      double passage = 0;  // the widest neck between the two regions
+      for (std::size_t q : necks) {
+        const int qa = root(cx.edges[q].left), qb = root(cx.edges[q].right);
+        if ((qa == a && qb == b) || (qa == b && qb == a)) passage = std::max(passage, neck_width[q]);
+      }
+      if (area[a] >= room_sized && area[b] >= room_sized && passage < 0.8 * std::min(wid[a], wid[b])) {
         split_at.push_back(k);
         continue;
       }
       parent[a] = b;
       area[b] += area[a];
+      wid[b] = std::max(wid[a], wid[b]);
     }
   }
   std::map<int, std::vector<int>> comps;
@@ -904,11 +959,14 @@ std::vector<Proto> join_rooms(const plan::Complex& cx, const Evidence& ev, const
   }
   return protos;
 }
+}  // namespace storey_steps
+
+namespace {
 
 // ---- outlines: each region's boundary as a polygon, one edge per wall ----------------------
 void trace_outlines(const plan::Complex& cx, const Evidence& ev, const std::vector<bool>& in, const std::vector<int>& face_room,
                     const PlanMaps& maps, const RoomOptions& opt, std::vector<Proto>& protos) {
-  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand, neck_share] = ev;
+  const auto& [cells, evidence, cost_in, cost_out, forced, support, door_share, elen, edge_cost, edge_cand, neck_share, neck_width] = ev;
   // Each room's outline: its boundary edges chained counter-clockwise (room on the left);
   // the largest loop is the outline, smaller ones are holes (columns: clutter).
   for (int ri = 0; ri < static_cast<int>(protos.size()); ++ri) {
@@ -1162,10 +1220,23 @@ void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt) {
     const Candidate& c = cands[ci];
     for (int dir : {-1, 1}) {
       const double end = dir < 0 ? c.lo : c.hi;
-      // The seen run at this end: a short stub (a door jamb's return) closes nothing.
+      // The wall at this end, door gaps and bridged gaps included: a short stub (a door
+      // jamb's return) closes nothing, but a wall's last 10 cm past its door do (storey seed
+      // 5404: an office's door leaf hid its wall's last 50 cm to the corner, a passage into
+      // the corridor).
       double run = 0;
-      for (auto& b : c.barrier)
-        if (dir < 0 ? b[0] <= c.lo + 1e-9 : b[1] >= c.hi - 1e-9) run = std::max(run, b[1] - b[0]);
+      {
+        std::vector<std::array<double, 2>> bs = c.barrier;  // sorted by start
+        double a = bs.front()[0], b = bs.front()[1];
+        std::vector<std::array<double, 2>> stretches;
+        for (std::size_t k = 1; k < bs.size(); ++k) {
+          if (bs[k][0] <= b + 0.01) b = std::max(b, bs[k][1]);
+          else stretches.push_back({a, b}), a = bs[k][0], b = bs[k][1];
+        }
+        stretches.push_back({a, b});
+        const auto& e = dir < 0 ? stretches.front() : stretches.back();
+        run = e[1] - e[0];
+      }
       if (run < 0.2) continue;
       double best = 1e300;
       for (int oi = 0; oi < static_cast<int>(cands.size()); ++oi) {
@@ -1343,7 +1414,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   sum.inside_faces = static_cast<int>(std::count(in.begin(), in.end(), true));
   std::vector<int> face_room;
   std::vector<std::size_t> split_at;  // neck edges that split two rooms
-  std::vector<Proto> protos = join_rooms(cx, ev, in, opt, face_room, split_at, discarded);
+  std::vector<Proto> protos = join_rooms(cx, maps.grid, ev, in, opt, face_room, split_at, discarded);
   trace_outlines(cx, ev, in, face_room, maps, opt, protos);
   room_surfaces(cloud, planes, lv, maps, cands, opt, protos, st, discarded);
   if (st.rooms.empty())

@@ -49,6 +49,33 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
 // neck: a passage by the corner.
 void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt);
 
+// Evidence per face of the plan complex and per edge (gather_evidence in storey.cpp).
+struct Evidence {
+  std::vector<double> cells, evidence, cost_in, cost_out;  // per face
+  std::vector<bool> forced;                                 // per face: holds a scanner
+  std::vector<double> support, door_share, elen, edge_cost;  // per edge
+  std::vector<int> edge_cand;                                // per edge: its best candidate (< 0: a closing line)
+  std::vector<double> neck_share;                            // per edge: the share of it in a candidate's neck
+  std::vector<double> neck_width;                            // per edge: the width of that neck (m)
+};
+
+// A room in the making: the complex's faces it joins and, once traced, its outline.
+struct Proto {
+  std::vector<int> faces;
+  double area = 0;
+  std::vector<P2> poly;
+  std::vector<int> edge_cands;  // candidate per polygon edge (polygon[k] → polygon[k+1])
+  double open_length = 0;       // m of outline to the outside with no wall seen
+  double seen_through = 0;      // m of that open outline beyond which the scanners saw floor or free space
+  bool closed = false;          // part of the outline lies on a closing line
+};
+
+// rooms: inside faces joined across edges with no wall into regions; necks (door-wide gaps
+// with no lintel) split two room-sized regions only where the passage is narrower than both.
+// face_room: per face its region (-1: none); split_at: the neck edges that split.
+std::vector<Proto> join_rooms(const plan::Complex& cx, const plan::Grid& grid, const Evidence& ev, const std::vector<bool>& in, const RoomOptions& opt,
+                              std::vector<int>& face_room, std::vector<std::size_t>& split_at, std::map<std::string, int>& discarded);
+
 // outline: walls shorter than min_len leave a room's outline (a step between two rooms'
 // lines goes with the shorter wall beside it; walls either side of it in line become one);
 // cand holds each edge's candidate.

@@ -165,6 +165,26 @@ TEST(StoreySteps, AWallStoppingShortOfTheWallItMeetsIsClosedOrAPassageByTheCorne
   EXPECT_EQ(c[0].barrier.size(), 1u);  // the wall at x = 0 meets nothing past its ends
 }
 
+TEST(StoreySteps, AWallsLastStubPastItsDoorStillClosesTheGapToTheCorner) {
+  // Storey seed 5404: an office wall along y = 0 seen from x 0.52 to 0.62, a door x 0.62-1.52,
+  // then wall to x 4.6; the wall at x = 0 stands across its end. The 52 cm to the corner
+  // (hidden by the door's leaf) is no passage: bridged, though the last run is only 10 cm.
+  // A jamb's 10 cm return alone, 0.3 m from a wall, closes nothing.
+  Candidate w, c, jamb;
+  w.n = {1, 0}, w.d = 0, w.t = {0, 1}, w.barrier = {{-2, 2}}, w.lo = -2, w.hi = 2;
+  c.n = {0, 1}, c.d = 0, c.t = {-1, 0};  // along y = 0, s = -x
+  c.barrier = {{-4.6, -1.52}, {-1.52, -0.62}, {-0.62, -0.52}};
+  c.doors = {{-1.52, -0.62}};
+  c.lo = -4.6, c.hi = -0.52;
+  jamb.n = {0, 1}, jamb.d = -1.5, jamb.t = {-1, 0}, jamb.barrier = {{-0.4, -0.3}}, jamb.lo = -0.4, jamb.hi = -0.3;
+  std::vector<Candidate> cs = {w, c, jamb};
+  close_run_ends(cs, RoomOptions{});
+  EXPECT_NEAR(x_range(cs[1], {cs[1].lo, cs[1].hi})[0], 0.0, 1e-9);  // closed to the corner
+  EXPECT_TRUE(cs[1].necks.empty());
+  EXPECT_NEAR(cs[2].hi, -0.3, 1e-9);  // the jamb's return: left as it is
+  EXPECT_TRUE(cs[2].necks.empty());
+}
+
 TEST(StoreySteps, AShadowAlongTheLineAcrossACorridorLeavesTheCorridorOpen) {
   // Two rooms' walls in line at y = 0 (x 0-3 and 5-8) across a 2 m corridor under a bulkhead
   // (only 2.4-2.8 m across it). The floor is seen across the corridor but for a shadow
@@ -275,4 +295,47 @@ TEST(StoreySteps, ASpikeOfTheComplexLeavesTheOutlineAndAnAcuteCornerStays) {
   std::vector<int> wc = {0, 1, 2, 3};
   simplify_outline(wedge, wc, 0.2);
   EXPECT_EQ(wedge.size(), 4u);
+}
+
+TEST(StoreySteps, ACorridorGoingOnThroughANeckIsOneRoomAnOfficeBehindADoorWideNeckIsItsOwn) {
+  // An L-shaped corridor 1.3 m wide (x 0-6 along y 0-1.3, then x 4.7-6 up to y 7) whose inner
+  // wall line x = 4.7 is drawn on across its first leg: a 1.3 m neck as wide as the corridor
+  // (sample2's L-corridor was cut there). A 3 x 3.7 m office north of the first leg opens on
+  // it through a 0.9 m neck (a doorway with no lintel seen).
+  std::vector<plan::Segment> segs;
+  auto seg = [&](double x0, double y0, double x1, double y1) { segs.push_back({{x0, y0}, {x1, y1}, 0}); };
+  seg(0, 0, 6, 0), seg(6, 0, 6, 7), seg(6, 7, 4.7, 7), seg(4.7, 7, 4.7, 1.3), seg(4.7, 1.3, 4.7, 0);
+  seg(0, 0, 0, 5), seg(0, 5, 3, 5), seg(3, 5, 3, 1.3);
+  seg(0, 1.3, 1.0, 1.3), seg(1.0, 1.3, 1.9, 1.3), seg(1.9, 1.3, 3, 1.3), seg(3, 1.3, 4.7, 1.3);
+  const plan::Grid grid{-1, -1, 0.1, 90, 90};
+  const plan::Complex cx = plan::build_complex(segs, grid);
+  const int nf = static_cast<int>(cx.face_area.size());
+  ASSERT_EQ(nf, 3);
+  Evidence ev;
+  ev.cells.assign(nf, 0), ev.evidence.assign(nf, 1.0), ev.cost_in.assign(nf, 0), ev.cost_out.assign(nf, 0), ev.forced.assign(nf, false);
+  for (int f : cx.cell_face)
+    if (f >= 0) ev.cells[f] += 1;
+  const std::size_t ne = cx.edges.size();
+  ev.support.assign(ne, 1.0), ev.door_share.assign(ne, 0), ev.elen.assign(ne, 0), ev.edge_cost.assign(ne, 0), ev.edge_cand.assign(ne, 0);
+  ev.neck_share.assign(ne, 0), ev.neck_width.assign(ne, 0);
+  for (std::size_t k = 0; k < ne; ++k) {
+    const P2 a = cx.vertices[cx.edges[k].v0], b = cx.vertices[cx.edges[k].v1];
+    ev.elen[k] = std::hypot(b[0] - a[0], b[1] - a[1]);
+    const double mx = 0.5 * (a[0] + b[0]), my = 0.5 * (a[1] + b[1]);
+    const bool bend = std::fabs(mx - 4.7) < 1e-6 && my < 1.3, door = std::fabs(my - 1.3) < 1e-6 && mx > 1.0 && mx < 1.9;
+    if (bend || door) ev.support[k] = 0, ev.neck_share[k] = 1, ev.neck_width[k] = bend ? 1.3 : 0.9;
+  }
+  const std::vector<bool> in(nf, true);
+  std::vector<int> face_room;
+  std::vector<std::size_t> split_at;
+  std::map<std::string, int> discarded;
+  const std::vector<Proto> rooms = join_rooms(cx, grid, ev, in, RoomOptions{}, face_room, split_at, discarded);
+  ASSERT_EQ(rooms.size(), 2u);
+  auto room_at = [&](double x, double y) { return face_room[cx.cell_face[grid.index(x, y)]]; };
+  EXPECT_EQ(room_at(2, 0.65), room_at(5.35, 6));  // the corridor's two legs: one room
+  EXPECT_NE(room_at(1.5, 3), room_at(2, 0.65));   // the office its own
+  ASSERT_EQ(split_at.size(), 1u);                  // split at its doorway only
+  const P2 a = cx.vertices[cx.edges[split_at[0]].v0];
+  EXPECT_NEAR(a[1], 1.3, 1e-9);
+  EXPECT_NEAR(rooms[room_at(1.5, 3)].area, 3 * 3.7, 1e-6);
 }
