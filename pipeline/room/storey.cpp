@@ -300,7 +300,7 @@ std::vector<Candidate> find_candidates(const PointCloud& cloud, const std::vecto
       const int b = std::min(nb - 1, static_cast<int>((s - s0) / kBin));
       zlo[b] = std::min(zlo[b], static_cast<float>(z)), zhi[b] = std::max(zhi[b], static_cast<float>(z)), ++cnt[b];
     }
-    c.s0 = s0;
+    c.s0 = s0, c.bin = kBin;
     c.bins.assign(nb, none);
     int wall_bins = 0;
     for (int b = 0; b < nb; ++b) {
@@ -1270,6 +1270,83 @@ void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt) {
   }
 }
 
+// twin faces: a passage through a wall opens both its faces. Where a neck in one face lies
+// behind the other face's seen wall (3 cm to max_wall_thickness behind, parallel), that part
+// is wall hidden on this side (by a door's open leaf, a cupboard): bridged; where it lies
+// behind the other face's door gap, it is that door. Corridor seed 5140: an office face hidden
+// from its corner to its door's far jamb was a 1.4 m neck, and the office took in the wall.
+void twin_faces(std::vector<Candidate>& cands, const RoomOptions& opt) {
+  const double par = std::cos(5 * M_PI / 180);
+  std::vector<std::vector<std::array<double, 2>>> new_bars(cands.size()), new_doors(cands.size()), new_necks(cands.size());
+  std::vector<bool> touched(cands.size(), false);
+  for (std::size_t ci = 0; ci < cands.size(); ++ci) {
+    const Candidate& c = cands[ci];
+    if (c.necks.empty()) continue;
+    std::vector<std::array<double, 2>> keep = c.necks;
+    for (std::size_t oi = 0; oi < cands.size(); ++oi) {
+      const Candidate& o = cands[oi];
+      if (oi == ci || std::fabs(c.n.dot(o.n)) < par) continue;
+      // o's line, along c: the offset between the lines and o's intervals in c's s.
+      const Vector2d po = -o.d * o.n;
+      const double off = std::fabs(c.n.dot(po) + c.d);
+      if (off < 0.03 || off > opt.max_wall_thickness) continue;
+      auto to_c = [&](const std::array<double, 2>& g) {
+        const double a = c.t.dot(po + g[0] * o.t), b = c.t.dot(po + g[1] * o.t);
+        return std::array<double, 2>{std::min(a, b), std::max(a, b)};
+      };
+      // o's wall as seen (its wall bins), not as bridged.
+      std::vector<std::array<double, 2>> wall_o, door_o;
+      for (std::size_t b = 0; b < o.bins.size(); ++b)
+        if (o.bins[b] == wall) wall_o.push_back(to_c({o.s0 + b * o.bin, o.s0 + (b + 1) * o.bin}));
+      for (auto& g : o.doors) door_o.push_back(to_c(g));
+      std::sort(wall_o.begin(), wall_o.end());
+      std::sort(door_o.begin(), door_o.end());
+      // The same wall: both faces seen together over a metre or more of it.
+      double both = 0;
+      for (auto& g : c.barrier) both += covered(wall_o, g[0], g[1]);
+      if (both < 1.0) continue;
+      std::vector<std::array<double, 2>> rest;
+      for (auto& n : keep) {
+        // Walk the neck in 1 cm steps: o's door, o's wall (not door), or neither.
+        double s = n[0];
+        int state = -1;
+        double from = s;
+        auto flush = [&](double to) {
+          if (to - from < 1e-9) return;
+          if (state == 2) new_doors[ci].push_back({from, to}), new_bars[ci].push_back({from, to});
+          else if (state == 1) new_bars[ci].push_back({from, to});
+          else rest.push_back({from, to});
+        };
+        for (; s < n[1] + 1e-9; s += 0.01) {
+          const double m = std::min(s + 0.005, n[1]);
+          const int st = covered(door_o, m - 1e-4, m + 1e-4) > 0 ? 2 : covered(wall_o, m - 1e-4, m + 1e-4) > 0 ? 1 : 0;
+          if (st != state) {
+            if (state >= 0) flush(s);
+            state = st, from = s;
+          }
+        }
+        flush(n[1]);
+      }
+      if (rest.size() != keep.size() || rest != keep) touched[ci] = true;
+      keep = rest;
+    }
+    // What is left of a neck stays one if still door-wide; narrower it is no passage.
+    for (auto& g : keep)
+      if (g[1] - g[0] >= opt.door_min_width) new_necks[ci].push_back(g);
+      else new_bars[ci].push_back(g), touched[ci] = true;
+  }
+  for (std::size_t ci = 0; ci < cands.size(); ++ci) {
+    if (!touched[ci]) continue;
+    Candidate& c = cands[ci];
+    c.necks = new_necks[ci];
+    for (auto& g : new_doors[ci]) c.doors.push_back(g);
+    for (auto& g : new_bars[ci]) c.barrier.push_back(g);
+    std::sort(c.barrier.begin(), c.barrier.end());
+    std::sort(c.doors.begin(), c.doors.end());
+    c.lo = c.barrier.front()[0], c.hi = c.barrier.back()[1];
+  }
+}
+
 // ---- elements: one wall element per wall of the building -----------------------------------
 void wall_elements(Storey& st, const RoomOptions& opt) {
   // Wall elements: facing walls of other rooms, parallel and a wall's thickness behind a face,
@@ -1402,6 +1479,7 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   PlanMaps maps = make_plan_maps(cloud, pr, lv, vert, origins, opt, sum);
   std::vector<Candidate> cands = find_candidates(cloud, planes, vert, maps, lv.floor_z, opt, discarded);
   close_run_ends(cands, opt);
+  twin_faces(cands, opt);
   sum.candidates = static_cast<int>(cands.size());
   if (cands.size() < 3) fail("no interior found: only " + std::to_string(cands.size()) + " wall candidate(s) reach from floor to ceiling");
   add_coverage(cloud, planes, lv, cands, scan_origins, opt, maps);

@@ -21,7 +21,7 @@ struct Candidate {
   double d3 = 0, rms = 0;
   std::vector<int> planes;
   std::vector<std::uint32_t> inliers;
-  double s0 = 0;  // start of bin 0 along t
+  double s0 = 0, bin = 0.1;  // start of bin 0 along t, bin length
   std::vector<std::uint8_t> bins;  // per bin: none, partial, wall or lintel (storey.cpp)
   std::vector<std::array<double, 2>> barrier, doors;  // along t: wall (seen or bridged) and door gaps
   std::vector<std::array<double, 2>> necks;           // along t: door-wide gaps between walls, no lintel seen
@@ -75,6 +75,10 @@ struct Proto {
 // face_room: per face its region (-1: none); split_at: the neck edges that split.
 std::vector<Proto> join_rooms(const plan::Complex& cx, const plan::Grid& grid, const Evidence& ev, const std::vector<bool>& in, const RoomOptions& opt,
                               std::vector<int>& face_room, std::vector<std::size_t>& split_at, std::map<std::string, int>& discarded);
+
+// twin faces: a neck in one face of a wall is bridged where the wall's other face (parallel,
+// 3 cm to max_wall_thickness behind) is seen, and a door where the other face has its door gap.
+void twin_faces(std::vector<Candidate>& cands, const RoomOptions& opt);
 
 // outline: walls shorter than min_len leave a room's outline (a step between two rooms'
 // lines goes with the shorter wall beside it; walls either side of it in line become one);

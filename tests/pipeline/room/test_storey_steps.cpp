@@ -339,3 +339,48 @@ TEST(StoreySteps, ACorridorGoingOnThroughANeckIsOneRoomAnOfficeBehindADoorWideNe
   EXPECT_NEAR(a[1], 1.3, 1e-9);
   EXPECT_NEAR(rooms[room_at(1.5, 3)].area, 3 * 3.7, 1e-6);
 }
+
+TEST(StoreySteps, ANeckBehindTheWallsOtherFaceIsThatFacesDoorAndWall) {
+  // Corridor seed 5140: a 12 cm wall along x, the office face at y = 0.12 hidden from the
+  // corner (x 0) to its door's far jamb (x 1.41) by the open leaf: a 1.41 m neck. The corridor
+  // face at y = 0 is seen over x 0-0.61 and 1.41-6 with its door gap x 0.61-1.41. Another
+  // wall's faces 12 cm apart both open over x 3-4 (a doorway to the ceiling): a neck stays.
+  auto face = [](double y, std::vector<int> wall_bins, std::vector<std::array<double, 2>> barrier) {
+    Candidate c;
+    c.n = {0, 1}, c.d = -y, c.t = {-1, 0};  // s = -x
+    c.s0 = -6, c.bin = 0.1;
+    c.bins.assign(60, 0);
+    for (int b : wall_bins) c.bins[b] = 2;  // wall
+    c.barrier = barrier;
+    c.lo = barrier.front()[0], c.hi = barrier.back()[1];
+    return c;
+  };
+  std::vector<int> office_bins, corridor_bins;
+  for (int b = 0; b < 60; ++b) {
+    const double x = -(-6 + (b + 0.5) * 0.1);
+    if (x > 1.41) office_bins.push_back(b);
+    if (x < 0.61 || x > 1.41) corridor_bins.push_back(b);
+  }
+  Candidate office = face(0.12, office_bins, {{-6, -1.41}});
+  office.necks = {{-1.41, 0}};
+  Candidate corridor = face(0, corridor_bins, {{-6, -1.41}, {-1.41, -0.61}, {-0.61, 0}});
+  corridor.doors = {{-1.41, -0.61}};
+  std::vector<int> open_bins;
+  for (int b = 0; b < 60; ++b)
+    if (std::fabs(-(-6 + (b + 0.5) * 0.1) - 3.5) > 0.5) open_bins.push_back(b);
+  Candidate a = face(5.0, open_bins, {{-6, -4}, {-3, 0}}), b = face(5.12, open_bins, {{-6, -4}, {-3, 0}});
+  a.necks = {{-4, -3}}, b.necks = {{-4, -3}};
+  std::vector<Candidate> cs = {office, corridor, a, b};
+  twin_faces(cs, RoomOptions{});
+  EXPECT_TRUE(cs[0].necks.empty());
+  ASSERT_EQ(cs[0].doors.size(), 1u);  // the office face takes the corridor face's door
+  EXPECT_NEAR(x_range(cs[0], cs[0].doors[0])[0], 0.61, 0.011);
+  EXPECT_NEAR(x_range(cs[0], cs[0].doors[0])[1], 1.41, 0.011);
+  EXPECT_NEAR(x_range(cs[0], {cs[0].lo, cs[0].hi})[0], 0.0, 1e-9);  // walled to the corner
+  EXPECT_EQ(cs[1].doors.size(), 1u);  // the corridor face as it was
+  for (int k : {2, 3}) {
+    ASSERT_EQ(cs[k].necks.size(), 1u) << k;  // a doorway through both faces stays a neck
+    EXPECT_NEAR(x_range(cs[k], cs[k].necks[0])[0], 3.0, 1e-9) << k;
+    EXPECT_NEAR(x_range(cs[k], cs[k].necks[0])[1], 4.0, 1e-9) << k;
+  }
+}
