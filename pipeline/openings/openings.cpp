@@ -618,6 +618,69 @@ bool leaf_at(const std::vector<WallPoint>& pts, double at, double width, double 
   return cn >= coverage && cf < 0.5 * coverage;
 }
 
+// An open leaf measured from its points alone: `pts` are the points within 5 cm of u = at
+// (a hinge). A door leaf is a thin face standing into the
+// room from the floor to the door's head, as long as the door is wide, with nothing beyond
+// its free end; its length and top give the door's width and height where the gap itself
+// tells nothing (hidden behind a column from wherever the scan was taken). Returns false
+// when the face is no leaf (too short, too low, or running on: a wall corner, a cabinet side).
+struct LeafFace {
+  double length = 0, top = 0;
+  int points = 0;
+};
+bool measure_leaf(const std::vector<WallPoint>& pts, double coverage, double min_len, double max_len, double min_top, double wall_top,
+                  LeafFace& out) {
+  // Bins of 6 cm out from the wall and 10 cm up, between floor and ceiling (their points and
+  // a pipe under the ceiling are no leaf); the leaf's length is read where every door leaf
+  // stands (0.3 m to min_top), its top from there up.
+  const double be = 0.06, bv = 0.1, e0 = 0.05, v0 = 0.1, reach = max_len + 0.8;
+  const int ne = static_cast<int>(std::ceil((reach - e0) / be)), nv = static_cast<int>(std::floor((wall_top - 0.1 - v0) / bv));
+  if (nv < 4) return false;
+  std::vector<std::uint8_t> hit(static_cast<std::size_t>(ne) * nv, 0);
+  for (const auto& p : pts) {
+    if (p.e < e0 || p.v < v0) continue;
+    const int i = static_cast<int>((p.e - e0) / be), j = static_cast<int>((p.v - v0) / bv);
+    if (i < ne && j < nv) hit[static_cast<std::size_t>(i) * nv + j] = 1;
+  }
+  const int j0 = static_cast<int>(std::ceil((0.3 - v0) / bv)), j1 = std::min(nv, static_cast<int>((min_top - v0) / bv));
+  if (j1 <= j0) return false;
+  auto frac = [&](int i) {
+    double n = 0;
+    for (int j = j0; j < j1; ++j) n += hit[static_cast<std::size_t>(i) * nv + j];
+    return n / (j1 - j0);
+  };
+  // The covered run from the wall out (one thin bin bridged: 6 cm samples on 6 cm bins).
+  int run = 0;
+  for (int i = 0; i < ne; ++i) {
+    if (frac(i) >= coverage) run = i + 1;
+    else if (i > run) break;
+  }
+  if (run == 0) return false;
+  // Its top: the rows above min_top still covered over the run, one thin row bridged.
+  int jt = j1;
+  for (int j = j1; j < nv; ++j) {
+    double n = 0;
+    for (int i = 0; i < run; ++i) n += hit[static_cast<std::size_t>(i) * nv + j];
+    if (n >= coverage * run) jt = j + 1;
+    else if (j > jt) break;
+  }
+  double len = 0, top = 0;
+  int n = 0;
+  for (const auto& p : pts)
+    if (p.e >= e0 && p.e < e0 + run * be && p.v >= v0 && p.v < v0 + jt * bv) {
+      len = std::max(len, static_cast<double>(p.e)), top = std::max(top, static_cast<double>(p.v));
+      if (p.v >= 0.3 && p.v < min_top) ++n;
+    }
+  if (len < min_len || len > max_len || top < min_top) return false;
+  // Nothing beyond the free end (a corner's wall or a cabinet's side runs on).
+  const int f0 = static_cast<int>(std::ceil((len + 0.12 - e0) / be)), f1 = std::min(ne, static_cast<int>((len + 0.6 - e0) / be));
+  double far = 0;
+  for (int i = f0; i < f1; ++i) far += frac(i);
+  if (f1 > f0 && far / (f1 - f0) >= 0.5 * coverage) return false;
+  out = {len, top, n};
+  return true;
+}
+
 }  // namespace
 
 std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOptions& opt, WallOpenings* stats) {
@@ -873,6 +936,62 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
         finals.swap(split);
       }
     }
+    // No origin known: an open leaf gives its door. A column between the scan and the door
+    // wall hides the gap's far side and its head (merged basements: the door, point-less and
+    // hidden over most of its width, had no edge but the hinge's), but the leaf standing at
+    // the hinge is seen: as long as the door is wide and as high as it is. Its door is the
+    // point-less side of the hinge (no plane wall, no points on it), unless something stands
+    // in front of it (a cabinet's sides are no leaves) or another opening holds it already.
+    std::vector<std::array<int, 4>> leaf_sized;  // doors whose width and height an open leaf measured: not grown
+    if (shadows) {
+      // Finals up to the wall's top go below (no head): they hold no leaf's door.
+      auto headed = [&](const Candidate& g) { return g.y1 + 3 <= w.H - head; };
+      std::vector<WallPoint> byu = wpts;
+      std::sort(byu.begin(), byu.end(), [](const WallPoint& a, const WallPoint& b) { return a.u < b.u; });
+      const double wall_top = w.H * w.cell;
+      struct Leafed {
+        Candidate c;
+        int points;
+      };
+      std::vector<Leafed> found;
+      for (int x = 2; x + 2 <= w.W; ++x) {
+        const double at = x * w.cell;
+        auto lo = std::lower_bound(byu.begin(), byu.end(), at - 0.05, [](const WallPoint& p, double u) { return p.u < u; });
+        auto hi = std::upper_bound(lo, byu.end(), at + 0.05, [](double u, const WallPoint& p) { return u < p.u; });
+        LeafFace lf;
+        if (hi - lo < 20 || !measure_leaf(std::vector<WallPoint>(lo, hi), opt.leaf_coverage, 0.6, 1.4, opt.door_min_height, wall_top, lf) ||
+            lf.top > wall_top - opt.min_head)
+          continue;
+        const int span = static_cast<int>(std::lround(lf.length / w.cell)), y1 = std::min(w.H, static_cast<int>(std::lround(lf.top / w.cell)));
+        Candidate best;
+        double best_wall = 2;
+        for (int side : {-1, 1}) {
+          Candidate cd;
+          cd.x0 = side < 0 ? x - span : x, cd.x1 = side < 0 ? x : x + span, cd.y0 = 0, cd.y1 = y1;
+          if (cd.x0 < 0 || cd.x1 > w.W) continue;
+          const double a = static_cast<double>(cd.x1 - cd.x0) * y1;
+          const double wall = w.wall.sum(cd.x0, 0, cd.x1, y1) / a, occ = w.occ.sum(cd.x0, 0, cd.x1, y1) / a;
+          const double gap = (w.emp.sum(cd.x0, 0, cd.x1, y1) + w.occl.sum(cd.x0, 0, cd.x1, y1)) / a;
+          if (occ > 0.05 || gap < 0.85 || wall >= best_wall || shadow(cd)) continue;
+          best = cd, best_wall = wall;
+        }
+        if (best_wall > 1) continue;
+        features(w, best, side_v(w, best.x0, 0, y1), side_v(w, best.x1, 0, y1), 1.0, side_h(w, y1, best.x0, best.x1));
+        best.accepted = true, best.decision = 0.01;
+        found.push_back({best, lf.points});
+      }
+      // The hinge where most of the leaf is seen; the columns beside it see the same leaf.
+      std::stable_sort(found.begin(), found.end(), [](const Leafed& a, const Leafed& b) { return a.points > b.points; });
+      std::vector<Candidate> added;
+      for (const auto& l : found) {
+        bool clash = false;
+        for (const auto* set : {&finals, &added})
+          for (const auto& g : *set) clash |= headed(g) && (iou(l.c, g) > 0.1 || inside(l.c, g) || inside(g, l.c));
+        if (!clash) added.push_back(l.c);
+      }
+      finals.insert(finals.end(), added.begin(), added.end());
+      for (const auto& a : added) leaf_sized.push_back({a.x0, a.x1, a.y0, a.y1});
+    }
     std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.x0 < b.x0; });
     const double c = w.cell;
     auto world = [&](double u, double v) {
@@ -886,10 +1005,11 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
         const double a = static_cast<double>(x1 - x0) * (y1 - y0);
         return a > 0 && x0 >= 0 && y0 >= 0 && x1 <= w.W && y1 <= w.H && w.emp.sum(x0, y0, x1, y1) >= 0.5 * a;
       };
-      for (int k = 0; k < 3 && strip_empty(f.x0 - 1, f.y0, f.x0, f.y1); ++k) --f.x0;
-      for (int k = 0; k < 3 && strip_empty(f.x1, f.y0, f.x1 + 1, f.y1); ++k) ++f.x1;
+      const bool sized = std::find(leaf_sized.begin(), leaf_sized.end(), std::array<int, 4>{f.x0, f.x1, f.y0, f.y1}) != leaf_sized.end();
+      for (int k = 0; k < 3 && !sized && strip_empty(f.x0 - 1, f.y0, f.x0, f.y1); ++k) --f.x0;
+      for (int k = 0; k < 3 && !sized && strip_empty(f.x1, f.y0, f.x1 + 1, f.y1); ++k) ++f.x1;
       for (int k = 0; k < 3 && f.y0 > 0 && strip_empty(f.x0, f.y0 - 1, f.x1, f.y0); ++k) --f.y0;
-      for (int k = 0; k < 3 && strip_empty(f.x0, f.y1, f.x1, f.y1 + 1); ++k) ++f.y1;
+      for (int k = 0; k < 3 && !sized && strip_empty(f.x0, f.y1, f.x1, f.y1 + 1); ++k) ++f.y1;
       const double floor_at_grid = floor_z[walls[wi]] - s.grid.origin[2];  // the grid starts at the wall's floor corner
       // A door seen from scanners above it: the floor on both sides of the wall, seen through
       // the gap within the occupancy distance of the face, fills the opening's bottom 10-15 cm,

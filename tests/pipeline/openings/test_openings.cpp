@@ -120,6 +120,73 @@ TEST(Openings, DetectsTheWindowAndRelabelsItsCells) {
   EXPECT_NEAR(occ.surfaces[0].opening, 3000.0 / 25000.0, 0.015);
 }
 
+namespace {
+// A wall seen from no known origin (a merged cloud: labels from a virtual viewpoint), 4 x
+// 2.52 m at 4 cm, as a merged basement's door wall: a column's shadow, point-less and
+// hidden from floor to ceiling over u 0.4-1.44 m, runs into a door at u 1.2-2.08 m, 2.0 m
+// high, so the door's left side and the left of its head lie in the shadow. `open`: the door
+// gap is point-less and hidden too (its own leaf shadows it), and the leaf stands into the
+// room at the door's right side, 0.88 m long and 2.0 m high (points every 5 cm). Closed: the
+// seen part of the leaf (u 1.48-2.08) has points 4 cm behind the plane (less than
+// openings.recess: the depth image hardly tells them from hidden cells) on every other cell
+// (6 cm samples), the others hidden. The floor in front is sampled too.
+struct MergedDoorWall {
+  OcclusionResult occ;
+  PointCloud pts;
+};
+MergedDoorWall merged_door_wall(bool open) {
+  MergedDoorWall m;
+  SurfaceLabels s;
+  s.id = "W", s.kind = "wall";
+  const int W = 100, H = 63;
+  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.04, W, H};
+  s.normal = {0, 1, 0};
+  s.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::occupied));
+  s.depth = Image<float>(W, H, 0.0f);
+  s.blocked = Image<std::uint8_t>(W, H, 0);
+  std::mt19937 rng(4);
+  std::normal_distribution<float> noise(0, 0.002f);
+  for (int r = 0; r < H; ++r)
+    for (int c = 0; c < W; ++c) {
+      const int y = H - 1 - r;
+      s.depth.at(c, r) = noise(rng);
+      const bool shadow = c >= 10 && c < 36, door = c >= 30 && c < 52 && y < 50;
+      const bool leaf_point = !open && door && c >= 37 && (c + y) % 2 == 0;
+      if (leaf_point) s.depth.at(c, r) = -0.038f + noise(rng);
+      else if (shadow || door) {
+        s.labels.at(c, r) = static_cast<std::uint8_t>(CellLabel::unobserved);
+        s.depth.at(c, r) = std::numeric_limits<float>::quiet_NaN();
+        s.blocked.at(c, r) = 1;
+      }
+    }
+  m.occ.surfaces.push_back(s);
+  for (double x = 0.05; x < 4.0; x += 0.05)
+    for (double y = 0.1; y < 3.0; y += 0.05) m.pts.add_world(x, y, 0.01);
+  if (open)
+    for (double e = 0.03; e <= 0.881; e += 0.05)
+      for (double z = 0.02; z <= 2.0; z += 0.05) m.pts.add_world(2.06, e, z);
+  return m;
+}
+}  // namespace
+
+// Merged basement doors behind the column (seeds 3000, 3004, 3005): the open leaf is seen,
+// the gap's far side and head are not (no edge, no candidate but floor-to-ceiling ones, which
+// the head rule drops). The leaf's length and top give the door.
+TEST(Openings, OpenLeafGivesTheDoorItsWidthWhereTheGapIsHidden) {
+  MergedDoorWall m = merged_door_wall(true);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.width, 0.88, 0.07);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
+  EXPECT_EQ(o.leaf, "right");
+}
+
 TEST(Openings, ABadModelFileIsAClearError) {
   OcclusionResult occ;
   occ.surfaces.push_back(wall_with_window());
