@@ -991,6 +991,56 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       }
       finals.insert(finals.end(), added.begin(), added.end());
       for (const auto& a : added) leaf_sized.push_back({a.x0, a.x1, a.y0, a.y1});
+      // A closed leaf: points a few cm behind the plane from the floor to under the head.
+      // Where part of it lies in a column's shadow its hidden side has no edge to stop a
+      // candidate at (hidden and recessed cells differ by a few grey levels): the seen part
+      // of the leaf, bridged over the hidden cells between its samples (up to 10 cm: 6 cm
+      // samples on 3 cm cells leave gaps of 2-3 cells), is the door as far as it was seen.
+      const int bridge = std::max(2, static_cast<int>(std::lround(0.1 / w.cell)));
+      auto recessed = [&](int x, int y) {
+        const float d = depth_at(w, x, y);
+        return !std::isnan(d) && d <= -0.025f;
+      };
+      std::vector<int> comp(static_cast<std::size_t>(w.W) * w.H, -1);
+      int ncomp = 0;
+      for (int y0 = 0; y0 < w.H; ++y0)
+        for (int x0 = 0; x0 < w.W; ++x0) {
+          if (!recessed(x0, y0) || comp[static_cast<std::size_t>(y0) * w.W + x0] >= 0) continue;
+          Candidate b;
+          b.x0 = b.x1 = x0, b.y0 = b.y1 = y0;
+          std::vector<std::pair<int, int>> stack = {{x0, y0}};
+          comp[static_cast<std::size_t>(y0) * w.W + x0] = ncomp;
+          while (!stack.empty()) {
+            const auto [x, y] = stack.back();
+            stack.pop_back();
+            b.x0 = std::min(b.x0, x), b.x1 = std::max(b.x1, x), b.y0 = std::min(b.y0, y), b.y1 = std::max(b.y1, y);
+            for (int dy = -bridge; dy <= bridge; ++dy)
+              for (int dx = -bridge; dx <= bridge; ++dx) {
+                const int xx = x + dx, yy = y + dy;
+                if (xx < 0 || yy < 0 || xx >= w.W || yy >= w.H || !recessed(xx, yy)) continue;
+                int& k = comp[static_cast<std::size_t>(yy) * w.W + xx];
+                if (k < 0) k = ncomp, stack.push_back({xx, yy});
+              }
+          }
+          ++ncomp;
+          b.x1 += 1, b.y1 += 1;
+          if (b.y0 * w.cell > opt.door_floor_tolerance || b.y1 * w.cell < opt.door_min_height || b.y1 > w.H - head ||
+              (b.x1 - b.x0) * w.cell < opt.min_width)
+            continue;
+          b.y0 = 0;
+          const double a = static_cast<double>(b.x1 - b.x0) * b.y1;
+          int rec = 0;
+          for (int y = 0; y < b.y1; ++y)
+            for (int x = b.x0; x < b.x1; ++x) rec += recessed(x, y);
+          const double wall = w.wall.sum(b.x0, 0, b.x1, b.y1) / a;
+          if (rec < 0.1 * a || wall > 0.1 || shadow(b)) continue;
+          bool clash = false;
+          for (const auto& g : finals) clash |= headed(g) && (iou(b, g) > 0.1 || inside(b, g) || inside(g, b));
+          if (clash) continue;
+          features(w, b, side_v(w, b.x0, 0, b.y1), side_v(w, b.x1, 0, b.y1), 1.0, side_h(w, b.y1, b.x0, b.x1));
+          b.accepted = true, b.decision = 0.01;
+          finals.push_back(b);
+        }
     }
     std::sort(finals.begin(), finals.end(), [](auto& a, auto& b) { return a.x0 < b.x0; });
     const double c = w.cell;

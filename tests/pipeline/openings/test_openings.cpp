@@ -187,6 +187,24 @@ TEST(Openings, OpenLeafGivesTheDoorItsWidthWhereTheGapIsHidden) {
   EXPECT_EQ(o.leaf, "right");
 }
 
+// Merged basement closed doors behind the column (seeds 3001, 3003, 3008): the leaf's seen
+// part, points a few cm behind the plane between hidden cells, meets the hidden shadow without
+// an edge. It is the door as far as it was seen: its right side, its height, floor-reaching.
+TEST(Openings, ClosedLeafSeenInPartIsTheDoorAsFarAsSeen) {
+  MergedDoorWall m = merged_door_wall(false);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.u0, 1.48, 0.09);  // the shadow hides the rest: more than half the true 0.88 m is seen
+  EXPECT_NEAR(o.v0, 0.0, 0.01);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
+}
+
 TEST(Openings, ABadModelFileIsAClearError) {
   OcclusionResult occ;
   occ.surfaces.push_back(wall_with_window());
