@@ -951,7 +951,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       const double wall_top = w.H * w.cell;
       struct Leafed {
         Candidate c;
-        int points;
+        int points, hinge;
       };
       std::vector<Leafed> found;
       for (int x = 2; x + 2 <= w.W; ++x) {
@@ -978,16 +978,29 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
         if (best_wall > 1) continue;
         features(w, best, side_v(w, best.x0, 0, y1), side_v(w, best.x1, 0, y1), 1.0, side_h(w, y1, best.x0, best.x1));
         best.accepted = true, best.decision = 0.01;
-        found.push_back({best, lf.points});
+        found.push_back({best, lf.points, x});
       }
       // The hinge where most of the leaf is seen; the columns beside it see the same leaf.
       std::stable_sort(found.begin(), found.end(), [](const Leafed& a, const Leafed& b) { return a.points > b.points; });
+      // A door found at the leaf's hinge that the leaf's length belies (the column's shadow
+      // joined to the gap: 1.4-1.7 m "doors" beside a 0.9 m leaf) is that door measured worse.
       std::vector<Candidate> added;
+      const int near = std::max(2, static_cast<int>(std::lround(0.15 / w.cell)));
       for (const auto& l : found) {
         bool clash = false;
-        for (const auto* set : {&finals, &added})
-          for (const auto& g : *set) clash |= headed(g) && (iou(l.c, g) > 0.1 || inside(l.c, g) || inside(g, l.c));
-        if (!clash) added.push_back(l.c);
+        std::vector<std::size_t> belied;
+        for (std::size_t k = 0; k < finals.size(); ++k) {
+          const Candidate& g = finals[k];
+          if (!(iou(l.c, g) > 0.1 || inside(l.c, g) || inside(g, l.c))) continue;
+          const bool at_hinge = g.y0 == 0 && (std::abs(g.x0 - l.hinge) <= near || std::abs(g.x1 - l.hinge) <= near);
+          const double wl = l.c.x1 - l.c.x0;
+          if (at_hinge && std::fabs((g.x1 - g.x0) - wl) > 0.25 * wl) belied.push_back(k);
+          else clash |= headed(g);
+        }
+        for (const auto& g : added) clash |= iou(l.c, g) > 0.1 || inside(l.c, g) || inside(g, l.c);
+        if (clash) continue;
+        for (auto k = belied.rbegin(); k != belied.rend(); ++k) finals.erase(finals.begin() + static_cast<std::ptrdiff_t>(*k));
+        added.push_back(l.c);
       }
       finals.insert(finals.end(), added.begin(), added.end());
       for (const auto& a : added) leaf_sized.push_back({a.x0, a.x1, a.y0, a.y1});

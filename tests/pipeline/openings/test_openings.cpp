@@ -134,7 +134,7 @@ struct MergedDoorWall {
   OcclusionResult occ;
   PointCloud pts;
 };
-MergedDoorWall merged_door_wall(bool open) {
+MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
   MergedDoorWall m;
   SurfaceLabels s;
   s.id = "W", s.kind = "wall";
@@ -150,7 +150,7 @@ MergedDoorWall merged_door_wall(bool open) {
     for (int c = 0; c < W; ++c) {
       const int y = H - 1 - r;
       s.depth.at(c, r) = noise(rng);
-      const bool shadow = c >= 10 && c < 36, door = c >= 30 && c < 52 && y < 50;
+      const bool shadow = c >= 10 && c < 36 && y < shadow_top, door = c >= 30 && c < 52 && y < 50;
       const bool leaf_point = !open && door && c >= 37 && (c + y) % 2 == 0;
       if (leaf_point) s.depth.at(c, r) = -0.038f + noise(rng);
       else if (shadow || door) {
@@ -185,6 +185,23 @@ TEST(Openings, OpenLeafGivesTheDoorItsWidthWhereTheGapIsHidden) {
   EXPECT_NEAR(o.width, 0.88, 0.07);
   EXPECT_NEAR(o.height, 2.0, 0.06);
   EXPECT_EQ(o.leaf, "right");
+}
+
+// Merged basement seed 6006: the column's shadow stops 40 cm under the wall's top, so the
+// shadow and the gap make one floor-reaching rectangle with a head, 1.6-1.7 m wide, which the
+// leaf beside it confirmed as a door. The leaf's length belies it: one door, 0.88 m wide.
+TEST(Openings, OpenLeafReplacesTheTooWideDoorAtItsHinge) {
+  MergedDoorWall m = merged_door_wall(true, 53);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.width, 0.88, 0.07);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
 }
 
 // Merged basement closed doors behind the column (seeds 3001, 3003, 3008): the leaf's seen
