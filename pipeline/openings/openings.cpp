@@ -945,7 +945,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
     std::vector<std::array<int, 4>> leaf_sized;  // doors whose width and height an open leaf measured: not grown
     if (shadows) {
       // Finals up to the wall's top go below (no head): they hold no leaf's door.
-      auto headed = [&](const Candidate& g) { return g.y1 + 3 <= w.H - head; };
+      auto headed = [&](const Candidate& g) { return g.y1 <= w.H - head; };
       std::vector<WallPoint> byu = wpts;
       std::sort(byu.begin(), byu.end(), [](const WallPoint& a, const WallPoint& b) { return a.u < b.u; });
       const double wall_top = w.H * w.cell;

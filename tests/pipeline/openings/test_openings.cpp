@@ -222,6 +222,39 @@ TEST(Openings, ClosedLeafSeenInPartIsTheDoorAsFarAsSeen) {
   EXPECT_NEAR(o.height, 2.0, 0.06);
 }
 
+// A closed door seen whole on a wall seen from no known origin, its head 23 cm under the
+// wall's top (TLS sample2 at 12 cm cells: two cells): the candidates find it, and the seen-leaf
+// rule must not add it a second time (it took a final that near the top for one the head
+// rule would drop).
+TEST(Openings, ClosedLeafSeenWholeIsOneDoor) {
+  SurfaceLabels s;
+  s.id = "W", s.kind = "wall";
+  const int W = 100, H = 63;
+  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.04, W, H};
+  s.normal = {0, 1, 0};
+  s.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::occupied));
+  s.depth = Image<float>(W, H, 0.0f);
+  s.blocked = Image<std::uint8_t>(W, H, 0);
+  std::mt19937 rng(6);
+  std::normal_distribution<float> noise(0, 0.002f);
+  for (int r = 0; r < H; ++r)
+    for (int c = 0; c < W; ++c) s.depth.at(c, r) = (c >= 30 && c < 52 && H - 1 - r < 57 ? -0.05f : 0.0f) + noise(rng);
+  OcclusionResult occ;
+  occ.surfaces.push_back(s);
+  PointCloud pts;
+  for (double x = 0.05; x < 4.0; x += 0.05)
+    for (double y = 0.1; y < 3.0; y += 0.05) pts.add_world(x, y, 0.01);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(occ, room, OpeningOptions{}, {}, &pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.width, 0.88, 0.05);
+  EXPECT_NEAR(o.height, 2.28, 0.05);
+}
+
 TEST(Openings, ABadModelFileIsAClearError) {
   OcclusionResult occ;
   occ.surfaces.push_back(wall_with_window());
@@ -342,8 +375,8 @@ void expect_window_with_its_size(const json& o) {
 
 // A merged basement (one scan, no origins, 6 cm): the open shelving along the north wall
 // is no door (before: a 1.7 x 2.3 m "door" behind the shelves), and the window behind its
-// pipe is found with its size. (The door of this scene, beside the column's shadow, was
-// found too wide; since the shadow is no door it is missed.)
+// pipe is found with its size. (The door of this scene, closed and behind the column, is
+// still missed.)
 TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
   rt_test::TempDir tmp;
   const json rep = merged_scene_report(tmp, "basement", 7);
@@ -356,7 +389,8 @@ TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
 // the column's shadow, floor to ceiling, was a 1.1 x 2.5 m "door" (rays through 3.6 cm
 // voxels slipped past the column, and nothing asked for a door's head), and the open
 // shelving's top a window. Now every opening found is a true one and the window keeps its
-// size. (The door itself, half in the virtual viewpoint's column shadow, is still missed.)
+// size; the door, half in the column's shadow, was missed until its open leaf gave its
+// width and height.
 TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   rt_test::TempDir tmp;
   const json rep = merged_scene_report(tmp, "basement", 2);
@@ -364,6 +398,14 @@ TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
   expect_window_with_its_size(o);
+  bool door = false;
+  for (auto& m : o["matches"])
+    if (m["kind_truth"] == "door") {
+      door = m["kind_model"] == "door";
+      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
+      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
+    }
+  EXPECT_TRUE(door) << o.dump(1);
 }
 
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
