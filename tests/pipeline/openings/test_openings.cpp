@@ -120,6 +120,141 @@ TEST(Openings, DetectsTheWindowAndRelabelsItsCells) {
   EXPECT_NEAR(occ.surfaces[0].opening, 3000.0 / 25000.0, 0.015);
 }
 
+namespace {
+// A wall seen from no known origin (a merged cloud: labels from a virtual viewpoint), 4 x
+// 2.52 m at 4 cm, as a merged basement's door wall: a column's shadow, point-less and
+// hidden from floor to ceiling over u 0.4-1.44 m, runs into a door at u 1.2-2.08 m, 2.0 m
+// high, so the door's left side and the left of its head lie in the shadow. `open`: the door
+// gap is point-less and hidden too (its own leaf shadows it), and the leaf stands into the
+// room at the door's right side, 0.88 m long and 2.0 m high (points every 5 cm). Closed: the
+// seen part of the leaf (u 1.48-2.08) has points 4 cm behind the plane (less than
+// openings.recess: the depth image hardly tells them from hidden cells) on every other cell
+// (6 cm samples), the others hidden. The floor in front is sampled too.
+struct MergedDoorWall {
+  OcclusionResult occ;
+  PointCloud pts;
+};
+MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
+  MergedDoorWall m;
+  SurfaceLabels s;
+  s.id = "W", s.kind = "wall";
+  const int W = 100, H = 63;
+  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.04, W, H};
+  s.normal = {0, 1, 0};
+  s.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::occupied));
+  s.depth = Image<float>(W, H, 0.0f);
+  s.blocked = Image<std::uint8_t>(W, H, 0);
+  std::mt19937 rng(4);
+  std::normal_distribution<float> noise(0, 0.002f);
+  for (int r = 0; r < H; ++r)
+    for (int c = 0; c < W; ++c) {
+      const int y = H - 1 - r;
+      s.depth.at(c, r) = noise(rng);
+      const bool shadow = c >= 10 && c < 36 && y < shadow_top, door = c >= 30 && c < 52 && y < 50;
+      const bool leaf_point = !open && door && c >= 37 && (c + y) % 2 == 0;
+      if (leaf_point) s.depth.at(c, r) = -0.038f + noise(rng);
+      else if (shadow || door) {
+        s.labels.at(c, r) = static_cast<std::uint8_t>(CellLabel::unobserved);
+        s.depth.at(c, r) = std::numeric_limits<float>::quiet_NaN();
+        s.blocked.at(c, r) = 1;
+      }
+    }
+  m.occ.surfaces.push_back(s);
+  for (double x = 0.05; x < 4.0; x += 0.05)
+    for (double y = 0.1; y < 3.0; y += 0.05) m.pts.add_world(x, y, 0.01);
+  if (open)
+    for (double e = 0.03; e <= 0.881; e += 0.05)
+      for (double z = 0.02; z <= 2.0; z += 0.05) m.pts.add_world(2.06, e, z);
+  return m;
+}
+}  // namespace
+
+// Merged basement doors behind the column (seeds 3000, 3004, 3005): the open leaf is seen,
+// the gap's far side and head are not (no edge, no candidate but floor-to-ceiling ones, which
+// the head rule drops). The leaf's length and top give the door.
+TEST(Openings, OpenLeafGivesTheDoorItsWidthWhereTheGapIsHidden) {
+  MergedDoorWall m = merged_door_wall(true);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.width, 0.88, 0.07);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
+  EXPECT_EQ(o.leaf, "right");
+}
+
+// Merged basement seed 6006: the column's shadow stops 40 cm under the wall's top, so the
+// shadow and the gap make one floor-reaching rectangle with a head, 1.6-1.7 m wide, which the
+// leaf beside it confirmed as a door. The leaf's length belies it: one door, 0.88 m wide.
+TEST(Openings, OpenLeafReplacesTheTooWideDoorAtItsHinge) {
+  MergedDoorWall m = merged_door_wall(true, 53);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.width, 0.88, 0.07);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
+}
+
+// Merged basement closed doors behind the column (seeds 3001, 3003, 3008): the leaf's seen
+// part, points a few cm behind the plane between hidden cells, meets the hidden shadow without
+// an edge. It is the door as far as it was seen: its right side, its height, floor-reaching.
+TEST(Openings, ClosedLeafSeenInPartIsTheDoorAsFarAsSeen) {
+  MergedDoorWall m = merged_door_wall(false);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.u0, 1.48, 0.09);  // the shadow hides the rest: more than half the true 0.88 m is seen
+  EXPECT_NEAR(o.v0, 0.0, 0.01);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
+}
+
+// A closed door seen whole on a wall seen from no known origin, its head 23 cm under the
+// wall's top (TLS sample2 at 12 cm cells: two cells): the candidates find it, and the seen-leaf
+// rule must not add it a second time (it took a final that near the top for one the head
+// rule would drop).
+TEST(Openings, ClosedLeafSeenWholeIsOneDoor) {
+  SurfaceLabels s;
+  s.id = "W", s.kind = "wall";
+  const int W = 100, H = 63;
+  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.04, W, H};
+  s.normal = {0, 1, 0};
+  s.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::occupied));
+  s.depth = Image<float>(W, H, 0.0f);
+  s.blocked = Image<std::uint8_t>(W, H, 0);
+  std::mt19937 rng(6);
+  std::normal_distribution<float> noise(0, 0.002f);
+  for (int r = 0; r < H; ++r)
+    for (int c = 0; c < W; ++c) s.depth.at(c, r) = (c >= 30 && c < 52 && H - 1 - r < 57 ? -0.05f : 0.0f) + noise(rng);
+  OcclusionResult occ;
+  occ.surfaces.push_back(s);
+  PointCloud pts;
+  for (double x = 0.05; x < 4.0; x += 0.05)
+    for (double y = 0.1; y < 3.0; y += 0.05) pts.add_world(x, y, 0.01);
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(occ, room, OpeningOptions{}, {}, &pts);
+  ASSERT_EQ(r.walls.size(), 1u);
+  ASSERT_EQ(r.walls[0].openings.size(), 1u);
+  const Opening& o = r.walls[0].openings[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.width, 0.88, 0.05);
+  EXPECT_NEAR(o.height, 2.28, 0.05);
+}
+
 TEST(Openings, ABadModelFileIsAClearError) {
   OcclusionResult occ;
   occ.surfaces.push_back(wall_with_window());
@@ -240,8 +375,8 @@ void expect_window_with_its_size(const json& o) {
 
 // A merged basement (one scan, no origins, 6 cm): the open shelving along the north wall
 // is no door (before: a 1.7 x 2.3 m "door" behind the shelves), and the window behind its
-// pipe is found with its size. (The door of this scene, beside the column's shadow, was
-// found too wide; since the shadow is no door it is missed.)
+// pipe is found with its size. (The door of this scene, closed and behind the column, is
+// still missed.)
 TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
   rt_test::TempDir tmp;
   const json rep = merged_scene_report(tmp, "basement", 7);
@@ -254,7 +389,8 @@ TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
 // the column's shadow, floor to ceiling, was a 1.1 x 2.5 m "door" (rays through 3.6 cm
 // voxels slipped past the column, and nothing asked for a door's head), and the open
 // shelving's top a window. Now every opening found is a true one and the window keeps its
-// size. (The door itself, half in the virtual viewpoint's column shadow, is still missed.)
+// size; the door, half in the column's shadow, was missed until its open leaf gave its
+// width and height.
 TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   rt_test::TempDir tmp;
   const json rep = merged_scene_report(tmp, "basement", 2);
@@ -262,6 +398,14 @@ TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
   expect_window_with_its_size(o);
+  bool door = false;
+  for (auto& m : o["matches"])
+    if (m["kind_truth"] == "door") {
+      door = m["kind_model"] == "door";
+      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
+      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
+    }
+  EXPECT_TRUE(door) << o.dump(1);
 }
 
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
