@@ -56,19 +56,14 @@ struct RangeImage {
   static constexpr double kBin = 0.25 * M_PI / 180;  // rad, about a laser's step
   int W = 0, H = 0;
   double el0 = 0;
+  DirectionBins bins;
   std::vector<std::uint16_t> cm;
   RangeImage(double el_min, double el_max) : W(static_cast<int>(std::ceil(2 * M_PI / kBin))), el0(el_min) {
     H = static_cast<int>(std::ceil((el_max - el_min) / kBin)) + 1;
+    bins = {el0, kBin, W, H};
     cm.assign(static_cast<std::size_t>(W) * H, 0);
   }
-  bool bin(const Vector3d& d, double r, int& i, int& j) const {
-    if (r < 1e-6) return false;
-    const double el = std::asin(std::clamp(d.z() / r, -1.0, 1.0));
-    j = static_cast<int>(std::floor((el - el0) / kBin));
-    i = static_cast<int>(std::floor((std::atan2(d.y(), d.x()) + M_PI) / kBin));
-    if (i >= W) i -= W;
-    return i >= 0 && j >= 0 && j < H;
-  }
+  bool bin(const Vector3d& d, double r, int& i, int& j) const { return bins.fast(d.x(), d.y(), d.z(), r, i, j); }
   void add(const Vector3d& d) {
     const double r = d.norm();
     int i, j;
@@ -226,6 +221,47 @@ bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double 
 }
 
 }  // namespace
+
+bool DirectionBins::exact(double dx, double dy, double dz, double r, int& i, int& j) const {
+  if (r < 1e-6) return false;
+  const double el = std::asin(std::clamp(dz / r, -1.0, 1.0));
+  j = static_cast<int>(std::floor((el - el0) / bin));
+  i = static_cast<int>(std::floor((std::atan2(dy, dx) + M_PI) / bin));
+  if (i >= W) i -= W;
+  return i >= 0 && j >= 0 && j < H;
+}
+
+double DirectionBins::fast_atan2(double y, double x) {
+  // Abramowitz & Stegun 4.4.49 on [0, 1] (|error| <= 1e-5), then the octant.
+  const double ax = std::fabs(x), ay = std::fabs(y), mx = std::max(ax, ay);
+  if (!(mx > 0)) return 0;
+  const double t = std::min(ax, ay) / mx, t2 = t * t;
+  double a = t * (0.9998660 + t2 * (-0.3302995 + t2 * (0.1801410 + t2 * (-0.0851330 + t2 * 0.0208351))));
+  if (ay > ax) a = M_PI_2 - a;
+  if (x < 0) a = M_PI - a;
+  return y < 0 ? -a : a;
+}
+
+bool DirectionBins::fast(double dx, double dy, double dz, double r, int& i, int& j) const {
+  if (r < 1e-6) return false;
+  const double h = std::sqrt(dx * dx + dy * dy);
+  // asin(z / r) = atan2(z, h); at most 3e-5 rad from the library's values (the polynomial's
+  // 1e-5, the roundings, a product by 1 / bin for the quotient), so a bin edge farther than
+  // that from here is on the same side. Truncation is floor for x >= 0 (std::floor is a
+  // call on this target).
+  constexpr double kEdge = 3e-5;
+  const double inv = 1 / bin, m = kEdge * inv;
+  const double fj = (fast_atan2(dz, h) - el0) * inv, fi = (fast_atan2(dy, dx) + M_PI) * inv;
+  auto down = [](double x) { return x >= 0 ? static_cast<double>(static_cast<std::int64_t>(x)) : std::floor(x); };
+  if (!(h > 0) || !(fj > -1e9 && fj < 1e9)) return exact(dx, dy, dz, r, i, j);
+  const double bj = down(fj), bi = down(fi);
+  if (fj - bj < m || fj - bj > 1 - m || fi - bi < m || fi - bi > 1 - m) return exact(dx, dy, dz, r, i, j);
+  // Outside the rows by more than a bin: no bin, as exact() says.
+  if (bj < -1 || bj > H) return false;
+  j = static_cast<int>(bj), i = static_cast<int>(bi);
+  if (i >= W) i -= W;
+  return i >= 0 && j >= 0 && j < H;
+}
 
 SpacingMeasures measure_spacing(const PointSource& cloud, std::size_t samples) {
   SpacingMeasures out;

@@ -111,6 +111,21 @@ SpacingMeasures measure_spacing(const PointSource& cloud, std::size_t samples);
 double point_spacing(const PointSource& cloud, std::size_t samples);
 inline double point_spacing(const PointCloud& cloud, std::size_t samples) { return point_spacing(CloudPoints(cloud), samples); }
 
+// The direction bins of a scanner's range image (occlusion's scanners standing outside a
+// room): row j of elevation el0 + j bin, column i of azimuth -pi + i bin, W x H of them.
+// exact() is the rule (asin and atan2 of the library); fast() gives the same bins from a
+// polynomial arctangent (error below 1e-5 rad) and takes exact()'s path for a direction
+// within 3e-5 rad of a bin edge, where the two could disagree: the storey's occlusion pass
+// bins every one of its 205 M points, and asin + atan2 were 8 % of the job's CPU.
+struct DirectionBins {
+  double el0 = 0, bin = 1;
+  int W = 0, H = 0;
+  // false when the direction (d, |d| = r) has no bin: r ~ 0, or outside the elevation rows.
+  bool exact(double dx, double dy, double dz, double r, int& i, int& j) const;
+  bool fast(double dx, double dy, double dz, double r, int& i, int& j) const;
+  static double fast_atan2(double y, double x);  // |error| <= 1e-5 rad; (0, 0): 0
+};
+
 // A scanner position for scans without one: the interior point of the floor polygon farthest
 // from its edges, origin_height above the floor (below the ceiling).
 Vec3d estimate_origin(const RoomModel& room, double height);

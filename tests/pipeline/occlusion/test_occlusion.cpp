@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <random>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -352,4 +353,39 @@ TEST(OcclusionScenes, WindowWithNothingInFrontIsEmpty) {
       }
     }
   EXPECT_GE(checked, 1);
+}
+
+// The range images' fast bins are the exact rule's, bin for bin: random directions over the
+// sphere and directions a hair either side of every bin edge (where the fast path must
+// hand over to the exact one).
+TEST(Occlusion, FastDirectionBinsAreTheExactOnes) {
+  const double bin = 0.25 * M_PI / 180, el0 = -40 * M_PI / 180;
+  const DirectionBins b{el0, bin, static_cast<int>(std::ceil(2 * M_PI / bin)), static_cast<int>(std::ceil(100 * M_PI / 180 / bin)) + 1};
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1), range(0.05, 60);
+  std::size_t same = 0, n = 0;
+  double worst = 0;
+  auto check = [&](double x, double y, double z) {
+    const double r = std::sqrt(x * x + y * y + z * z);
+    int i1 = -7, j1 = -7, i2 = -7, j2 = -7;
+    const bool a = b.exact(x, y, z, r, i1, j1), f = b.fast(x, y, z, r, i2, j2);
+    ++n;
+    same += a == f && (!a || (i1 == i2 && j1 == j2));
+    // (the angle apart, modulo a turn: atan2(-0.0, -3) is -pi, the polynomial gives +pi)
+    worst = std::max(worst, std::fabs(std::remainder(DirectionBins::fast_atan2(y, x) - std::atan2(y, x), 2 * M_PI)));
+  };
+  for (int k = 0; k < 2000000; ++k) {
+    const double x = u(rng), y = u(rng), z = u(rng), s = range(rng) / std::sqrt(x * x + y * y + z * z);
+    check(s * x, s * y, s * z);
+  }
+  for (int j = -2; j <= b.H + 2; ++j)
+    for (int i = 0; i <= b.W; i += 7)
+      for (double e : {-1e-9, -1e-13, 0.0, 1e-13, 1e-9})
+        for (double a : {-1e-9, 0.0, 1e-9}) {
+          const double el = el0 + j * bin + e, az = -M_PI + i * bin + a, r = range(rng);
+          check(r * std::cos(el) * std::cos(az), r * std::cos(el) * std::sin(az), r * std::sin(el));
+        }
+  check(0, 0, 1), check(0, 0, -2), check(0, 0, 0), check(1e-7, 0, 0), check(-3, 0, 0), check(-3, -0.0, 0), check(0, -2, 0);
+  EXPECT_EQ(same, n);
+  EXPECT_LT(worst, 1.2e-5);
 }
