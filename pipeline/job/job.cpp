@@ -193,22 +193,39 @@ std::vector<io::Scan> load_inputs(const JobInputs& a) {
 
 SpilledInputs spill_inputs(const JobInputs& a, const std::string& path, const Context& ctx) {
   SpilledInputs r;
-  each_input(a, [&](io::Scan&& s) {
-    for (auto& w : s.warnings) r.warnings.push_back(w);
-    r.origins.push_back(s.cloud.origin);
-    r.files.push_back(s.file);
-    if (!r.points) r.points = std::make_unique<SpilledPoints>(path, s.cloud.offset());
-    // Re-based to the first scan's offset in place: the scan is ours and goes next.
-    const auto& o = s.cloud.offset();
-    const Vec3d& base = r.points->offset();
-    const double d[3] = {o[0] - base[0], o[1] - base[1], o[2] - base[2]};
-    std::vector<float>& xyz = s.cloud.xyz_mut();
-    if (d[0] != 0 || d[1] != 0 || d[2] != 0)
-      for (std::size_t i = 0; i < xyz.size(); ++i) xyz[i] = static_cast<float>(xyz[i] + d[i % 3]);
-    r.points->add_scan(xyz.data(), s.cloud.size());
-    s.cloud = PointCloud();
-    malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
-  }, ctx, /*xyz_only=*/true);
+  // Each scan is re-based and appended to the spill file on a thread of its own while the
+  // next scan is read (its bounds and the copy into the page cache overlap the parsing):
+  // two scans held at most, one being read and one being written, in input order.
+  std::future<void> writing;
+  auto wait = [&] {
+    if (writing.valid()) writing.get();
+  };
+  try {
+    each_input(a, [&](io::Scan&& s) {
+      for (auto& w : s.warnings) r.warnings.push_back(w);
+      r.origins.push_back(s.cloud.origin);
+      r.files.push_back(s.file);
+      wait();
+      if (!r.points) r.points = std::make_unique<SpilledPoints>(path, s.cloud.offset());
+      auto scan = std::make_shared<io::Scan>(std::move(s));
+      writing = std::async(std::launch::async, [&r, scan] {
+        // Re-based to the first scan's offset in place: the scan is ours and goes next.
+        const auto& o = scan->cloud.offset();
+        const Vec3d& base = r.points->offset();
+        const double d[3] = {o[0] - base[0], o[1] - base[1], o[2] - base[2]};
+        std::vector<float>& xyz = scan->cloud.xyz_mut();
+        if (d[0] != 0 || d[1] != 0 || d[2] != 0)
+          for (std::size_t i = 0; i < xyz.size(); ++i) xyz[i] = static_cast<float>(xyz[i] + d[i % 3]);
+        r.points->add_scan(xyz.data(), scan->cloud.size());
+        scan->cloud = PointCloud();
+        malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
+      });
+    }, ctx, /*xyz_only=*/true);
+    wait();
+  } catch (...) {
+    if (writing.valid()) writing.wait();  // it uses r: done before r goes
+    throw;
+  }
   if (!r.points) r.points = std::make_unique<SpilledPoints>(path, Vec3d{0, 0, 0});
   r.points->finish();
   return r;

@@ -2,6 +2,7 @@
 // and the percent the daemon and the CLI are given.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -9,6 +10,7 @@
 #include <vector>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/io/ply_writer.hpp"
 #include "pipeline/job/budget.hpp"
 #include "pipeline/job/job.hpp"
 #include "pipeline/job/progress.hpp"
@@ -151,4 +153,45 @@ TEST(JobProgress, StagesReportWithinThemselvesAndTheJobPercentNeverGoesBack) {
     EXPECT_GE(j + 1e-9, last) << s << " " << p;
     last = std::max(last, j);
   }
+}
+
+// The spill file is written on a thread while the next scan is read: its points are still
+// every scan's, in input order, re-based to the first scan's offset as one thread made
+// them; a scan that cannot be read fails the job with its error once the scan before it is
+// written (nothing left running).
+TEST(JobSpill, ScansSpilledWhileTheNextIsReadAreTheOneThreadSpill) {
+  rt_test::TempDir tmp;
+  std::vector<std::string> files;
+  for (int k = 0; k < 3; ++k) {
+    PointCloud c;
+    c.set_offset({100.0 * k, 50, 0});
+    for (int i = 0; i < 20000 + 777 * k; ++i) c.add_world(100.0 * k + 0.001 * i, 50 + 0.37 * k + std::sin(0.01 * i), 0.5 * k + 0.0001 * i);
+    files.push_back(tmp.file("s" + std::to_string(k) + ".ply"));
+    io::write_ply(files.back(), c);
+  }
+  JobInputs in;
+  in.files = files;
+  // One thread's spill: each scan read, re-based to the first one's offset in float.
+  std::vector<float> want;
+  std::vector<std::size_t> starts;
+  Vec3d base{0, 0, 0};
+  for (const io::Scan& s : load_inputs(in)) {
+    if (starts.empty()) base = s.cloud.offset();
+    starts.push_back(want.size() / 3);
+    const Vec3d& o = s.cloud.offset();
+    const double d[3] = {o[0] - base[0], o[1] - base[1], o[2] - base[2]};
+    const std::vector<float>& xyz = s.cloud.xyz();
+    for (std::size_t i = 0; i < xyz.size(); ++i) want.push_back(static_cast<float>(xyz[i] + d[i % 3]));
+  }
+  SpilledInputs got = spill_inputs(in, tmp.file("points.spill"));
+  ASSERT_EQ(got.points->size(), want.size() / 3);
+  EXPECT_EQ(got.points->scan_starts(), starts);
+  EXPECT_EQ(got.files, files);
+  EXPECT_EQ(got.points->offset(), base);
+  std::vector<float> seen;
+  got.points->for_each([&](const PointChunk& c) { seen.insert(seen.end(), c.xyz, c.xyz + 3 * c.n); });
+  EXPECT_TRUE(seen == want);
+  JobInputs bad;
+  bad.files = {files[0], tmp.file("missing.ply"), files[2]};
+  EXPECT_THROW(spill_inputs(bad, tmp.file("points2.spill")), InputError);
 }
