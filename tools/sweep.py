@@ -101,7 +101,7 @@ def main():
             results.append(r)
             print(json.dumps(r), flush=True)
     print()
-    print(f'{"preset":10} {"scenes":>6} {"all right":>9} {"rooms ok":>8} {"walls ok":>8} {"open P":>6} {"open R":>6} {"kind":>5} {"median s":>8}')
+    print(f'{"preset":10} {"scenes":>6} {"all right":>9} {"rooms ok":>8} {"walls ok":>8} {"open P":>6} {"open R":>6} {"kind":>5} {"door P":>6} {"door R":>6} {"median s":>8}')
     for p in a.presets.split(","):
         rs = [r for r in results if r["preset"] == p]
         if not rs:
@@ -115,8 +115,11 @@ def main():
         nm = sum(r.get("op_model", 0) for r in rs)
         kok = sum(r.get("op_kind_ok", 0) for r in rs)
         med = statistics.median(r["seconds"] for r in rs)
+        # The storey's door graph (mean over scenes): a false door link shows here only.
+        dp = statistics.mean(r.get("doors_p", 1.0) for r in rs)
+        dr = statistics.mean(r.get("doors_r", 1.0) for r in rs)
         print(f'{p:10} {n:6d} {good / n:9.2f} {rok / n:8.2f} {wok / n:8.2f} {tp / nm if nm else 1:6.2f} {tp / nt if nt else 1:6.2f} '
-              f'{kok / tp if tp else 1:5.2f} {med:8.1f}')
+              f'{kok / tp if tp else 1:5.2f} {dp:6.2f} {dr:6.2f} {med:8.1f}')
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)
