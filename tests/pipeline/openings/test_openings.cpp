@@ -130,20 +130,26 @@ namespace {
 // seen part of the leaf (u 1.48-2.08) has points 4 cm behind the plane (less than
 // openings.recess: the depth image hardly tells them from hidden cells) on every other cell
 // (6 cm samples), the others hidden. The floor in front is sampled too.
+// A wall surface of W x H cells of 4 cm in the plane y = 0, every cell occupied at depth 0.
+SurfaceLabels occupied_wall_4cm(int W, int H) {
+  SurfaceLabels s;
+  s.id = "W", s.kind = "wall";
+  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.04, W, H};
+  s.normal = {0, 1, 0};
+  s.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::occupied));
+  s.depth = Image<float>(W, H, 0.0f);
+  s.blocked = Image<std::uint8_t>(W, H, 0);
+  return s;
+}
+
 struct MergedDoorWall {
   OcclusionResult occ;
   PointCloud pts;
 };
 MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
   MergedDoorWall m;
-  SurfaceLabels s;
-  s.id = "W", s.kind = "wall";
   const int W = 100, H = 63;
-  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.04, W, H};
-  s.normal = {0, 1, 0};
-  s.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::occupied));
-  s.depth = Image<float>(W, H, 0.0f);
-  s.blocked = Image<std::uint8_t>(W, H, 0);
+  SurfaceLabels s = occupied_wall_4cm(W, H);
   std::mt19937 rng(4);
   std::normal_distribution<float> noise(0, 0.002f);
   for (int r = 0; r < H; ++r)
@@ -167,6 +173,13 @@ MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
       for (double z = 0.02; z <= 2.0; z += 0.05) m.pts.add_world(2.06, e, z);
   return m;
 }
+// The openings found on the merged door wall (none when its wall is not reported).
+std::vector<Opening> door_wall_openings(MergedDoorWall& m) {  // detect_openings relabels m.occ
+  RoomModel room;
+  room.floor_z = 0;
+  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
+  return r.walls.size() == 1 ? r.walls[0].openings : std::vector<Opening>{};
+}
 }  // namespace
 
 // Merged basement doors behind the column (seeds 3000, 3004, 3005): the open leaf is seen,
@@ -174,12 +187,9 @@ MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
 // the head rule drops). The leaf's length and top give the door.
 TEST(Openings, OpenLeafGivesTheDoorItsWidthWhereTheGapIsHidden) {
   MergedDoorWall m = merged_door_wall(true);
-  RoomModel room;
-  room.floor_z = 0;
-  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
-  ASSERT_EQ(r.walls.size(), 1u);
-  ASSERT_EQ(r.walls[0].openings.size(), 1u);
-  const Opening& o = r.walls[0].openings[0];
+  const std::vector<Opening> os = door_wall_openings(m);
+  ASSERT_EQ(os.size(), 1u);
+  const Opening& o = os[0];
   EXPECT_EQ(o.kind, "door");
   EXPECT_NEAR(o.u1, 2.08, 0.05);
   EXPECT_NEAR(o.width, 0.88, 0.07);
@@ -192,12 +202,9 @@ TEST(Openings, OpenLeafGivesTheDoorItsWidthWhereTheGapIsHidden) {
 // leaf beside it confirmed as a door. The leaf's length belies it: one door, 0.88 m wide.
 TEST(Openings, OpenLeafReplacesTheTooWideDoorAtItsHinge) {
   MergedDoorWall m = merged_door_wall(true, 53);
-  RoomModel room;
-  room.floor_z = 0;
-  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
-  ASSERT_EQ(r.walls.size(), 1u);
-  ASSERT_EQ(r.walls[0].openings.size(), 1u);
-  const Opening& o = r.walls[0].openings[0];
+  const std::vector<Opening> os = door_wall_openings(m);
+  ASSERT_EQ(os.size(), 1u);
+  const Opening& o = os[0];
   EXPECT_EQ(o.kind, "door");
   EXPECT_NEAR(o.u1, 2.08, 0.05);
   EXPECT_NEAR(o.width, 0.88, 0.07);
@@ -209,12 +216,9 @@ TEST(Openings, OpenLeafReplacesTheTooWideDoorAtItsHinge) {
 // an edge. It is the door as far as it was seen: its right side, its height, floor-reaching.
 TEST(Openings, ClosedLeafSeenInPartIsTheDoorAsFarAsSeen) {
   MergedDoorWall m = merged_door_wall(false);
-  RoomModel room;
-  room.floor_z = 0;
-  OpeningsResult r = detect_openings(m.occ, room, OpeningOptions{}, {}, &m.pts);
-  ASSERT_EQ(r.walls.size(), 1u);
-  ASSERT_EQ(r.walls[0].openings.size(), 1u);
-  const Opening& o = r.walls[0].openings[0];
+  const std::vector<Opening> os = door_wall_openings(m);
+  ASSERT_EQ(os.size(), 1u);
+  const Opening& o = os[0];
   EXPECT_EQ(o.kind, "door");
   EXPECT_NEAR(o.u1, 2.08, 0.05);
   EXPECT_NEAR(o.u0, 1.48, 0.09);  // the shadow hides the rest: more than half the true 0.88 m is seen
@@ -227,14 +231,8 @@ TEST(Openings, ClosedLeafSeenInPartIsTheDoorAsFarAsSeen) {
 // rule must not add it a second time (it took a final that near the top for one the head
 // rule would drop).
 TEST(Openings, ClosedLeafSeenWholeIsOneDoor) {
-  SurfaceLabels s;
-  s.id = "W", s.kind = "wall";
   const int W = 100, H = 63;
-  s.grid = {{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.04, W, H};
-  s.normal = {0, 1, 0};
-  s.labels = Image<std::uint8_t>(W, H, static_cast<std::uint8_t>(CellLabel::occupied));
-  s.depth = Image<float>(W, H, 0.0f);
-  s.blocked = Image<std::uint8_t>(W, H, 0);
+  SurfaceLabels s = occupied_wall_4cm(W, H);
   std::mt19937 rng(6);
   std::normal_distribution<float> noise(0, 0.002f);
   for (int r = 0; r < H; ++r)
@@ -360,16 +358,16 @@ TEST(OpeningScenes, MergedOfficeWithoutOrigins) {
 }
 
 namespace {
-// The scene's window is found as a window, its width and height within 5 cm.
-void expect_window_with_its_size(const json& o) {
-  bool window = false;
+// The scene's window (or door) is found as one, its width and height within 5 cm.
+void expect_found_with_its_size(const json& o, const std::string& kind = "window") {
+  bool found = false;
   for (auto& m : o["matches"])
-    if (m["kind_truth"] == "window") {
-      window = m["kind_model"] == "window";
+    if (m["kind_truth"] == kind) {
+      found = m["kind_model"] == kind;
       EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
       EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
     }
-  EXPECT_TRUE(window) << o.dump(1);
+  EXPECT_TRUE(found) << kind << " " << o.dump(1);
 }
 }  // namespace
 
@@ -382,7 +380,7 @@ TEST(OpeningScenes, MergedBasementShelvesAreNoOpenings) {
   const json rep = merged_scene_report(tmp, "basement", 7);
   const json& o = rep["openings"];
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
-  expect_window_with_its_size(o);
+  expect_found_with_its_size(o);
 }
 
 // A merged basement whose column stands between the scanner and the door wall (seed 2):
@@ -397,15 +395,8 @@ TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   const json& o = rep["openings"];
   EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
-  expect_window_with_its_size(o);
-  bool door = false;
-  for (auto& m : o["matches"])
-    if (m["kind_truth"] == "door") {
-      door = m["kind_model"] == "door";
-      EXPECT_LE(m["width_error_m"].get<double>(), 0.05) << m.dump();
-      EXPECT_LE(m["height_error_m"].get<double>(), 0.05) << m.dump();
-    }
-  EXPECT_TRUE(door) << o.dump(1);
+  expect_found_with_its_size(o);
+  expect_found_with_its_size(o, "door");
 }
 
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u

@@ -30,6 +30,25 @@ RoomModel box(const std::string& id, double x0, double y0, double x1, double y1)
   r.polygon = {{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}};
   return r;
 }
+
+// A wall along y = 0 from x 0 to len, 2.8 m high, with no points over x0-x1 below z_hole.
+struct WallCloud {
+  PointCloud cloud;
+  std::vector<Plane> planes;
+};
+WallCloud wall_with_hole(double len, double x0, double x1, double z_hole) {
+  WallCloud w;
+  w.cloud.set_offset({0, 0, 0});
+  w.planes.resize(1);
+  w.planes[0].normal = {0, 1, 0}, w.planes[0].d = 0, w.planes[0].centroid = {len / 2, 0, 1.4};
+  for (double x = 0.025; x < len; x += 0.05)
+    for (double z = 0.025; z < 2.8; z += 0.05) {
+      if (x > x0 && x < x1 && z < z_hole) continue;
+      w.planes[0].inliers.push_back(static_cast<std::uint32_t>(w.cloud.size()));
+      w.cloud.add_world(x, 0, z);
+    }
+  return w;
+}
 }  // namespace
 
 TEST(StoreySteps, CandidateProfileFindsTheDoorGapTheNeckAndNoBeam) {
@@ -190,16 +209,7 @@ TEST(StoreySteps, AShadowAlongTheLineAcrossACorridorLeavesTheCorridorOpen) {
   // (only 2.4-2.8 m across it). The floor is seen across the corridor but for a shadow
   // along the line (the line and a cell to either side): open floor. A shelf in front hides
   // the line and its own side deeply while the far side is seen: bridged.
-  PointCloud cloud;
-  cloud.set_offset({0, 0, 0});
-  std::vector<Plane> planes(1);
-  planes[0].normal = {0, 1, 0}, planes[0].d = 0, planes[0].centroid = {4, 0, 1.4};
-  for (double x = 0.025; x < 8; x += 0.05)
-    for (double z = 0.025; z < 2.8; z += 0.05) {
-      if (x > 3 && x < 5 && z < 2.4) continue;
-      planes[0].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
-      cloud.add_world(x, 0, z);
-    }
+  const auto [cloud, planes] = wall_with_hole(8, 3, 5, 2.4);
   auto corridor_bridged = [&](int first_row, int last_row) {
     PlanMaps maps;
     maps.grid = {-1, -1, 0.1, 100, 20};
@@ -229,16 +239,7 @@ TEST(StoreySteps, ATallCupboardAgainstAWallIsNoDoorGapThoughTheNextRoomsFloorIsS
   // in front of it): a lintel-like strip over a door-wide hole. The cupboard's room (y < 0)
   // has its floor hidden for 60 cm in front of the wall; the next room's floor (y > 0) is
   // seen right behind the wall. No door: the gap is the wall hidden, bridged.
-  PointCloud cloud;
-  cloud.set_offset({0, 0, 0});
-  std::vector<Plane> planes(1);
-  planes[0].normal = {0, 1, 0}, planes[0].d = 0, planes[0].centroid = {3, 0, 1.4};
-  for (double x = 0.025; x < 6; x += 0.05)
-    for (double z = 0.025; z < 2.8; z += 0.05) {
-      if (x > 2.0 && x < 3.2 && z < 2.0) continue;
-      planes[0].inliers.push_back(static_cast<std::uint32_t>(cloud.size()));
-      cloud.add_world(x, 0, z);
-    }
+  const auto [cloud, planes] = wall_with_hole(6, 2.0, 3.2, 2.0);
   PlanMaps maps;
   maps.grid = {-1, -1, 0.1, 80, 20};  // row 10 holds y = 0
   maps.ceil_z.assign(maps.grid.size(), 2.8f);
