@@ -318,6 +318,8 @@ double iou(const Candidate& a, const Candidate& b) {
 bool inside(const Candidate& a, const Candidate& b) {  // a within b
   return a.x0 >= b.x0 && a.x1 <= b.x1 && a.y0 >= b.y0 && a.y1 <= b.y1;
 }
+// Two rectangles for one opening: they overlap by more than a tenth, or one holds the other.
+bool overlaps(const Candidate& a, const Candidate& b) { return iou(a, b) > 0.1 || inside(a, b) || inside(b, a); }
 
 // Moves each side by up to 3 cells to where "opening-like" cells start (the edge pixel may
 // lie on either side of the true boundary).
@@ -869,7 +871,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       std::vector<Candidate> kept;
       for (auto& f : finals) {
         bool clash = false;
-        for (auto& g : kept) clash |= iou(f, g) > 0.1 || inside(f, g) || inside(g, f);
+        for (auto& g : kept) clash |= overlaps(f, g);
         if (!clash) kept.push_back(f);
       }
       // Two windows side by side with the same sill and head and a bar between (a mullion, a
@@ -883,7 +885,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           const bool right = b.x0 >= A.x1 && b.x0 - A.x1 <= join, left = b.x1 <= A.x0 && A.x0 - b.x1 <= join;
           if ((right || left) && std::abs(A.y0 - b.y0) <= same && std::abs(A.y1 - b.y1) <= same) {
             bool clash = false;
-            for (auto& K : kept) clash |= &K != &A && (iou(b, K) > 0.1 || inside(b, K) || inside(K, b));
+            for (auto& K : kept) clash |= &K != &A && overlaps(b, K);
             if (clash) continue;
             A.x0 = std::min(A.x0, b.x0), A.x1 = std::max(A.x1, b.x1);
           }
@@ -991,13 +993,13 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
         std::vector<std::size_t> belied;
         for (std::size_t k = 0; k < finals.size(); ++k) {
           const Candidate& g = finals[k];
-          if (!(iou(l.c, g) > 0.1 || inside(l.c, g) || inside(g, l.c))) continue;
+          if (!overlaps(l.c, g)) continue;
           const bool at_hinge = g.y0 == 0 && (std::abs(g.x0 - l.hinge) <= near || std::abs(g.x1 - l.hinge) <= near);
           const double wl = l.c.x1 - l.c.x0;
           if (at_hinge && std::fabs((g.x1 - g.x0) - wl) > 0.25 * wl) belied.push_back(k);
           else clash |= headed(g);
         }
-        for (const auto& g : added) clash |= iou(l.c, g) > 0.1 || inside(l.c, g) || inside(g, l.c);
+        for (const auto& g : added) clash |= overlaps(l.c, g);
         if (clash) continue;
         for (auto k = belied.rbegin(); k != belied.rend(); ++k) finals.erase(finals.begin() + static_cast<std::ptrdiff_t>(*k));
         added.push_back(l.c);
@@ -1048,7 +1050,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           const double wall = w.wall.sum(b.x0, 0, b.x1, b.y1) / a;
           if (rec < 0.1 * a || wall > 0.1 || shadow(b)) continue;
           bool clash = false;
-          for (const auto& g : finals) clash |= headed(g) && (iou(b, g) > 0.1 || inside(b, g) || inside(g, b));
+          for (const auto& g : finals) clash |= headed(g) && overlaps(b, g);
           if (clash) continue;
           features(w, b, side_v(w, b.x0, 0, b.y1), side_v(w, b.x1, 0, b.y1), 1.0, side_h(w, b.y1, b.x0, b.x1));
           b.accepted = true, b.decision = 0.01;
