@@ -810,9 +810,9 @@ Evidence gather_evidence(const plan::Complex& cx, const PlanMaps& maps, const st
 }  // namespace
 
 namespace storey_steps {
-// Per inside face, the width of the region it belongs to (root): twice the largest distance
-// from a cell of the region to a cell outside it, by a chamfer distance transform of the plan
-// grid (cells on an edge take a neighbour's region).
+// Per region (indexed by its root face), its width: twice the largest distance from a cell
+// of the region to a cell outside it, by a chamfer distance transform of the plan grid
+// (cells on an edge take a neighbour's region).
 std::vector<double> region_widths(const plan::Complex& cx, const plan::Grid& grid, const std::vector<bool>& in,
                                   const std::function<int(int)>& root) {
   const int nx = grid.nx, ny = grid.ny;
@@ -852,13 +852,10 @@ std::vector<double> region_widths(const plan::Complex& cx, const plan::Grid& gri
     for (int i = 0; i < nx; ++i) relax(i, j, i - 1, j, d1), relax(i, j, i, j - 1, d1), relax(i, j, i - 1, j - 1, d2), relax(i, j, i + 1, j - 1, d2);
   for (int j = ny - 1; j >= 0; --j)
     for (int i = nx - 1; i >= 0; --i) relax(i, j, i + 1, j, d1), relax(i, j, i, j + 1, d1), relax(i, j, i + 1, j + 1, d2), relax(i, j, i - 1, j + 1, d2);
-  std::map<int, double> best;
+  std::vector<double> width(cx.face_area.size(), 0);
   for (std::size_t k = 0; k < grid.size(); ++k)
-    if (filled[k] >= 0) best[filled[k]] = std::max(best[filled[k]], 2 * (dist[k] + 0.5) * grid.cell);
-  std::vector<double> out(cx.face_area.size(), 0);
-  for (std::size_t f = 0; f < out.size(); ++f)
-    if (in[f]) out[f] = best.count(root(static_cast<int>(f))) ? best[root(static_cast<int>(f))] : 0.0;
-  return out;
+    if (filled[k] >= 0) width[filled[k]] = std::max(width[filled[k]], 2 * (dist[k] + 0.5) * grid.cell);
+  return width;
 }
 
 std::vector<Proto> join_rooms(const plan::Complex& cx, const plan::Grid& grid, const Evidence& ev, const std::vector<bool>& in, const RoomOptions& opt,
@@ -919,10 +916,7 @@ std::vector<Proto> join_rooms(const plan::Complex& cx, const plan::Grid& grid, c
     std::vector<double> area(nf, 0);
     for (int f = 0; f < nf; ++f)
       if (in[f]) area[root(f)] += cx.face_area[f];
-    const std::vector<double> width = region_widths(cx, grid, in, root);
-    std::vector<double> wid(nf, 0);
-    for (int f = 0; f < nf; ++f)
-      if (in[f]) wid[root(f)] = width[f];
+    std::vector<double> wid = region_widths(cx, grid, in, root);
     const double room_sized = 2 * opt.min_room_area;
     for (std::size_t k : necks) {
       const int a = root(cx.edges[k].left), b = root(cx.edges[k].right);
@@ -1218,25 +1212,24 @@ void close_run_ends(std::vector<Candidate>& cands, const RoomOptions& opt) {
   std::vector<std::pair<int, std::array<double, 2>>> bars, necks;  // per candidate end, applied after
   for (int ci = 0; ci < static_cast<int>(cands.size()); ++ci) {
     const Candidate& c = cands[ci];
+    // The wall at each end, door gaps and bridged gaps included (the barrier, sorted by
+    // start, in contiguous stretches): a short stub (a door jamb's return) closes nothing,
+    // but a wall's last 10 cm past its door do (storey seed 5404: an office's door leaf hid
+    // its wall's last 50 cm to the corner, a passage into the corridor).
+    double a = c.barrier.front()[0], b = c.barrier.front()[1], first = -1;
+    for (std::size_t k = 1; k < c.barrier.size(); ++k) {
+      if (c.barrier[k][0] <= b + 0.01) {
+        b = std::max(b, c.barrier[k][1]);
+        continue;
+      }
+      if (first < 0) first = b - a;
+      a = c.barrier[k][0], b = c.barrier[k][1];
+    }
+    const double last = b - a;
+    if (first < 0) first = last;  // one stretch
     for (int dir : {-1, 1}) {
       const double end = dir < 0 ? c.lo : c.hi;
-      // The wall at this end, door gaps and bridged gaps included: a short stub (a door
-      // jamb's return) closes nothing, but a wall's last 10 cm past its door do (storey seed
-      // 5404: an office's door leaf hid its wall's last 50 cm to the corner, a passage into
-      // the corridor).
-      double run = 0;
-      {
-        std::vector<std::array<double, 2>> bs = c.barrier;  // sorted by start
-        double a = bs.front()[0], b = bs.front()[1];
-        std::vector<std::array<double, 2>> stretches;
-        for (std::size_t k = 1; k < bs.size(); ++k) {
-          if (bs[k][0] <= b + 0.01) b = std::max(b, bs[k][1]);
-          else stretches.push_back({a, b}), a = bs[k][0], b = bs[k][1];
-        }
-        stretches.push_back({a, b});
-        const auto& e = dir < 0 ? stretches.front() : stretches.back();
-        run = e[1] - e[0];
-      }
+      const double run = dir < 0 ? first : last;
       if (run < 0.2) continue;
       double best = 1e300;
       for (int oi = 0; oi < static_cast<int>(cands.size()); ++oi) {
@@ -1327,7 +1320,7 @@ void twin_faces(std::vector<Candidate>& cands, const RoomOptions& opt) {
         }
         flush(n[1]);
       }
-      if (rest.size() != keep.size() || rest != keep) touched[ci] = true;
+      if (rest != keep) touched[ci] = true;
       keep = rest;
     }
     // What is left of a neck stays one if still door-wide; narrower it is no passage.
