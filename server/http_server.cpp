@@ -422,10 +422,12 @@ int serve(const ServerConfig& cfg_in) {
   const auto bound = acceptor.local_endpoint();
   std::cerr << "roomtrace serve: data " << app.data.string() << ", store " << app.store->kind() << ", node " << owner << ", " << requeued
             << " interrupted job(s) requeued\n";
-  std::cerr << "roomtrace serve: listening on http://" << bound.address().to_string() << ":" << bound.port() << "\n" << std::flush;
   app.runner->start();
   app.notifier = std::make_unique<Notifier>(*app.store, cfg);
   app.notifier->start();
+  // Last, so "listening" means started: the runner's start-up sweep of interrupted runs'
+  // spill files is done and logged by then (a client reading the log at "listening" raced it).
+  std::cerr << "roomtrace serve: listening on http://" << bound.address().to_string() << ":" << bound.port() << "\n" << std::flush;
 
   std::function<void()> do_accept = [&] {
     acceptor.async_accept(asio::make_strand(ioc), [&](beast::error_code ec, tcp::socket s) {
