@@ -442,6 +442,22 @@ void clip_to_box(Vector2d& a, Vector2d& b, const plan::Grid& g) {
 }  // namespace
 
 namespace storey_steps {
+bool seen_only_from_outside(const Proto& p, const std::vector<Vec3d>& origins, double open_max, double reach) {
+  if (origins.empty() || p.open_length <= open_max || p.poly.size() < 3) return false;
+  for (const Vec3d& o : origins) {
+    if (in_poly(p.poly, o[0], o[1])) return false;
+    for (std::size_t k = 0; k < p.poly.size(); ++k) {
+      const P2 &a = p.poly[k], &b = p.poly[(k + 1) % p.poly.size()];
+      const Vector2d A(a[0], a[1]), B(b[0], b[1]), q(o[0], o[1]);
+      const double t = std::clamp((q - A).dot(B - A) / std::max((B - A).squaredNorm(), 1e-12), 0.0, 1.0);
+      if ((A + t * (B - A) - q).norm() <= reach) return false;
+    }
+  }
+  return true;
+}
+}  // namespace storey_steps
+
+namespace storey_steps {
 // Removes walls shorter than min_len from an outline: a short step between two parallel walls
 // (two rooms' lines a few cm apart, a sliver at a corner) goes with the shorter wall beside
 // it, a short cut across a corner goes; the neighbours meet where their lines cross.
@@ -1053,8 +1069,8 @@ void trace_outlines(const plan::Complex& cx, const Evidence& ev, const std::vect
 
 // ---- surfaces: per region a room with its floor, ceiling and walls -------------------------
 void room_surfaces(const PointCloud& cloud, const std::vector<Plane>& planes, const Levels& lv, const PlanMaps& maps,
-                   const std::vector<Candidate>& cands, const RoomOptions& opt, std::vector<Proto>& protos, Storey& st,
-                   std::map<std::string, int>& discarded) {
+                   const std::vector<Candidate>& cands, const std::vector<Vec3d>& origins, const RoomOptions& opt, std::vector<Proto>& protos,
+                   Storey& st, std::map<std::string, int>& discarded) {
   StoreySummary& sum = st.summary;
   // Surfaces per room.
   auto layer_fit = [&](const Layer& L, const std::vector<P2>& poly, std::vector<std::uint32_t>& idx) {
@@ -1095,6 +1111,10 @@ void room_surfaces(const PointCloud& cloud, const std::vector<Plane>& planes, co
     // a scan's end); seen through over a metre, it is open ground between facades.
     if (p.closed && p.seen_through > 1.0) {
       ++discarded["region closed only by the plan's box, seen through where no wall stands (open space, outdoors)"];
+      continue;
+    }
+    if (storey_steps::seen_only_from_outside(p, origins)) {
+      ++discarded["region open over a metre with no scanner in it (looked into from outside)"];
       continue;
     }
     RoomModel room;
@@ -1487,10 +1507,14 @@ Storey build_storey(const PointCloud& cloud, const PlanesResult& pr, const std::
   std::vector<std::size_t> split_at;  // neck edges that split two rooms
   std::vector<Proto> protos = join_rooms(cx, maps.grid, ev, in, opt, face_room, split_at, discarded);
   trace_outlines(cx, ev, in, face_room, maps, opt, protos);
-  room_surfaces(cloud, planes, lv, maps, cands, opt, protos, st, discarded);
-  if (st.rooms.empty())
+  room_surfaces(cloud, planes, lv, maps, cands, origins, opt, protos, st, discarded);
+  if (st.rooms.empty()) {
+    std::string left_out;  // what the regions that were not rooms were
+    for (auto& [why, n] : discarded)
+      if (why.find("region") != std::string::npos) left_out += "; " + std::to_string(n) + " " + why;
     fail("no interior found: " + std::to_string(cands.size()) + " wall candidates and a floor at z = " + std::to_string(lv.floor_z) +
-         " enclose no room (an open side, or no floor or ceiling between the walls)");
+         " enclose no room (an open side, or no floor or ceiling between the walls" + left_out + ")");
+  }
   wall_elements(st, opt);
   door_gaps(st, cands, split_necks(cx, cands, split_at), opt);
   sum.rooms = static_cast<int>(st.rooms.size());

@@ -85,6 +85,12 @@ void twin_faces(std::vector<Candidate>& cands, const RoomOptions& opt);
 // cand holds each edge's candidate.
 void simplify_outline(std::vector<P2>& poly, std::vector<int>& cand, double min_len);
 
+// looked into: with scanners known, a region none of them stands in (nor within `reach` of
+// its outline) and open over more than `open_max` m was seen from outside through that open
+// side (a facade recess, a passage seen from the street): not a room. A scanner-less room
+// closed by walls (seen through its door) is one.
+bool seen_only_from_outside(const Proto& p, const std::vector<Vec3d>& origins, double open_max = 1.0, double reach = 0.5);
+
 // elements: each room face with the faces of other rooms parallel and a wall's thickness
 // behind it is one wall element (st.walls).
 void wall_elements(Storey& st, const RoomOptions& opt);

@@ -110,6 +110,21 @@ TEST(RealData, OutdoorStreetDefaultRefused) {
   }
 }
 
+// The three street scans together (with their poses): the covered passage scan002 looks
+// along is seen from the street through its open side (no scanner in it): still refused.
+TEST(RealData, OutdoorStreetThreeScansDefaultRefused) {
+  RT_REQUIRE_SHARED_DATA();
+  rt_test::TempDir d;
+  JobInputs in;
+  for (const char* f : {"scan000.3d", "scan001.3d", "scan002.3d"}) in.files.push_back(rt_test::shared_data() + "/3dtk_outdoor/" + f);
+  try {
+    run_job(in, JobOptions{}, d.path().string());
+    FAIL() << "a room was made of a street";
+  } catch (const RoomError& e) {
+    EXPECT_NE(std::string(e.what()).find("no interior found"), std::string::npos) << e.what();
+  }
+}
+
 // The Kinect frame (x right, y down, z forward): up is found along -y and the cloud leveled.
 // The floor's samples alone put up 6° off the camera's y, the walls' nearly along it (their
 // tops then leaned 7-11°, past rgbd's 5°): refined over both, up moves about 4°.

@@ -385,3 +385,20 @@ TEST(StoreySteps, ANeckBehindTheWallsOtherFaceIsThatFacesDoorAndWall) {
     EXPECT_NEAR(x_range(cs[k], cs[k].necks[0])[1], 4.0, 1e-9) << k;
   }
 }
+
+// A region open on one side and looked into by scanners that all stand outside it (a
+// covered passage or a facade recess seen from the street) is no room; the same region with
+// a scanner in it or in its doorway is, and so is a closed room no scanner stands in (its
+// floor seen through its door), and any region when no scanner is known.
+TEST(StoreySteps, ARegionOpenOnASideWithEveryScannerOutsideIsNoRoom) {
+  Proto p;
+  p.poly = {{0, 1}, {5, 1}, {5, 4}, {0, 4}};
+  p.open_length = 4.5;  // the y = 1 side, toward the scanners
+  const std::vector<Vec3d> street = {{0, 0, 0}, {1.6, 0, 0}, {3.4, 0.1, 0}};
+  EXPECT_TRUE(seen_only_from_outside(p, street));
+  EXPECT_FALSE(seen_only_from_outside(p, {{2.5, 2.5, 0}}));           // a scanner inside
+  EXPECT_FALSE(seen_only_from_outside(p, {{0, 0, 0}, {2.5, 0.7, 0}}));  // one in its opening
+  EXPECT_FALSE(seen_only_from_outside(p, {}));                         // no origins known
+  p.open_length = 0.6;                                                 // closed but for a door
+  EXPECT_FALSE(seen_only_from_outside(p, street));
+}
