@@ -398,7 +398,18 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   stage("openings.svm", [&] {
     std::vector<double> floor_z(occ.surfaces.size());
     for (std::size_t k = 0; k < floor_z.size(); ++k) floor_z[k] = storey.rooms[room_of(k)].floor_z;
-    ops = detect_openings(occ, floor_z, oo, ctx, &all);  // ids O1, O2, ... over the storey, room by room
+    // The two sides of each wall element: faces whose normals point apart.
+    std::map<std::string, Vec3d> normal;
+    for (const RoomModel& r : storey.rooms)
+      for (const RoomSurface& s : r.surfaces) normal[s.id] = s.normal;
+    std::vector<std::pair<std::string, std::string>> opposite;
+    for (const WallElement& e : storey.walls)
+      for (const std::string& a : e.faces)
+        for (const std::string& b : e.faces) {
+          const Vec3d &na = normal[a], &nb = normal[b];
+          if (na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2] < -0.5) opposite.push_back({a, b});
+        }
+    ops = detect_openings(occ, floor_z, oo, ctx, &all, opposite);  // ids O1, O2, ... over the storey, room by room
     for (const WallOpenings& w : ops.walls)
       for (const Opening& op : w.openings) {
         if (op.kind != "door") continue;

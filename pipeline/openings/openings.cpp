@@ -690,8 +690,64 @@ std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOpti
   return candidates_of(w, opt, stats, nullptr);
 }
 
+std::vector<std::vector<std::size_t>> not_through(const OpeningsResult& ops, const OcclusionResult& occ,
+                                                  const std::vector<std::pair<std::string, std::string>>& opposite) {
+  std::vector<std::vector<std::size_t>> out(ops.walls.size());
+  auto surface = [&](const std::string& id) -> const SurfaceLabels* {
+    for (auto& s : occ.surfaces)
+      if (s.id == id) return &s;
+    return nullptr;
+  };
+  auto wall = [&](const std::string& id) -> const WallOpenings* {
+    for (auto& w : ops.walls)
+      if (w.surface == id) return &w;
+    return nullptr;
+  };
+  for (std::size_t wi = 0; wi < ops.walls.size(); ++wi)
+    for (std::size_t oi = 0; oi < ops.walls[wi].openings.size(); ++oi) {
+      const Opening& o = ops.walls[wi].openings[oi];
+      for (auto& [a, b] : opposite) {
+        if (a != ops.walls[wi].surface) continue;
+        const SurfaceLabels* B = surface(b);
+        const WallOpenings* bw = wall(b);
+        if (!B || !bw || bw->openings.empty() || B->labels.data.empty()) continue;
+        // The opening in B's grid frame (m): its corners projected on B's plane.
+        double u0 = 1e30, u1 = -1e30, v0 = 1e30, v1 = -1e30;
+        for (auto& c : o.corners) {
+          const double d[3] = {c[0] - B->grid.origin[0], c[1] - B->grid.origin[1], c[2] - B->grid.origin[2]};
+          const double u = d[0] * B->grid.u[0] + d[1] * B->grid.u[1] + d[2] * B->grid.u[2];
+          const double v = d[0] * B->grid.v[0] + d[1] * B->grid.v[1] + d[2] * B->grid.v[2];
+          u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
+        }
+        const double area = (u1 - u0) * (v1 - v0);
+        if (area <= 0) continue;
+        double shared = 0;  // of it inside B's openings
+        for (auto& q : bw->openings)
+          shared += std::max(0.0, std::min(u1, q.u1) - std::max(u0, q.u0)) * std::max(0.0, std::min(v1, q.v1) - std::max(v0, q.v0));
+        if (shared <= 0 || shared >= 0.5 * area) continue;  // B has no opening there (a closed leaf flush with B), or it is B's
+        // B's cells over the rest of it: seen as wall there, the hole does not go through.
+        const double c = B->grid.cell;
+        const int H = B->labels.height;
+        int cells = 0, wall_cells = 0, inside = 0;
+        for (int y = static_cast<int>(std::floor(v0 / c)); y < static_cast<int>(std::ceil(v1 / c)); ++y)
+          for (int x = static_cast<int>(std::floor(u0 / c)); x < static_cast<int>(std::ceil(u1 / c)); ++x) {
+            ++cells;
+            if (x < 0 || y < 0 || x >= B->labels.width || y >= H) continue;
+            const std::uint8_t l = B->labels.at(x, H - 1 - y);
+            if (l == static_cast<std::uint8_t>(CellLabel::none) || l == kOpening) continue;
+            ++inside, wall_cells += l == static_cast<std::uint8_t>(CellLabel::occupied);
+          }
+        if (inside >= 0.3 * cells && wall_cells >= 0.6 * inside) {
+          out[wi].push_back(oi);
+          break;
+        }
+      }
+    }
+  return out;
+}
+
 OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& floor_z, const OpeningOptions& opt, const Context& ctx,
-                               const PointSource* cloud) {
+                               const PointSource* cloud, const std::vector<std::pair<std::string, std::string>>& opposite) {
   opt.check();
   const double t0 = now_seconds();
   OpeningsResult res;
@@ -715,6 +771,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
   }
   std::mutex svm_m;  // cv::ml::SVM::predict is const but not documented thread-safe
   std::atomic<std::size_t> walls_done{0};
+  std::vector<std::vector<std::vector<std::uint8_t>>> under(walls.size());  // per wall, per opening: its cells' labels before
   parallel_for(walls.size(), 0, [&](std::size_t wi) {
     ctx.check_cancel();
     const double tw = now_seconds();
@@ -1115,10 +1172,13 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       o.corners = {world(o.u0, o.v0), world(o.u0, o.v1), world(o.u1, o.v1), world(o.u1, o.v0)};
       out.openings.push_back(o);
       // Relabel: every cell of the opening is opening (a closed leaf, a mullion or a fan
-      // inside it included), so nothing is inpainted there.
+      // inside it included), so nothing is inpainted there. What was there is kept until the
+      // through-the-wall check (below) has passed it.
+      auto& was = under[wi].emplace_back();
       for (int y = f.y0; y < f.y1; ++y)
         for (int x = f.x0; x < f.x1; ++x) {
           std::uint8_t& l = s.labels.at(x, s.labels.height - 1 - y);
+          was.push_back(l);
           if (l != static_cast<std::uint8_t>(CellLabel::none)) l = kOpening;
         }
     }
@@ -1136,6 +1196,25 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
     if (s.kind != "wall")
       for (auto& l : s.labels.data)
         if (l == kEmpty) l = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
+  // Through the wall: an opening the other face sees as wall beside its own is a shadow.
+  const std::vector<std::vector<std::size_t>> drop = not_through(res, occ, opposite);
+  for (std::size_t wi = 0; wi < walls.size(); ++wi)
+    for (auto k = drop[wi].rbegin(); k != drop[wi].rend(); ++k) {
+      SurfaceLabels& s = occ.surfaces[walls[wi]];
+      const Opening& o = res.walls[wi].openings[*k];
+      const double c = s.grid.cell;
+      const int x0 = static_cast<int>(std::lround(o.u0 / c)), x1 = static_cast<int>(std::lround(o.u1 / c));
+      const int y0 = static_cast<int>(std::lround(o.v0 / c)), y1 = static_cast<int>(std::lround(o.v1 / c));
+      const std::uint8_t missing = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
+      std::size_t i = 0;
+      for (int y = y0; y < y1; ++y)
+        for (int x = x0; x < x1; ++x, ++i) {
+          const std::uint8_t l = under[wi][*k][i];
+          s.labels.at(x, s.labels.height - 1 - y) = l == kEmpty ? missing : l;
+        }
+      res.walls[wi].openings.erase(res.walls[wi].openings.begin() + static_cast<std::ptrdiff_t>(*k));
+      under[wi].erase(under[wi].begin() + static_cast<std::ptrdiff_t>(*k));
+    }
   int no = 0;
   for (auto& w : res.walls) {
     res.summary.candidates += w.candidates, res.summary.accepted += w.accepted;

@@ -91,8 +91,18 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
 // A storey's walls at once: floor_z per surface of `occ`. `points` serve the walls seen from
 // no known origin only (one pass, before detection); the doors of the others get their leaves
 // from DoorLeaves, which can share a later pass.
+// `opposite`: pairs of surface ids that are the two faces of one wall (both orders): an
+// opening goes through its wall, so one found where the other face is seen as wall and
+// whose own door or window there covers less than half of it is a shadow beside that
+// opening (an open leaf's, at its hinge), not an opening.
 OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& floor_z, const OpeningOptions& opt, const Context& ctx,
-                               const PointSource* points);
+                               const PointSource* points, const std::vector<std::pair<std::string, std::string>>& opposite = {});
+
+// The through-the-wall check above on openings already found (labels relabeled: the
+// opening cells of `ops` are CellLabel::opening). Returns, per wall of ops, the indices of
+// its openings that fail it.
+std::vector<std::vector<std::size_t>> not_through(const OpeningsResult& ops, const OcclusionResult& occ,
+                                                  const std::vector<std::pair<std::string, std::string>>& opposite);
 
 // The open leaves of the doors found on walls seen from known origins: add() every chunk of
 // one pass over the points (their offset given), then apply() sets each door's `leaf` (and

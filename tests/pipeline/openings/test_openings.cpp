@@ -535,3 +535,60 @@ TEST(OpeningScenes, WallBehindACabinetSeenOnlyFromOutsideIsNoDoor) {
     }
   }
 }
+
+namespace {
+// One face of a 4 m wall (2 cm cells, 2.5 m high) along x: at y = 0 facing +y, or its other
+// face 12 cm behind, facing -y, its u running the other way (as a room's walls do).
+SurfaceLabels face_of_wall(const std::string& id, bool back, CellLabel fill) {
+  SurfaceLabels s;
+  s.id = id, s.kind = "wall";
+  s.grid = back ? SurfaceGrid{{4, -0.12, 0}, {-1, 0, 0}, {0, 0, 1}, 0.02, 200, 125} : SurfaceGrid{{0, 0, 0}, {1, 0, 0}, {0, 0, 1}, 0.02, 200, 125};
+  s.normal = back ? Vec3d{0, -1, 0} : Vec3d{0, 1, 0};
+  s.labels = Image<std::uint8_t>(200, 125, static_cast<std::uint8_t>(fill));
+  return s;
+}
+// A door from world x0 to x1 on a face, 2.04 m high: its opening and its cells relabeled.
+Opening door_on(SurfaceLabels& s, double x0, double x1) {
+  const bool back = s.grid.u[0] < 0;
+  Opening o;
+  o.kind = "door", o.u0 = back ? 4 - x1 : x0, o.u1 = back ? 4 - x0 : x1, o.v0 = 0, o.v1 = 2.04;
+  o.width = x1 - x0, o.height = 2.04;
+  const double y = back ? -0.12 : 0;
+  o.corners = {{x0, y, 0}, {x0, y, 2.04}, {x1, y, 2.04}, {x1, y, 0}};
+  for (int r = 0; r < 102; ++r)
+    for (int x = static_cast<int>(std::lround(o.u0 / 0.02)); x < static_cast<int>(std::lround(o.u1 / 0.02)); ++x)
+      s.labels.at(x, 124 - r) = static_cast<std::uint8_t>(CellLabel::opening);
+  return o;
+}
+}  // namespace
+
+// A door seen from both faces of its wall is one hole: on the leaf's side, the piece beside
+// the door (the open leaf's shadow at its hinge: 5440's 0.4 m "door" next to the 0.64 m one)
+// lies where the other face is seen as wall, so it is no opening. A door the other face
+// sees only in part (its hole hidden there, not wall) stays, and so does a door where the
+// other face has no opening at all (a closed leaf flush with that face).
+TEST(Openings, AnOpeningWhoseWallsOtherFaceIsWallThereIsAShadowBesideTheDoor) {
+  OcclusionResult occ;
+  occ.surfaces = {face_of_wall("R1.W1", false, CellLabel::occluded), face_of_wall("R2.W3", true, CellLabel::occupied)};
+  OpeningsResult ops;
+  ops.walls.resize(2);
+  ops.walls[0].surface = "R1.W1", ops.walls[1].surface = "R2.W3";
+  ops.walls[1].openings = {door_on(occ.surfaces[1], 1.0, 1.9)};
+  ops.walls[0].openings = {door_on(occ.surfaces[0], 0.62, 1.02), door_on(occ.surfaces[0], 1.1, 1.9), door_on(occ.surfaces[0], 3.0, 3.8)};
+  const std::vector<std::pair<std::string, std::string>> opp = {{"R1.W1", "R2.W3"}, {"R2.W3", "R1.W1"}};
+  auto drop = not_through(ops, occ, opp);
+  ASSERT_EQ(drop.size(), 2u);
+  EXPECT_EQ(drop[0], std::vector<std::size_t>{0});  // the piece beside the door
+  EXPECT_TRUE(drop[1].empty());                      // the door covers R1's piece and door
+  EXPECT_TRUE(not_through(ops, occ, {}).at(0).empty());  // faces not known to be one wall
+
+  // The other face saw 0.4 m of a 1 m door, its hole hidden (occluded, not wall) beside:
+  // the whole door on this face stays.
+  occ.surfaces[1] = face_of_wall("R2.W3", true, CellLabel::occupied);
+  for (int r = 0; r < 102; ++r)
+    for (int x = 105; x < 155; ++x) occ.surfaces[1].labels.at(x, 124 - r) = static_cast<std::uint8_t>(CellLabel::occluded);
+  ops.walls[1].openings = {door_on(occ.surfaces[1], 1.5, 1.9)};
+  ops.walls[0].openings = {door_on(occ.surfaces[0], 0.9, 1.9)};
+  drop = not_through(ops, occ, opp);
+  EXPECT_TRUE(drop[0].empty());
+}
