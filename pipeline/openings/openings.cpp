@@ -690,59 +690,54 @@ std::vector<Candidate> wall_candidates(const SurfaceLabels& s, const OpeningOpti
   return candidates_of(w, opt, stats, nullptr);
 }
 
-std::vector<std::vector<std::size_t>> not_through(const OpeningsResult& ops, const OcclusionResult& occ,
-                                                  const std::vector<std::pair<std::string, std::string>>& opposite) {
-  std::vector<std::vector<std::size_t>> out(ops.walls.size());
-  auto surface = [&](const std::string& id) -> const SurfaceLabels* {
-    for (auto& s : occ.surfaces)
-      if (s.id == id) return &s;
-    return nullptr;
-  };
-  auto wall = [&](const std::string& id) -> const WallOpenings* {
-    for (auto& w : ops.walls)
-      if (w.surface == id) return &w;
-    return nullptr;
-  };
-  for (std::size_t wi = 0; wi < ops.walls.size(); ++wi)
+std::vector<std::vector<ThroughTrim>> through_wall(const OpeningsResult& ops, const OcclusionResult& occ,
+                                                   const std::vector<std::pair<std::string, std::string>>& opposite) {
+  std::vector<std::vector<ThroughTrim>> out(ops.walls.size());
+  std::map<std::string, const SurfaceLabels*> surface;
+  for (auto& s : occ.surfaces) surface[s.id] = &s;
+  for (std::size_t wi = 0; wi < ops.walls.size(); ++wi) {
+    auto it = surface.find(ops.walls[wi].surface);
+    if (it == surface.end()) continue;
+    const SurfaceLabels& A = *it->second;
     for (std::size_t oi = 0; oi < ops.walls[wi].openings.size(); ++oi) {
       const Opening& o = ops.walls[wi].openings[oi];
+      double lo = o.u0, hi = o.u1;
       for (auto& [a, b] : opposite) {
-        if (a != ops.walls[wi].surface) continue;
-        const SurfaceLabels* B = surface(b);
-        const WallOpenings* bw = wall(b);
-        if (!B || !bw || bw->openings.empty() || B->labels.data.empty()) continue;
-        // The opening in B's grid frame (m): its corners projected on B's plane.
-        double u0 = 1e30, u1 = -1e30, v0 = 1e30, v1 = -1e30;
-        for (auto& c : o.corners) {
-          const double d[3] = {c[0] - B->grid.origin[0], c[1] - B->grid.origin[1], c[2] - B->grid.origin[2]};
-          const double u = d[0] * B->grid.u[0] + d[1] * B->grid.u[1] + d[2] * B->grid.u[2];
-          const double v = d[0] * B->grid.v[0] + d[1] * B->grid.v[1] + d[2] * B->grid.v[2];
-          u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, v), v1 = std::max(v1, v);
-        }
-        const double area = (u1 - u0) * (v1 - v0);
-        if (area <= 0) continue;
-        double shared = 0;  // of it inside B's openings
-        for (auto& q : bw->openings)
-          shared += std::max(0.0, std::min(u1, q.u1) - std::max(u0, q.u0)) * std::max(0.0, std::min(v1, q.v1) - std::max(v0, q.v0));
-        if (shared <= 0 || shared >= 0.5 * area) continue;  // B has no opening there (a closed leaf flush with B), or it is B's
-        // B's cells over the rest of it: seen as wall there, the hole does not go through.
-        const double c = B->grid.cell;
-        const int H = B->labels.height;
-        int cells = 0, wall_cells = 0, inside = 0;
-        for (int y = static_cast<int>(std::floor(v0 / c)); y < static_cast<int>(std::ceil(v1 / c)); ++y)
-          for (int x = static_cast<int>(std::floor(u0 / c)); x < static_cast<int>(std::ceil(u1 / c)); ++x) {
-            ++cells;
-            if (x < 0 || y < 0 || x >= B->labels.width || y >= H) continue;
-            const std::uint8_t l = B->labels.at(x, H - 1 - y);
-            if (l == static_cast<std::uint8_t>(CellLabel::none) || l == kOpening) continue;
-            ++inside, wall_cells += l == static_cast<std::uint8_t>(CellLabel::occupied);
+        if (a != A.id || !surface.count(b)) continue;
+        const SurfaceLabels& B = *surface[b];
+        if (B.labels.data.empty()) continue;
+        // Per column of the opening (A's cells): is the other face wall there, or its hole?
+        const double c = A.grid.cell, cb = B.grid.cell;
+        const int x0 = static_cast<int>(std::lround(lo / c)), x1 = static_cast<int>(std::lround(hi / c));
+        const int y0 = static_cast<int>(std::lround(o.v0 / c)), y1 = static_cast<int>(std::lround(o.v1 / c));
+        if (x1 <= x0 || y1 <= y0) continue;
+        std::vector<char> wall(static_cast<std::size_t>(x1 - x0), 0);
+        bool hole = false;
+        for (int x = x0; x < x1; ++x) {
+          int inside = 0, occupied = 0;
+          for (int y = y0; y < y1; ++y) {
+            double d[3];
+            for (int k = 0; k < 3; ++k) d[k] = A.grid.origin[k] + (x + 0.5) * c * A.grid.u[k] + (y + 0.5) * c * A.grid.v[k] - B.grid.origin[k];
+            const int bx = static_cast<int>(std::floor((d[0] * B.grid.u[0] + d[1] * B.grid.u[1] + d[2] * B.grid.u[2]) / cb));
+            const int by = static_cast<int>(std::floor((d[0] * B.grid.v[0] + d[1] * B.grid.v[1] + d[2] * B.grid.v[2]) / cb));
+            if (bx < 0 || by < 0 || bx >= B.labels.width || by >= B.labels.height) continue;
+            const std::uint8_t l = B.labels.at(bx, B.labels.height - 1 - by);
+            if (l == static_cast<std::uint8_t>(CellLabel::none)) continue;
+            hole |= l == kOpening;
+            ++inside, occupied += l == static_cast<std::uint8_t>(CellLabel::occupied);
           }
-        if (inside >= 0.3 * cells && wall_cells >= 0.6 * inside) {
-          out[wi].push_back(oi);
-          break;
+          wall[static_cast<std::size_t>(x - x0)] = inside >= 0.3 * (y1 - y0) && occupied >= 0.6 * inside;
         }
+        // Without its hole on the other face (a closed leaf flush with it) nothing is known.
+        if (!hole) continue;
+        int a0 = x0, a1 = x1;
+        while (a0 < a1 && wall[static_cast<std::size_t>(a0 - x0)]) ++a0;
+        while (a1 > a0 && wall[static_cast<std::size_t>(a1 - 1 - x0)]) --a1;
+        lo = a0 * c, hi = a1 * c;
       }
+      if (lo > o.u0 + 1e-9 || hi < o.u1 - 1e-9) out[wi].push_back({oi, lo, hi});
     }
+  }
   return out;
 }
 
@@ -1196,24 +1191,38 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
     if (s.kind != "wall")
       for (auto& l : s.labels.data)
         if (l == kEmpty) l = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
-  // Through the wall: an opening the other face sees as wall beside its own is a shadow.
-  const std::vector<std::vector<std::size_t>> drop = not_through(res, occ, opposite);
+  // Through the wall: where the other face is seen as wall beside its hole, this face's
+  // opening is a shadow (an open leaf's at its hinge): trimmed to the hole, or dropped.
+  const std::vector<std::vector<ThroughTrim>> trims = through_wall(res, occ, opposite);
   for (std::size_t wi = 0; wi < walls.size(); ++wi)
-    for (auto k = drop[wi].rbegin(); k != drop[wi].rend(); ++k) {
+    for (auto t = trims[wi].rbegin(); t != trims[wi].rend(); ++t) {
       SurfaceLabels& s = occ.surfaces[walls[wi]];
-      const Opening& o = res.walls[wi].openings[*k];
+      Opening& o = res.walls[wi].openings[t->opening];
       const double c = s.grid.cell;
       const int x0 = static_cast<int>(std::lround(o.u0 / c)), x1 = static_cast<int>(std::lround(o.u1 / c));
       const int y0 = static_cast<int>(std::lround(o.v0 / c)), y1 = static_cast<int>(std::lround(o.v1 / c));
+      const bool drop = t->u1 - t->u0 < opt.min_width;
+      const int k0 = drop ? x1 : static_cast<int>(std::lround(t->u0 / c)), k1 = drop ? x1 : static_cast<int>(std::lround(t->u1 / c));
       const std::uint8_t missing = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
       std::size_t i = 0;
       for (int y = y0; y < y1; ++y)
-        for (int x = x0; x < x1; ++x, ++i) {
-          const std::uint8_t l = under[wi][*k][i];
-          s.labels.at(x, s.labels.height - 1 - y) = l == kEmpty ? missing : l;
-        }
-      res.walls[wi].openings.erase(res.walls[wi].openings.begin() + static_cast<std::ptrdiff_t>(*k));
-      under[wi].erase(under[wi].begin() + static_cast<std::ptrdiff_t>(*k));
+        for (int x = x0; x < x1; ++x, ++i)
+          if (x < k0 || x >= k1) {
+            const std::uint8_t l = under[wi][t->opening][i];
+            s.labels.at(x, s.labels.height - 1 - y) = l == kEmpty ? missing : l;
+          }
+      if (drop) {
+        res.walls[wi].openings.erase(res.walls[wi].openings.begin() + static_cast<std::ptrdiff_t>(t->opening));
+        continue;
+      }
+      // Corners are linear in u along the bottom and top edges.
+      const auto at = [&](const std::array<double, 3>& p, const std::array<double, 3>& q, double u) {
+        const double f = (u - o.u0) / (o.u1 - o.u0);
+        return std::array<double, 3>{p[0] + f * (q[0] - p[0]), p[1] + f * (q[1] - p[1]), p[2] + f * (q[2] - p[2])};
+      };
+      const auto bl = o.corners[0], tl = o.corners[1], tr = o.corners[2], br = o.corners[3];
+      o.corners = {at(bl, br, t->u0), at(tl, tr, t->u0), at(tl, tr, t->u1), at(bl, br, t->u1)};
+      o.u0 = t->u0, o.u1 = t->u1, o.width = o.u1 - o.u0;
     }
   int no = 0;
   for (auto& w : res.walls) {

@@ -92,17 +92,22 @@ OpeningsResult detect_openings(OcclusionResult& occ, const RoomModel& room, cons
 // no known origin only (one pass, before detection); the doors of the others get their leaves
 // from DoorLeaves, which can share a later pass.
 // `opposite`: pairs of surface ids that are the two faces of one wall (both orders): an
-// opening goes through its wall, so one found where the other face is seen as wall and
-// whose own door or window there covers less than half of it is a shadow beside that
-// opening (an open leaf's, at its hinge), not an opening.
+// opening goes through its wall, so where the other face sees its hole and, beside it, wall,
+// this face's opening is trimmed to the hole (the part beside it is a shadow: an open leaf's
+// at its hinge), or dropped when less than min_width is left.
 OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& floor_z, const OpeningOptions& opt, const Context& ctx,
                                const PointSource* points, const std::vector<std::pair<std::string, std::string>>& opposite = {});
 
-// The through-the-wall check above on openings already found (labels relabeled: the
-// opening cells of `ops` are CellLabel::opening). Returns, per wall of ops, the indices of
-// its openings that fail it.
-std::vector<std::vector<std::size_t>> not_through(const OpeningsResult& ops, const OcclusionResult& occ,
-                                                  const std::vector<std::pair<std::string, std::string>>& opposite);
+// The through-the-wall check above on openings already found (the opening cells of `ops`
+// labeled CellLabel::opening): per wall of ops, each opening whose extent changes, with its
+// new u range (m, its wall's grid frame). The end columns where the other face is wall (60 %
+// of its cells there occupied) go, if that face sees the opening's hole somewhere in it.
+struct ThroughTrim {
+  std::size_t opening = 0;
+  double u0 = 0, u1 = 0;
+};
+std::vector<std::vector<ThroughTrim>> through_wall(const OpeningsResult& ops, const OcclusionResult& occ,
+                                                   const std::vector<std::pair<std::string, std::string>>& opposite);
 
 // The open leaves of the doors found on walls seen from known origins: add() every chunk of
 // one pass over the points (their offset given), then apply() sets each door's `leaf` (and

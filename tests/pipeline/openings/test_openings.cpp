@@ -562,25 +562,32 @@ Opening door_on(SurfaceLabels& s, double x0, double x1) {
 }
 }  // namespace
 
-// A door seen from both faces of its wall is one hole: on the leaf's side, the piece beside
-// the door (the open leaf's shadow at its hinge: 5440's 0.4 m "door" next to the 0.64 m one)
-// lies where the other face is seen as wall, so it is no opening. A door the other face
-// sees only in part (its hole hidden there, not wall) stays, and so does a door where the
-// other face has no opening at all (a closed leaf flush with that face).
-TEST(Openings, AnOpeningWhoseWallsOtherFaceIsWallThereIsAShadowBesideTheDoor) {
+// A door seen from both faces of its wall is one hole. On the leaf's side, the part of an
+// opening beside the door (the open leaf's shadow at its hinge) lies where the other face is
+// seen as wall: a 0.4 m piece there (storey 5440) goes, a 1.44 m door holding that shadow
+// (storey 5500) is trimmed to the hole. A door the other face saw only in part (its hole
+// hidden there, not wall) stays whole, and so does one where the other face has no hole at
+// all (a closed leaf flush with that face).
+TEST(Openings, WhereTheWallsOtherFaceIsWallBesideItsHoleAnOpeningIsTrimmedToTheHole) {
   OcclusionResult occ;
   occ.surfaces = {face_of_wall("R1.W1", false, CellLabel::occluded), face_of_wall("R2.W3", true, CellLabel::occupied)};
   OpeningsResult ops;
   ops.walls.resize(2);
   ops.walls[0].surface = "R1.W1", ops.walls[1].surface = "R2.W3";
   ops.walls[1].openings = {door_on(occ.surfaces[1], 1.0, 1.9)};
-  ops.walls[0].openings = {door_on(occ.surfaces[0], 0.62, 1.02), door_on(occ.surfaces[0], 1.1, 1.9), door_on(occ.surfaces[0], 3.0, 3.8)};
+  ops.walls[0].openings = {door_on(occ.surfaces[0], 0.62, 1.02), door_on(occ.surfaces[0], 1.1, 1.9), door_on(occ.surfaces[0], 3.0, 3.8),
+                           door_on(occ.surfaces[0], 0.4, 1.84)};
   const std::vector<std::pair<std::string, std::string>> opp = {{"R1.W1", "R2.W3"}, {"R2.W3", "R1.W1"}};
-  auto drop = not_through(ops, occ, opp);
-  ASSERT_EQ(drop.size(), 2u);
-  EXPECT_EQ(drop[0], std::vector<std::size_t>{0});  // the piece beside the door
-  EXPECT_TRUE(drop[1].empty());                      // the door covers R1's piece and door
-  EXPECT_TRUE(not_through(ops, occ, {}).at(0).empty());  // faces not known to be one wall
+  auto t = through_wall(ops, occ, opp);
+  ASSERT_EQ(t.size(), 2u);
+  ASSERT_EQ(t[0].size(), 2u);
+  EXPECT_EQ(t[0][0].opening, 0u);  // the piece beside the door: 2 cm of it left
+  EXPECT_NEAR(t[0][0].u1 - t[0][0].u0, 0.02, 1e-6);
+  EXPECT_EQ(t[0][1].opening, 3u);  // the door with the shadow: the hole's 1.0-1.84
+  EXPECT_NEAR(t[0][1].u0, 1.0, 1e-6);
+  EXPECT_NEAR(t[0][1].u1, 1.84, 1e-6);
+  EXPECT_TRUE(t[1].empty());                       // the other face's door lies in R1's holes
+  EXPECT_TRUE(through_wall(ops, occ, {}).at(0).empty());  // faces not known to be one wall
 
   // The other face saw 0.4 m of a 1 m door, its hole hidden (occluded, not wall) beside:
   // the whole door on this face stays.
@@ -589,6 +596,5 @@ TEST(Openings, AnOpeningWhoseWallsOtherFaceIsWallThereIsAShadowBesideTheDoor) {
     for (int x = 105; x < 155; ++x) occ.surfaces[1].labels.at(x, 124 - r) = static_cast<std::uint8_t>(CellLabel::occluded);
   ops.walls[1].openings = {door_on(occ.surfaces[1], 1.5, 1.9)};
   ops.walls[0].openings = {door_on(occ.surfaces[0], 0.9, 1.9)};
-  drop = not_through(ops, occ, opp);
-  EXPECT_TRUE(drop[0].empty());
+  EXPECT_TRUE(through_wall(ops, occ, opp)[0].empty());
 }
