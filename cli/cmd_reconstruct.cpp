@@ -16,7 +16,7 @@ Run add_reconstruct(CLI::App& app) {
     InputArgs in;
     std::string out, config, method, profile;
     std::uint64_t seed = 0, memory_mb = 0;
-    bool debug = false;
+    bool debug = false, spill = false;
   };
   auto a = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("reconstruct", "Reconstruct the room(s) from scans and write the artifacts into OUT/");
@@ -32,12 +32,15 @@ Run add_reconstruct(CLI::App& app) {
   sub->add_option("--memory-mb", a->memory_mb, "memory budget of the job in MiB: a job estimated to need more is refused before "
                   "the heavy work (README \"Memory budget\"); 0 = none (default; overrides the config's memory_mb)");
   sub->add_flag("--debug-images", a->debug, "write gray, edge, line and candidate images per wall into OUT/debug/");
+  sub->add_flag("--spill", a->spill, "copy the points to OUT/points.spill.tmp even when the scans are binary and are re-read "
+                "at each pass instead (scans that may change while the job runs)");
   return [a, sub]() {
     JobOptions o;
     if (!a->profile.empty()) apply_profile(a->profile, o);  // the config file's own keys override it
     if (!a->config.empty()) read_job_options(load_json_file(a->config), a->config, o);
     if (!a->method.empty()) o.method = a->method;
     o.debug_images = a->debug;
+    o.spill_points = a->spill;
     o.job_id = std::filesystem::absolute(a->out).lexically_normal().filename().string();
     if (sub->count("--seed")) o.seed = a->seed, o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = a->seed;
     if (sub->count("--memory-mb")) o.memory_mb = a->memory_mb, o.memory_option = "--memory-mb";

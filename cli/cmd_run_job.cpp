@@ -47,6 +47,9 @@ Run add_run_job(CLI::App& app) {
       const nlohmann::json job = load_json_file((d / "job.json").string());
       JobOptions o;
       read_job_options(job.value("options", nlohmann::json::object()), "options", o);
+      // Daemon jobs still spill (the daemon's sweep of interrupted runs' spill files and its
+      // tests rely on it); replaying their uploads is a next step.
+      o.spill_points = true;
       o.job_id = fs::absolute(d).filename().string();
       Context ctx;
       ctx.cancel = &g_cancel;

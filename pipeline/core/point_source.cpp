@@ -141,12 +141,7 @@ void SpilledPoints::for_each(const std::function<void(const PointChunk&)>& f) co
   if (!in) throw InputError(path_ + ": cannot reopen the points' spill file: " + std::strerror(errno));
   auto load = [&](const Part& p, float* buf) {
     if (std::fread(buf, 12, p.n, in) != p.n) throw InputError(path_ + ": the points' spill file is shorter than written");
-    if (rotated_)
-      for (std::size_t j = 0; j < p.n; ++j) {
-        float* q = buf + 3 * j;
-        const double x = q[0], y = q[1], z = q[2];
-        for (int r = 0; r < 3; ++r) q[r] = static_cast<float>(R_[r][0] * x + R_[r][1] * y + R_[r][2] * z);
-      }
+    if (rotated_) rotate_points(R_, buf, p.n);
   };
   // The next chunk is read (and rotated) on a thread of its own while f works on this one:
   // two chunk buffers held instead of one.
@@ -196,10 +191,7 @@ std::vector<float> SpilledPoints::fetch(const std::vector<std::size_t>& idx) con
       ::close(fd);
       throw InputError(path_ + ": the points' spill file is shorter than written");
     }
-    if (rotated_) {  // as for_each rotates a chunk
-      const double x = q[0], y = q[1], z = q[2];
-      for (int r = 0; r < 3; ++r) q[r] = static_cast<float>(R_[r][0] * x + R_[r][1] * y + R_[r][2] * z);
-    }
+    if (rotated_) rotate_points(R_, q, 1);
   }
   ::close(fd);
   return out;

@@ -51,11 +51,27 @@ class CloudPoints : public PointSource {
   std::vector<std::size_t> starts_;
 };
 
+// A job's points, which ingest may level: a rotation set later is applied to every point as
+// it is replayed (rotate_points), bounds included.
+class RotatablePoints : public PointSource {
+ public:
+  // model = R · input (rows of R), about the local origin, as ingest levels.
+  virtual void set_rotation(const std::array<std::array<double, 3>, 3>& R) = 0;
+};
+
+// p = R · p for n points (3 floats each), in double: the one rotation every source applies.
+inline void rotate_points(const std::array<std::array<double, 3>, 3>& R, float* xyz, std::size_t n) {
+  for (std::size_t j = 0; j < n; ++j) {
+    float* q = xyz + 3 * j;
+    const double x = q[0], y = q[1], z = q[2];
+    for (int r = 0; r < 3; ++r) q[r] = static_cast<float>(R[r][0] * x + R[r][1] * y + R[r][2] * z);
+  }
+}
+
 // Points spilled to a file of float xyz while the inputs are read (each input parsed once,
-// E57 and text being slow to parse), replayed by buffered sequential reads (not mmap: the
-// pages would count in the job's RSS). A rotation set later (a leveled cloud) is applied to
-// every point as it is replayed. The file is removed with the object.
-class SpilledPoints : public PointSource {
+// E57 and text being slow to parse), replayed from a read-only mapping (rotated: by buffered
+// reads). The file is removed with the object.
+class SpilledPoints : public RotatablePoints {
  public:
   SpilledPoints(const std::string& path, const Vec3d& offset);
   ~SpilledPoints() override;
@@ -64,8 +80,7 @@ class SpilledPoints : public PointSource {
   // Appends the next scan's points (local frame of offset()).
   void add_scan(const float* xyz, std::size_t n);
   void finish();  // no more scans: the file is flushed and replayed from here on
-  // model = R · input (rows of R), about the local origin, as ingest levels.
-  void set_rotation(const std::array<std::array<double, 3>, 3>& R);
+  void set_rotation(const std::array<std::array<double, 3>, 3>& R) override;
   std::size_t size() const override { return n_; }
   const Vec3d& offset() const override { return offset_; }
   const std::vector<std::size_t>& scan_starts() const override { return starts_; }

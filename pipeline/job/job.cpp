@@ -20,6 +20,7 @@
 #include "pipeline/core/sysinfo.hpp"
 #include "pipeline/io/ply_writer.hpp"
 #include "pipeline/job/budget.hpp"
+#include "pipeline/job/replayed_points.hpp"
 #include "pipeline/occlusion/occlusion_json.hpp"
 #include "pipeline/openings/openings_json.hpp"
 #include "pipeline/planes/planes_json.hpp"
@@ -192,7 +193,11 @@ std::vector<io::Scan> load_inputs(const JobInputs& a) {
 }
 
 SpilledInputs spill_inputs(const JobInputs& a, const std::string& path, const Context& ctx) {
-  SpilledInputs r;
+  struct {
+    std::unique_ptr<SpilledPoints> points;
+    std::vector<std::optional<Vec3d>> origins;
+    std::vector<std::string> files, warnings;
+  } r;
   // Each scan is re-based and appended to the spill file on a thread of its own while the
   // next scan is read (its bounds and the copy into the page cache overlap the parsing):
   // two scans held at most, one being read and one being written, in input order.
@@ -228,6 +233,36 @@ SpilledInputs spill_inputs(const JobInputs& a, const std::string& path, const Co
   }
   if (!r.points) r.points = std::make_unique<SpilledPoints>(path, Vec3d{0, 0, 0});
   r.points->finish();
+  SpilledInputs out;
+  out.points = std::move(r.points);
+  out.origins = std::move(r.origins), out.files = std::move(r.files), out.warnings = std::move(r.warnings);
+  return out;
+}
+
+bool inputs_replay_fast(const JobInputs& a) {
+  if (a.files.empty() && a.manifest.empty()) return false;
+  std::unique_ptr<io::Manifest> m;
+  if (!a.manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a.manifest));
+  return inputs_replay_fast(a.files, m.get(), a.format);
+}
+
+SpilledInputs replay_inputs(const JobInputs& a, const Context& ctx) {
+  SpilledInputs r;
+  // The manifest is read once: every pass reads the files it named then.
+  std::shared_ptr<const io::Manifest> m;
+  if (!a.manifest.empty()) m = std::make_shared<const io::Manifest>(io::load_manifest(a.manifest));
+  io::ReadOptions ro;
+  ro.format = a.format, ro.columns = a.columns, ro.xyz_only = true;  // as spill_inputs reads them
+  ReplayedPoints::Reader read = [files = a.files, m, ro](const Context& c, const std::function<void(io::Scan&&)>& each) {
+    std::function<void(double)> progress;
+    if (c.on_progress) progress = [&c](double f) { c.progress("io", 100 * f); };
+    io::for_each_input(files, m.get(), ro, each, progress);
+  };
+  r.points = std::make_unique<ReplayedPoints>(read, ctx, [&](const io::Scan& s) {
+    for (auto& w : s.warnings) r.warnings.push_back(w);
+    r.origins.push_back(s.cloud.origin);
+    r.files.push_back(s.file);
+  });
   return r;
 }
 
@@ -294,18 +329,21 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     ctx.progress(name, 100);
     return r;
   };
-  // The raw points are read once, spilled to a file in the output folder and replayed by
-  // each stage that needs them at full resolution (removed when the job ends, however).
+  // The raw points are read once and replayed by each stage that needs them at full
+  // resolution: from the inputs themselves when they are binary scans (nothing written), or
+  // from a spill file in the output folder (removed when the job ends, however).
   // The job's size from the headers, against its budget, before any scan is read.
   const MemoryBudget budget{opt.memory_mb, opt.memory_option};
   MemoryEstimate promised = check_input_memory(count_job_inputs(in), budget);
   if (on_memory) on_memory(promised.mib(), "inputs");
-  SpilledInputs loaded = stage("io", [&] { return spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx); });
+  SpilledInputs loaded = stage("io", [&] {
+    return !opt.spill_points && inputs_replay_fast(in) ? replay_inputs(in, ctx) : spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx);
+  });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
   for (std::size_t k = 0; k < scan_origins.size(); ++k)
     if (!scan_origins[k]) warnings.push_back(loaded.files[k] + ": no scanner origin known");
-  SpilledPoints& all = *loaded.points;
+  RotatablePoints& all = *loaded.points;
   const std::size_t n_scans = scan_origins.size();
   const std::string name = n_scans == 1 ? loaded.files[0] : !in.manifest.empty() ? in.manifest : std::to_string(n_scans) + " scans";
   const std::size_t n_in = all.size();
@@ -329,7 +367,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       for (auto& x : scale_to_spacing(ing.measures.spacing, a)) set.push_back(x);
       for (auto& x : scale_to_extent(ing.measures.extent, a)) set.push_back(x);
       read_job_options(given.overrides, "options", a);
-      a.profile = "auto", a.method = given.method, a.seed = given.seed, a.debug_images = given.debug_images, a.job_id = given.job_id;
+      a.profile = "auto", a.method = given.method, a.seed = given.seed, a.debug_images = given.debug_images, a.job_id = given.job_id, a.spill_points = given.spill_points;
       a.voxel.random_seed = given.voxel.random_seed, a.rht.random_seed = given.rht.random_seed, a.ransac.random_seed = given.ransac.random_seed;
       a.inpaint.random_seed = given.inpaint.random_seed;
       a.check();

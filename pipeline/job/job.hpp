@@ -44,6 +44,9 @@ struct JobOptions {
   double slab_thickness = 0.20;  // m, IFC floor slab
   std::string job_id = "local";  // seeds the IFC GlobalIds (the daemon: the job id)
   std::uint64_t memory_mb = 0;   // MiB the job may use (budget.hpp's estimate); a larger job is refused up front; 0 = no budget
+  // Spill the points to OUT/points.spill.tmp even when the inputs could be replayed (inputs
+  // that may change while the job runs).
+  bool spill_points = false;
   std::string memory_option = "memory_mb";  // how a user changes it, named in the refusal (the daemon: its job_memory_mb)
   void check() const;
 };
@@ -75,16 +78,20 @@ std::vector<io::InputCount> count_job_inputs(const JobInputs& in);
 std::vector<io::Scan> load_inputs(const JobInputs& in);
 // All scans in one cloud (attribute scan_id added), offsets shared.
 PointCloud merge_scans(const std::vector<io::Scan>& scans);
-// What a job keeps of its inputs: every scan's positions spilled to the file `path` (float
-// xyz at the first scan's offset; attributes are not used and not kept), read one scan at a
-// time, so memory holds one scan, never the job.
+// What a job keeps of its inputs: every scan's positions (float xyz at the first scan's
+// offset; attributes are not used and not kept), read one scan at a time, so memory holds
+// one scan, never the job; spilled to a file, or replayed from the inputs.
 struct SpilledInputs {
-  std::unique_ptr<SpilledPoints> points;
+  std::unique_ptr<RotatablePoints> points;
   std::vector<std::optional<Vec3d>> origins;  // per scan
   std::vector<std::string> files, warnings;   // per scan; the readers' warnings
 };
 // Progress of stage "io" (the share of the inputs' bytes read) through ctx.
 SpilledInputs spill_inputs(const JobInputs& in, const std::string& path, const Context& ctx = {});
+// The same points, read again from the inputs at each pass (ReplayedPoints): nothing written.
+SpilledInputs replay_inputs(const JobInputs& in, const Context& ctx = {});
+// Whether every input replays about as fast as a spill file (binary PLY and PCD, LAS).
+bool inputs_replay_fast(const JobInputs& in);
 // A JSON file; InputError naming the file when it cannot be read or parsed.
 nlohmann::json load_json_file(const std::string& path);
 

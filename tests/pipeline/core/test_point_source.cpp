@@ -3,8 +3,14 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 
+#include "pipeline/core/error.hpp"
+#include "pipeline/io/ply_writer.hpp"
+#include "pipeline/job/job.hpp"
 #include "pipeline/preprocess/voxel.hpp"
 #include "tests/test_util.hpp"
 
@@ -82,4 +88,138 @@ TEST(PointSource, StreamedVoxelReductionPicksTheSamePointsAsTheCloudsOne) {
   EXPECT_EQ(red.xyz(), want.xyz());
   ASSERT_TRUE(red.find("scan_id") && want.find("scan_id"));
   EXPECT_EQ(red.find("scan_id")->data, want.find("scan_id")->data);
+}
+
+namespace {
+// Three binary PLY scans (one of 1.3 M points: chunks within a scan; a NaN point dropped) and
+// a manifest placing the last one by a scanner pose in cm (the readers' transform, then the
+// re-basing to the first scan's offset).
+roomtrace::JobInputs replay_scene(rt_test::TempDir& d, int big = 1300000) {
+  const int sizes[3] = {big, 20011, 30007};
+  for (int k = 0; k < 3; ++k) {
+    PointCloud c;
+    c.set_offset({1000.0 * k + 3, 50, 0});
+    for (int i = 0; i < sizes[k]; ++i)
+      c.add_world(1000.0 * k + 3 + 0.0013 * (i % 4001), 50 + 0.37 * k + std::sin(0.001 * i), 0.5 * k + 1e-6 * i);
+    if (k == 1) c.add_world(std::nan(""), 0, 0);
+    io::write_ply(d.file("s" + std::to_string(k) + ".ply"), c);
+  }
+  std::ofstream(d.file("scans.json")) << R"({"units": "cm", "scans": [{"file": "s0.ply"}, {"file": "s1.ply", "origin": [1, 2, 3]},
+    {"file": "s2.ply", "frame": "scanner", "pose": {"position": [120, -40, 150], "rotation_quat_wxyz": [0.96, 0, 0.05, 0.27]}}]})";
+  roomtrace::JobInputs in;
+  in.manifest = d.file("scans.json");
+  return in;
+}
+
+struct Seen {
+  std::vector<std::array<std::size_t, 3>> chunks;  // first, n, scan
+  std::vector<float> xyz;
+};
+Seen replay_of(const PointSource& s) {
+  Seen r;
+  s.for_each([&](const PointChunk& c) {
+    r.chunks.push_back({c.first, c.n, static_cast<std::size_t>(c.scan)});
+    r.xyz.insert(r.xyz.end(), c.xyz, c.xyz + 3 * c.n);
+  });
+  return r;
+}
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), 4 * a.size()) == 0;
+}
+}  // namespace
+
+// Replayed from the inputs, every pass sees the spill's points: the same chunks, scans,
+// floats (bit for bit), bounds and fetches, before and after a rotation.
+TEST(PointSource, ReplayedInputsYieldExactlyTheSpilledPoints) {
+  rt_test::TempDir d;
+  const JobInputs in = replay_scene(d);
+  ASSERT_TRUE(inputs_replay_fast(in));
+  SpilledInputs sp = spill_inputs(in, d.file("points.spill"));
+  SpilledInputs re = replay_inputs(in);
+  EXPECT_EQ(re.files, sp.files);
+  EXPECT_EQ(re.warnings, sp.warnings);
+  ASSERT_EQ(re.origins.size(), sp.origins.size());
+  for (std::size_t k = 0; k < re.origins.size(); ++k) EXPECT_EQ(re.origins[k], sp.origins[k]);
+  EXPECT_EQ(re.points->size(), sp.points->size());
+  EXPECT_EQ(re.points->scan_starts(), sp.points->scan_starts());
+  EXPECT_EQ(re.points->offset(), sp.points->offset());
+  for (int turn = 0; turn < 2; ++turn) {
+    if (turn == 1) {  // leveled: a small tilt about x, as ingest sets it
+      const double a = 0.03;
+      const std::array<std::array<double, 3>, 3> R{{{1, 0, 0}, {0, std::cos(a), -std::sin(a)}, {0, std::sin(a), std::cos(a)}}};
+      sp.points->set_rotation(R), re.points->set_rotation(R);
+    }
+    const Seen a = replay_of(*sp.points), b = replay_of(*re.points);
+    EXPECT_GT(a.chunks.size(), 3u);  // the large scan in more than one chunk
+    EXPECT_EQ(b.chunks, a.chunks);
+    EXPECT_TRUE(same_bits(b.xyz, a.xyz)) << "turn " << turn;
+    EXPECT_TRUE(same_bits(replay_of(*re.points).xyz, a.xyz));  // and again
+    const auto [lo_a, hi_a] = sp.points->bounds_local();
+    const auto [lo_b, hi_b] = re.points->bounds_local();
+    EXPECT_EQ(lo_b, lo_a);
+    EXPECT_EQ(hi_b, hi_a);
+    const std::vector<std::size_t> idx{0, 1299999, 1300000, 1320010, 1320011, sp.points->size() - 1, 5};
+    EXPECT_TRUE(same_bits(re.points->fetch(idx), sp.points->fetch(idx)));
+  }
+}
+
+// A scan file changed, replaced or truncated after the first pass fails the next pass with
+// an InputError naming it, before any of its points are handed on.
+TEST(PointSource, ReplayedInputsRefuseAScanChangedBetweenPasses) {
+  rt_test::TempDir d;
+  const JobInputs in = replay_scene(d, 5000);
+  const std::string s1 = d.file("s1.ply");
+  auto fails_naming = [&](const RotatablePoints& p, const std::string& file) {
+    int scan1_chunks = 0;
+    try {
+      p.for_each([&](const PointChunk& c) { scan1_chunks += c.scan == 1; });
+      ADD_FAILURE() << "no error for " << file;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(scan1_chunks, 0);
+  };
+  const std::string original = [&] {
+    std::ifstream f(s1, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  }();
+  auto write = [&](const std::string& bytes) { std::ofstream(s1, std::ios::binary | std::ios::trunc) << bytes; };
+  {  // one coordinate's bits changed, same size
+    SpilledInputs re = replay_inputs(in);
+    replay_of(*re.points);
+    std::string b = original;
+    b[b.size() - 7] ^= 0x10;
+    write(b);
+    fails_naming(*re.points, s1);
+  }
+  write(original);
+  {  // truncated
+    SpilledInputs re = replay_inputs(in);
+    write(original.substr(0, original.size() - 12 * 100));
+    fails_naming(*re.points, s1);
+  }
+  write(original);
+  {  // replaced by a copy (the same points, another file): also refused
+    SpilledInputs re = replay_inputs(in);
+    std::ofstream(d.file("copy.ply"), std::ios::binary) << original;
+    std::filesystem::rename(d.file("copy.ply"), s1);
+    fails_naming(*re.points, s1);
+  }
+}
+
+// Binary scans are replayed; text and ASCII PLY scans are spilled.
+TEST(PointSource, OnlyBinaryScansAreReplayed) {
+  rt_test::TempDir d;
+  PointCloud c;
+  for (int i = 0; i < 200; ++i) c.add_world(0.01 * i, 0.02 * (i % 7), 1);
+  io::write_ply(d.file("b.ply"), c);
+  io::write_ply(d.file("a.ply"), c, {.binary = false});
+  std::ofstream(d.file("t.xyz")) << "0 0 0\n1 0 0\n0 1 0\n";
+  JobInputs in;
+  in.files = {d.file("b.ply")};
+  EXPECT_TRUE(inputs_replay_fast(in));
+  in.files = {d.file("b.ply"), d.file("a.ply")};
+  EXPECT_FALSE(inputs_replay_fast(in));
+  in.files = {d.file("t.xyz"), d.file("b.ply")};
+  EXPECT_FALSE(inputs_replay_fast(in));
 }

@@ -1,0 +1,64 @@
+#pragma once
+// A job's points replayed from its input files: each pass reads them again through the
+// readers instead of a spill file, so a job of binary scans writes no copy of its points
+// (2.5 GB on a 205 M point storey, written back to the disk although it is removed).
+// Every pass holds one scan.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/context.hpp"
+#include "pipeline/core/point_source.hpp"
+#include "pipeline/io/manifest.hpp"
+#include "pipeline/io/readers.hpp"
+
+namespace roomtrace {
+
+class ReplayedPoints : public RotatablePoints {
+ public:
+  // Reads every scan, in order, into each (the readers' for_each_input); the same call
+  // must give the same scans each time, the files being unchanged.
+  using Reader = std::function<void(const Context& ctx, const std::function<void(io::Scan&&)>& each)>;
+  // The first pass (progress through ctx): each scan's count, offset, bounds and checksum are
+  // kept; seen(scan) gets each scan before its points go (origins, warnings).
+  ReplayedPoints(Reader read, const Context& ctx, const std::function<void(const io::Scan&)>& seen);
+  std::size_t size() const override { return n_; }
+  const Vec3d& offset() const override { return offset_; }
+  const std::vector<std::size_t>& scan_starts() const override { return starts_; }
+  // The points as the spill would replay them: each scan re-based to the first one's offset,
+  // in chunks of SpilledPoints::kChunk. InputError naming the file when a scan is not what
+  // the first pass read (the file changed, was replaced or truncated), before its points are used.
+  void for_each(const std::function<void(const PointChunk&)>& f) const override;
+  std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const override;
+  void set_rotation(const std::array<std::array<double, 3>, 3>& R) override;
+
+ private:
+  struct Seen {
+    std::string file;
+    std::uint64_t dev = 0, ino = 0, size = 0;
+    std::int64_t mtime_ns = 0, ctime_ns = 0;
+    std::size_t n = 0;
+    Vec3d offset{0, 0, 0};
+    std::uint64_t sum = 0;
+  };
+  // The scan's points re-based in place (as spill_inputs does), and what identifies them.
+  Seen take(io::Scan& s) const;
+  Reader read_;
+  Vec3d offset_{0, 0, 0};
+  bool have_offset_ = false;
+  std::size_t n_ = 0;
+  std::vector<std::size_t> starts_;
+  std::vector<Seen> scans_;
+  std::array<float, 3> lo_{}, hi_{};
+  bool rotated_ = false;
+  std::array<std::array<double, 3>, 3> R_{};
+  mutable bool bounds_stale_ = false;
+};
+
+// True when every input is a format the readers stream about as fast as a spill file is
+// read (binary PLY, binary PCD, LAS): such a job replays its inputs instead of spilling them.
+// E57 and text formats are slow to parse and are spilled.
+bool inputs_replay_fast(const std::vector<std::string>& files, const io::Manifest* manifest, const std::string& format);
+
+}  // namespace roomtrace
