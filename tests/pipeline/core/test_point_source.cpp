@@ -188,7 +188,7 @@ TEST(PointSource, ReplayedInputsRefuseAScanChangedBetweenPasses) {
     SpilledInputs re = replay_inputs(in);
     replay_of(*re.points);
     std::string b = original;
-    b[b.size() - 7] ^= 0x10;
+    b[b.size() - 19] ^= 0x10;  // the last real point's y (the last record is the NaN one)
     write(b);
     fails_naming(*re.points, s1);
   }
