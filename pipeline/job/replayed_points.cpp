@@ -12,15 +12,22 @@
 namespace roomtrace {
 
 namespace {
-// Order-sensitive: a moved or changed coordinate changes it.
+// Fletcher-like over 64-bit words (b weighs each word by its place): a changed or moved
+// coordinate changes it. A sum per word, no multiply: a few % of a pass's parsing.
 std::uint64_t checksum(const std::vector<float>& xyz) {
-  std::uint64_t h = 0;
-  for (std::size_t i = 0; i < xyz.size(); ++i) {
-    std::uint32_t w;
-    std::memcpy(&w, &xyz[i], 4);
-    h += (static_cast<std::uint64_t>(w) + 1) * (2 * i + 1);
+  std::uint64_t a = 0, b = 0;
+  const char* p = reinterpret_cast<const char*>(xyz.data());
+  for (std::size_t i = 0; i < xyz.size() / 2; ++i) {
+    std::uint64_t w;
+    std::memcpy(&w, p + 8 * i, 8);
+    a += w, b += a;
   }
-  return h;
+  if (xyz.size() % 2) {
+    std::uint32_t w;
+    std::memcpy(&w, &xyz.back(), 4);
+    a += w, b += a;
+  }
+  return a ^ (b * 0x9e3779b97f4a7c15ull);
 }
 
 [[noreturn]] void changed(const std::string& file, const std::string& what) {
