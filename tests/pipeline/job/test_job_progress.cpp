@@ -195,3 +195,32 @@ TEST(JobSpill, ScansSpilledWhileTheNextIsReadAreTheOneThreadSpill) {
   bad.files = {files[0], tmp.file("missing.ply"), files[2]};
   EXPECT_THROW(spill_inputs(bad, tmp.file("points2.spill")), InputError);
 }
+
+// A job of binary PLY scans replays them from the inputs: no spill file while its passes
+// run; spill_points (reconstruct --spill) spills them as before, and the model is the same.
+TEST(JobSpill, BinaryScansAreReplayedNotSpilledUnlessAsked) {
+  rt_test::TempDir out;
+  JobInputs in;
+  in.manifest = office() + "/scans.json";
+  std::map<bool, nlohmann::json> models;
+  for (const bool spill : {false, true}) {
+    JobOptions o;
+    o.spill_points = spill;
+    const std::string dir = out.file(spill ? "spilled" : "replayed");
+    int checked = 0;
+    Context c;
+    c.on_progress = [&](const std::string& s, double p) {
+      if (s != "occlusion.raytrace" || p != 0) return;
+      EXPECT_EQ(std::filesystem::exists(dir + "/points.spill.tmp"), spill);
+      ++checked;
+    };
+    nlohmann::json m = run_job(in, o, dir, c).model;
+    EXPECT_GE(checked, 1);
+    EXPECT_FALSE(std::filesystem::exists(dir + "/points.spill.tmp"));
+    m["stats"].erase("timings_s"), m["stats"].erase("peak_rss_mb"), m["stats"].erase("peak_rss_mb_by_stage");
+    m["stats"]["ingest"].erase("seconds"), m["stats"]["inpaint"].erase("seconds");
+    models[spill] = m;
+  }
+  EXPECT_EQ(models[false]["rooms"], models[true]["rooms"]);
+  EXPECT_EQ(models[false]["stats"]["inpaint"], models[true]["stats"]["inpaint"]);
+}
