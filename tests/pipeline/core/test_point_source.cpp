@@ -223,3 +223,46 @@ TEST(PointSource, OnlyBinaryScansAreReplayed) {
   in.files = {d.file("t.xyz"), d.file("b.ply")};
   EXPECT_FALSE(inputs_replay_fast(in));
 }
+
+// Binary PCD and LAS scans are replayed too, with the spill's points.
+TEST(PointSource, ReplayedPcdAndLasScansYieldTheSpilledPoints) {
+  rt_test::TempDir d;
+  const int n = 3000;
+  {
+    std::string pcd = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH " + std::to_string(n) +
+                      "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " + std::to_string(n) + "\nDATA binary\n";
+    for (int i = 0; i < n; ++i) {
+      const float p[3] = {0.01f * (i % 53), 0.02f * (i % 31), 0.001f * i};
+      pcd.append(reinterpret_cast<const char*>(p), 12);
+    }
+    std::ofstream(d.file("a.pcd"), std::ios::binary) << pcd;
+  }
+  {  // LAS 1.2, point format 0: scaled integer coordinates
+    std::string h(227, '\0');
+    std::memcpy(&h[0], "LASF", 4);
+    h[24] = 1, h[25] = 2;
+    auto at = [&](int off, auto v) { std::memcpy(&h[off], &v, sizeof v); };
+    at(94, static_cast<std::uint16_t>(227)), at(96, static_cast<std::uint32_t>(227)), at(100, static_cast<std::uint32_t>(0));
+    h[104] = 0;
+    at(105, static_cast<std::uint16_t>(20)), at(107, static_cast<std::uint32_t>(n));
+    at(131, 0.001), at(139, 0.001), at(147, 0.001), at(155, 0.5), at(163, 0.25), at(171, 0.0);
+    for (int i = 0; i < n; ++i) {
+      std::string r(20, '\0');
+      const std::int32_t x = 1234 + 7 * (i % 101), y = -5678 + 3 * (i % 37), z = 250 + i;
+      std::memcpy(&r[0], &x, 4), std::memcpy(&r[4], &y, 4), std::memcpy(&r[8], &z, 4);
+      h += r;
+    }
+    std::ofstream(d.file("b.las"), std::ios::binary) << h;
+  }
+  JobInputs in;
+  in.files = {d.file("a.pcd"), d.file("b.las")};
+  ASSERT_TRUE(inputs_replay_fast(in));
+  SpilledInputs sp = spill_inputs(in, d.file("points.spill"));
+  SpilledInputs re = replay_inputs(in);
+  ASSERT_EQ(re.points->size(), 2u * n);
+  EXPECT_EQ(re.points->scan_starts(), sp.points->scan_starts());
+  EXPECT_EQ(re.points->offset(), sp.points->offset());
+  const Seen a = replay_of(*sp.points), b = replay_of(*re.points);
+  EXPECT_EQ(b.chunks, a.chunks);
+  EXPECT_TRUE(same_bits(b.xyz, a.xyz));
+}
