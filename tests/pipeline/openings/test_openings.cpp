@@ -399,6 +399,18 @@ TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   expect_found_with_its_size(o, "door");
 }
 
+// A merged basement whose window has a fan mounted 2 cm inside it and the vertical pipe
+// before it (seed 7001): the pipe's shadow and the fan leave the halves no edge where they
+// meet, so the refined left half overlapped the right one by a cell and was not joined to
+// it; the window was found as its right 0.47 m. It is one window with its size.
+TEST(OpeningScenes, MergedBasementWindowWithFanBehindItsPipeIsOne) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 7001);
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
+  expect_found_with_its_size(o);
+}
+
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
 // 0.89-1.64 and 2.06-3.08 m) are two doors, not one 2.1 m wide rectangle over both.
 TEST(RealData, ScanNet0451DoorsApartAreTwo) {
