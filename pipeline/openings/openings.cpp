@@ -39,6 +39,7 @@ void OpeningOptions::check() const {
   if (!(door_floor_tolerance >= 0)) bad("door_floor_tolerance", door_floor_tolerance, "must be >= 0");
   if (!(recess > 0)) bad("recess", recess, "must be positive");
   if (!(pier > 0)) bad("pier", pier, "must be positive");
+  if (!(door_hidden_width >= 0)) bad("door_hidden_width", door_hidden_width, "must be zero or positive");
   if (!(min_head >= 0)) bad("min_head", min_head, "must be zero or positive");
   if (!(door_min_height >= 0)) bad("door_min_height", door_min_height, "must be zero or positive");
   if (!(shadow_cover > 0 && shadow_cover <= 1)) bad("shadow_cover", shadow_cover, "must be in (0, 1]");
@@ -1043,15 +1044,29 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           ++ncomp;
           b.x1 += 1, b.y1 += 1;
           if (b.y0 * w.cell > opt.door_floor_tolerance || b.y1 * w.cell < opt.door_min_height || b.y1 > w.H - head ||
-              (b.x1 - b.x0) * w.cell < opt.min_width)
+              (b.x1 - b.x0) * w.cell < 0.1)
             continue;
           b.y0 = 0;
-          const double a = static_cast<double>(b.x1 - b.x0) * b.y1;
           int rec = 0;
           for (int y = 0; y < b.y1; ++y)
             for (int x = b.x0; x < b.x1; ++x) rec += recessed(x, y);
+          if (rec < 0.1 * (b.x1 - b.x0) * b.y1) continue;
+          // Seen up to hidden cells on one side (the column's shadow), the leaf runs on in them
+          // by as much as nobody saw: it is taken as wide as the narrowest common door.
+          auto hidden_col = [&](int x) { return x >= 0 && x < w.W && w.occl.sum(x, 0, x + 1, b.y1) >= 0.8 * b.y1; };
+          const bool hl = hidden_col(b.x0 - 1), hr = hidden_col(b.x1);
+          const int want = static_cast<int>(std::lround(opt.door_hidden_width / w.cell));
+          if (b.x1 - b.x0 < want && hl != hr) {
+            Candidate e = b;
+            if (hl) e.x0 = std::max(0, b.x1 - want);
+            else e.x1 = std::min(w.W, b.x0 + want);
+            const int a0 = hl ? e.x0 : b.x1, a1 = hl ? b.x0 : e.x1;
+            if (a1 > a0 && w.occl.sum(a0, 0, a1, b.y1) >= 0.85 * (a1 - a0) * b.y1) b = e;
+          }
+          if ((b.x1 - b.x0) * w.cell < opt.min_width) continue;
+          const double a = static_cast<double>(b.x1 - b.x0) * b.y1;
           const double wall = w.wall.sum(b.x0, 0, b.x1, b.y1) / a;
-          if (rec < 0.1 * a || wall > 0.1 || shadow(b)) continue;
+          if (wall > 0.1 || shadow(b)) continue;
           bool clash = false;
           for (const auto& g : finals) clash |= headed(g) && overlaps(b, g);
           if (clash) continue;

@@ -31,6 +31,8 @@ struct OpeningOptions {
                                               // its 10 cm columns and of its rows is behind open shelving, not an opening
   double min_head = 0.15;                     // m, no origin known: an opening's top is at least this far under the wall's top
                                               // (floor to top: a column's shadow; a band up to the top: the scan stopped short)
+  double door_hidden_width = 0.8;             // m, no origin known: a closed leaf seen up to hidden cells is taken this wide
+                                              // (the narrowest common door), the rest of it in those cells
   double pier = 0.16;                         // m, a band of plane-measured wall this wide across a rectangle splits it
   double recess = 0.045;                      // m, a cell whose nearest point lies deeper than this behind the wall plane is
                                               // recessed (a window pane), not wall: thinner than occlusion.distance

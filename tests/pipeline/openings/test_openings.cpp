@@ -146,7 +146,7 @@ struct MergedDoorWall {
   OcclusionResult occ;
   PointCloud pts;
 };
-MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
+MergedDoorWall merged_door_wall(bool open, int shadow_top = 63, int leaf_from = 37) {
   MergedDoorWall m;
   const int W = 100, H = 63;
   SurfaceLabels s = occupied_wall_4cm(W, H);
@@ -156,8 +156,8 @@ MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
     for (int c = 0; c < W; ++c) {
       const int y = H - 1 - r;
       s.depth.at(c, r) = noise(rng);
-      const bool shadow = c >= 10 && c < 36 && y < shadow_top, door = c >= 30 && c < 52 && y < 50;
-      const bool leaf_point = !open && door && c >= 37 && (c + y) % 2 == 0;
+      const bool shadow = c >= 10 && c < leaf_from - 1 && y < shadow_top, door = c >= 30 && c < 52 && y < 50;
+      const bool leaf_point = !open && door && c >= leaf_from && (c + y) % 2 == 0;
       if (leaf_point) s.depth.at(c, r) = -0.038f + noise(rng);
       else if (shadow || door) {
         s.labels.at(c, r) = static_cast<std::uint8_t>(CellLabel::unobserved);
@@ -213,16 +213,32 @@ TEST(Openings, OpenLeafReplacesTheTooWideDoorAtItsHinge) {
 
 // Merged basement closed doors behind the column (seeds 3001, 3003, 3008): the leaf's seen
 // part, points a few cm behind the plane between hidden cells, meets the hidden shadow without
-// an edge. It is the door as far as it was seen: its right side, its height, floor-reaching.
-TEST(Openings, ClosedLeafSeenInPartIsTheDoorAsFarAsSeen) {
+// an edge. It is the door with its right side, its height, floor-reaching, and as wide as the
+// narrowest common door (openings.door_hidden_width, 0.8 m): the seen 0.6 m and the rest
+// in the shadow.
+TEST(Openings, ClosedLeafSeenInPartRunsOnIntoTheShadow) {
   MergedDoorWall m = merged_door_wall(false);
   const std::vector<Opening> os = door_wall_openings(m);
   ASSERT_EQ(os.size(), 1u);
   const Opening& o = os[0];
   EXPECT_EQ(o.kind, "door");
   EXPECT_NEAR(o.u1, 2.08, 0.05);
-  EXPECT_NEAR(o.u0, 1.48, 0.09);  // the shadow hides the rest: more than half the true 0.88 m is seen
+  EXPECT_NEAR(o.width, 0.8, 0.05);
   EXPECT_NEAR(o.v0, 0.0, 0.01);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
+}
+
+// Merged basement seeds 7004, 7017, 7018: the column's shadow leaves 0.13-0.35 m of the closed
+// leaf seen, narrower than openings.min_width, so no door was found. Seen up to the shadow,
+// it is the door 0.8 m wide, the rest in the shadow.
+TEST(Openings, ClosedLeafSeenNarrowerThanAnOpeningIsStillTheDoor) {
+  MergedDoorWall m = merged_door_wall(false, 63, 47);  // 0.2 m of the leaf seen
+  const std::vector<Opening> os = door_wall_openings(m);
+  ASSERT_EQ(os.size(), 1u);
+  const Opening& o = os[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.width, 0.8, 0.05);
   EXPECT_NEAR(o.height, 2.0, 0.06);
 }
 
