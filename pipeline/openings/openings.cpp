@@ -883,10 +883,9 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       for (auto& b : refined) refine(w, b);
       for (auto& A : kept)
         for (const auto& b : refined) {
-          // Refined sides may cross by a cell or two: a fan and a pipe's shadow between the
+          // Refined sides may also cross by as much: a fan and a pipe's shadow between the
           // halves give the meeting sides no edge of their own.
-          const bool right = b.x0 >= A.x1 - same && b.x0 - A.x1 <= join && b.x1 > A.x1,
-                     left = b.x1 <= A.x0 + same && A.x0 - b.x1 <= join && b.x0 < A.x0;
+          const bool right = std::abs(b.x0 - A.x1) <= join && b.x1 > A.x1, left = std::abs(A.x0 - b.x1) <= join && b.x0 < A.x0;
           if ((right || left) && std::abs(A.y0 - b.y0) <= same && std::abs(A.y1 - b.y1) <= same) {
             bool clash = false;
             for (auto& K : kept) clash |= &K != &A && overlaps(b, K);

@@ -50,9 +50,9 @@ const Candidate* exact(const std::vector<Candidate>& cs, int x0, int x1, int y0,
 
 // A merged scene (no origins, 6 cm spacing) generated into tmp/scene, reconstructed into
 // tmp/out with the default options; returns the eval report.
-json merged_scene_report(const rt_test::TempDir& tmp, const std::string& preset, int seed) {
+json merged_scene_report(const rt_test::TempDir& tmp, const std::string& preset, int seed, double step_deg = 0) {
   SynthOptions so;
-  so.preset = preset, so.seed = seed, so.merged = true, so.spacing = 0.06;
+  so.preset = preset, so.seed = seed, so.merged = true, so.spacing = 0.06, so.step_deg = step_deg;
   const std::string scene = tmp.file("scene"), out = tmp.file("out");
   run_synth(so, scene);
   JobInputs in;
@@ -425,6 +425,18 @@ TEST(OpeningScenes, MergedBasementWindowWithFanBehindItsPipeIsOne) {
   const json& o = rep["openings"];
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
   expect_found_with_its_size(o);
+}
+
+// Seed 7104 scanned at 0.3°: the halves' snapped sides crossed by 3 cells (9 cm), and the
+// window was found as its right 0.54 m. It is one window of the true width (its head
+// 5-6 cm low, as the half's was).
+TEST(OpeningScenes, MergedBasementWindowHalvesCrossingBy9cmAreOne) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 7104, 0.3);
+  bool found = false;
+  for (auto& m : rep["openings"]["matches"])
+    if (m["kind_truth"] == "window" && m["kind_model"] == "window") found = m["width_error_m"].get<double>() <= 0.05;
+  EXPECT_TRUE(found) << rep["openings"].dump(1);
 }
 
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
