@@ -1066,9 +1066,19 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           const double a = static_cast<double>(b.x1 - b.x0) * b.y1;
           const double wall = w.wall.sum(b.x0, 0, b.x1, b.y1) / a;
           if (wall > 0.1 || shadow(b)) continue;
+          // A floor-reaching final sharing the leaf's seen side but far wider (the shadow joined
+          // to the door: 1.8-2 m "doors" from the wall's end) is that door measured worse.
           bool clash = false;
-          for (const auto& g : finals) clash |= headed(g) && overlaps(b, g);
+          std::vector<std::size_t> belied;
+          for (std::size_t k = 0; k < finals.size(); ++k) {
+            const Candidate& g = finals[k];
+            if (!headed(g) || !overlaps(b, g)) continue;
+            const bool same_side = hl != hr && (hl ? std::abs(g.x1 - b.x1) : std::abs(g.x0 - b.x0)) <= near;
+            if (same_side && g.y0 == 0 && (g.x1 - g.x0) > 1.25 * (b.x1 - b.x0)) belied.push_back(k);
+            else clash = true;
+          }
           if (clash) continue;
+          for (auto k = belied.rbegin(); k != belied.rend(); ++k) finals.erase(finals.begin() + static_cast<std::ptrdiff_t>(*k));
           features(w, b, side_v(w, b.x0, 0, b.y1), side_v(w, b.x1, 0, b.y1), 1.0, side_h(w, b.y1, b.x0, b.x1));
           b.accepted = true, b.decision = 0.01;
           finals.push_back(b);

@@ -439,6 +439,20 @@ TEST(OpeningScenes, MergedBasementWindowHalvesCrossingBy9cmAreOne) {
   EXPECT_TRUE(found) << rep["openings"].dump(1);
 }
 
+// Seed 7114 scanned at 0.3°: the column's shadow stops under the wall's top, so shadow and
+// door made one floor-reaching rectangle with a head, 1.76 m wide from the wall's end to the
+// closed leaf's seen side, and the leaf gave way to it. The leaf seen up to the shadow belies
+// it: the door is found, and nothing else.
+TEST(OpeningScenes, MergedBasementClosedLeafReplacesTheTooWideDoorAtItsSide) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 7114, 0.3);
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
+  bool door = false;
+  for (auto& m : o["matches"]) door |= m["kind_truth"] == "door" && m["kind_model"] == "door";
+  EXPECT_TRUE(door) << o.dump(1);
+}
+
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
 // 0.89-1.64 and 2.06-3.08 m) are two doors, not one 2.1 m wide rectangle over both.
 TEST(RealData, ScanNet0451DoorsApartAreTwo) {
