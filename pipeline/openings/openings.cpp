@@ -39,6 +39,7 @@ void OpeningOptions::check() const {
   if (!(door_floor_tolerance >= 0)) bad("door_floor_tolerance", door_floor_tolerance, "must be >= 0");
   if (!(recess > 0)) bad("recess", recess, "must be positive");
   if (!(pier > 0)) bad("pier", pier, "must be positive");
+  if (!(door_hidden_width >= 0)) bad("door_hidden_width", door_hidden_width, "must be zero or positive");
   if (!(min_head >= 0)) bad("min_head", min_head, "must be zero or positive");
   if (!(door_min_height >= 0)) bad("door_min_height", door_min_height, "must be zero or positive");
   if (!(shadow_cover > 0 && shadow_cover <= 1)) bad("shadow_cover", shadow_cover, "must be in (0, 1]");
@@ -934,7 +935,9 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       for (auto& b : refined) refine(w, b);
       for (auto& A : kept)
         for (const auto& b : refined) {
-          const bool right = b.x0 >= A.x1 && b.x0 - A.x1 <= join, left = b.x1 <= A.x0 && A.x0 - b.x1 <= join;
+          // Refined sides may also cross by as much: a fan and a pipe's shadow between the
+          // halves give the meeting sides no edge of their own.
+          const bool right = std::abs(b.x0 - A.x1) <= join && b.x1 > A.x1, left = std::abs(A.x0 - b.x1) <= join && b.x0 < A.x0;
           if ((right || left) && std::abs(A.y0 - b.y0) <= same && std::abs(A.y1 - b.y1) <= same) {
             bool clash = false;
             for (auto& K : kept) clash |= &K != &A && overlaps(b, K);
@@ -1092,18 +1095,42 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
           ++ncomp;
           b.x1 += 1, b.y1 += 1;
           if (b.y0 * w.cell > opt.door_floor_tolerance || b.y1 * w.cell < opt.door_min_height || b.y1 > w.H - head ||
-              (b.x1 - b.x0) * w.cell < opt.min_width)
+              (b.x1 - b.x0) * w.cell < 0.1)
             continue;
           b.y0 = 0;
-          const double a = static_cast<double>(b.x1 - b.x0) * b.y1;
           int rec = 0;
           for (int y = 0; y < b.y1; ++y)
             for (int x = b.x0; x < b.x1; ++x) rec += recessed(x, y);
+          if (rec < 0.1 * (b.x1 - b.x0) * b.y1) continue;
+          // Seen up to hidden cells on one side (the column's shadow), the leaf runs on in them
+          // by as much as nobody saw: it is taken as wide as the narrowest common door.
+          auto hidden_col = [&](int x) { return x >= 0 && x < w.W && w.occl.sum(x, 0, x + 1, b.y1) >= 0.8 * b.y1; };
+          const bool hl = hidden_col(b.x0 - 1), hr = hidden_col(b.x1);
+          const int want = static_cast<int>(std::lround(opt.door_hidden_width / w.cell));
+          if (b.x1 - b.x0 < want && hl != hr) {
+            Candidate e = b;
+            if (hl) e.x0 = std::max(0, b.x1 - want);
+            else e.x1 = std::min(w.W, b.x0 + want);
+            const int a0 = hl ? e.x0 : b.x1, a1 = hl ? b.x0 : e.x1;
+            if (a1 > a0 && w.occl.sum(a0, 0, a1, b.y1) >= 0.85 * (a1 - a0) * b.y1) b = e;
+          }
+          if ((b.x1 - b.x0) * w.cell < opt.min_width) continue;
+          const double a = static_cast<double>(b.x1 - b.x0) * b.y1;
           const double wall = w.wall.sum(b.x0, 0, b.x1, b.y1) / a;
-          if (rec < 0.1 * a || wall > 0.1 || shadow(b)) continue;
+          if (wall > 0.1 || shadow(b)) continue;
+          // A floor-reaching final sharing the leaf's seen side but far wider (the shadow joined
+          // to the door: 1.8-2 m "doors" from the wall's end) is that door measured worse.
           bool clash = false;
-          for (const auto& g : finals) clash |= headed(g) && overlaps(b, g);
+          std::vector<std::size_t> belied;
+          for (std::size_t k = 0; k < finals.size(); ++k) {
+            const Candidate& g = finals[k];
+            if (!headed(g) || !overlaps(b, g)) continue;
+            const bool same_side = hl != hr && (hl ? std::abs(g.x1 - b.x1) : std::abs(g.x0 - b.x0)) <= near;
+            if (same_side && g.y0 == 0 && (g.x1 - g.x0) > 1.25 * (b.x1 - b.x0)) belied.push_back(k);
+            else clash = true;
+          }
           if (clash) continue;
+          for (auto k = belied.rbegin(); k != belied.rend(); ++k) finals.erase(finals.begin() + static_cast<std::ptrdiff_t>(*k));
           features(w, b, side_v(w, b.x0, 0, b.y1), side_v(w, b.x1, 0, b.y1), 1.0, side_h(w, b.y1, b.x0, b.x1));
           b.accepted = true, b.decision = 0.01;
           finals.push_back(b);

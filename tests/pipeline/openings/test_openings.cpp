@@ -50,9 +50,9 @@ const Candidate* exact(const std::vector<Candidate>& cs, int x0, int x1, int y0,
 
 // A merged scene (no origins, 6 cm spacing) generated into tmp/scene, reconstructed into
 // tmp/out with the default options; returns the eval report.
-json merged_scene_report(const rt_test::TempDir& tmp, const std::string& preset, int seed) {
+json merged_scene_report(const rt_test::TempDir& tmp, const std::string& preset, int seed, double step_deg = 0) {
   SynthOptions so;
-  so.preset = preset, so.seed = seed, so.merged = true, so.spacing = 0.06;
+  so.preset = preset, so.seed = seed, so.merged = true, so.spacing = 0.06, so.step_deg = step_deg;
   const std::string scene = tmp.file("scene"), out = tmp.file("out");
   run_synth(so, scene);
   JobInputs in;
@@ -146,7 +146,7 @@ struct MergedDoorWall {
   OcclusionResult occ;
   PointCloud pts;
 };
-MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
+MergedDoorWall merged_door_wall(bool open, int shadow_top = 63, int leaf_from = 37) {
   MergedDoorWall m;
   const int W = 100, H = 63;
   SurfaceLabels s = occupied_wall_4cm(W, H);
@@ -156,8 +156,8 @@ MergedDoorWall merged_door_wall(bool open, int shadow_top = 63) {
     for (int c = 0; c < W; ++c) {
       const int y = H - 1 - r;
       s.depth.at(c, r) = noise(rng);
-      const bool shadow = c >= 10 && c < 36 && y < shadow_top, door = c >= 30 && c < 52 && y < 50;
-      const bool leaf_point = !open && door && c >= 37 && (c + y) % 2 == 0;
+      const bool shadow = c >= 10 && c < leaf_from - 1 && y < shadow_top, door = c >= 30 && c < 52 && y < 50;
+      const bool leaf_point = !open && door && c >= leaf_from && (c + y) % 2 == 0;
       if (leaf_point) s.depth.at(c, r) = -0.038f + noise(rng);
       else if (shadow || door) {
         s.labels.at(c, r) = static_cast<std::uint8_t>(CellLabel::unobserved);
@@ -213,16 +213,32 @@ TEST(Openings, OpenLeafReplacesTheTooWideDoorAtItsHinge) {
 
 // Merged basement closed doors behind the column (seeds 3001, 3003, 3008): the leaf's seen
 // part, points a few cm behind the plane between hidden cells, meets the hidden shadow without
-// an edge. It is the door as far as it was seen: its right side, its height, floor-reaching.
-TEST(Openings, ClosedLeafSeenInPartIsTheDoorAsFarAsSeen) {
+// an edge. It is the door with its right side, its height, floor-reaching, and as wide as the
+// narrowest common door (openings.door_hidden_width, 0.8 m): the seen 0.6 m and the rest
+// in the shadow.
+TEST(Openings, ClosedLeafSeenInPartRunsOnIntoTheShadow) {
   MergedDoorWall m = merged_door_wall(false);
   const std::vector<Opening> os = door_wall_openings(m);
   ASSERT_EQ(os.size(), 1u);
   const Opening& o = os[0];
   EXPECT_EQ(o.kind, "door");
   EXPECT_NEAR(o.u1, 2.08, 0.05);
-  EXPECT_NEAR(o.u0, 1.48, 0.09);  // the shadow hides the rest: more than half the true 0.88 m is seen
+  EXPECT_NEAR(o.width, 0.8, 0.05);
   EXPECT_NEAR(o.v0, 0.0, 0.01);
+  EXPECT_NEAR(o.height, 2.0, 0.06);
+}
+
+// Merged basement seeds 7004, 7017, 7018: the column's shadow leaves 0.13-0.35 m of the closed
+// leaf seen, narrower than openings.min_width, so no door was found. Seen up to the shadow,
+// it is the door 0.8 m wide, the rest in the shadow.
+TEST(Openings, ClosedLeafSeenNarrowerThanAnOpeningIsStillTheDoor) {
+  MergedDoorWall m = merged_door_wall(false, 63, 47);  // 0.2 m of the leaf seen
+  const std::vector<Opening> os = door_wall_openings(m);
+  ASSERT_EQ(os.size(), 1u);
+  const Opening& o = os[0];
+  EXPECT_EQ(o.kind, "door");
+  EXPECT_NEAR(o.u1, 2.08, 0.05);
+  EXPECT_NEAR(o.width, 0.8, 0.05);
   EXPECT_NEAR(o.height, 2.0, 0.06);
 }
 
@@ -397,6 +413,44 @@ TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
   expect_found_with_its_size(o);
   expect_found_with_its_size(o, "door");
+}
+
+// A merged basement whose window has a fan mounted 2 cm inside it and the vertical pipe
+// before it (seed 7001): the pipe's shadow and the fan leave the halves no edge where they
+// meet, so the refined left half overlapped the right one by a cell and was not joined to
+// it; the window was found as its right 0.47 m. It is one window with its size.
+TEST(OpeningScenes, MergedBasementWindowWithFanBehindItsPipeIsOne) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 7001);
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
+  expect_found_with_its_size(o);
+}
+
+// Seed 7104 scanned at 0.3°: the halves' snapped sides crossed by 3 cells (9 cm), and the
+// window was found as its right 0.54 m. It is one window of the true width (its head
+// 5-6 cm low, as the half's was).
+TEST(OpeningScenes, MergedBasementWindowHalvesCrossingBy9cmAreOne) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 7104, 0.3);
+  bool found = false;
+  for (auto& m : rep["openings"]["matches"])
+    if (m["kind_truth"] == "window" && m["kind_model"] == "window") found = m["width_error_m"].get<double>() <= 0.05;
+  EXPECT_TRUE(found) << rep["openings"].dump(1);
+}
+
+// Seed 7114 scanned at 0.3°: the column's shadow stops under the wall's top, so shadow and
+// door made one floor-reaching rectangle with a head, 1.76 m wide from the wall's end to the
+// closed leaf's seen side, and the leaf gave way to it. The leaf seen up to the shadow belies
+// it: the door is found, and nothing else.
+TEST(OpeningScenes, MergedBasementClosedLeafReplacesTheTooWideDoorAtItsSide) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 7114, 0.3);
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["model"], o["matched"]) << o.dump(1);
+  bool door = false;
+  for (auto& m : o["matches"]) door |= m["kind_truth"] == "door" && m["kind_model"] == "door";
+  EXPECT_TRUE(door) << o.dump(1);
 }
 
 // ScanNet scene0451_01, the default command: two doors 42 cm apart on one wall (true u
