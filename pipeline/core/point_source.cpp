@@ -197,18 +197,23 @@ std::vector<float> SpilledPoints::fetch(const std::vector<std::size_t>& idx) con
   return out;
 }
 
+std::pair<std::array<float, 3>, std::array<float, 3>> bounds_by_pass(const PointSource& src) {
+  std::array<float, 3> lo{}, hi{};
+  bool first = true;
+  src.for_each([&](const PointChunk& c) {
+    for (std::size_t j = 0; j < c.n; ++j) {
+      if (first) lo = hi = {c.xyz[3 * j], c.xyz[3 * j + 1], c.xyz[3 * j + 2]}, first = false;
+      for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], c.xyz[3 * j + k]), hi[k] = std::max(hi[k], c.xyz[3 * j + k]);
+    }
+  });
+  return {lo, hi};
+}
+
 std::pair<std::array<float, 3>, std::array<float, 3>> SpilledPoints::bounds_local() const {
   if (bounds_stale_) {
     // Leveled: the rotated points' bounds, one more pass (inputs that are not z-up only).
-    auto& lo = const_cast<std::array<float, 3>&>(lo_);
-    auto& hi = const_cast<std::array<float, 3>&>(hi_);
-    bool first = true;
-    for_each([&](const PointChunk& c) {
-      for (std::size_t j = 0; j < c.n; ++j) {
-        if (first) lo = hi = {c.xyz[3 * j], c.xyz[3 * j + 1], c.xyz[3 * j + 2]}, first = false;
-        for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], c.xyz[3 * j + k]), hi[k] = std::max(hi[k], c.xyz[3 * j + k]);
-      }
-    });
+    const auto b = bounds_by_pass(*this);
+    const_cast<std::array<float, 3>&>(lo_) = b.first, const_cast<std::array<float, 3>&>(hi_) = b.second;
     bounds_stale_ = false;
   }
   return {lo_, hi_};

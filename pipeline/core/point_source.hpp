@@ -53,6 +53,9 @@ class CloudPoints : public PointSource {
 
 // A job's points, which ingest may level: a rotation set later is applied to every point as
 // it is replayed (rotate_points), bounds included.
+// The bounds of what src replays, by one pass (a rotated source's stored bounds are stale).
+std::pair<std::array<float, 3>, std::array<float, 3>> bounds_by_pass(const PointSource& src);
+
 class RotatablePoints : public PointSource {
  public:
   // model = R · input (rows of R), about the local origin, as ingest levels.

@@ -106,15 +106,8 @@ void ReplayedPoints::for_each(const std::function<void(const PointChunk&)>& f) c
 
 std::pair<std::array<float, 3>, std::array<float, 3>> ReplayedPoints::bounds_local() const {
   if (bounds_stale_) {  // as SpilledPoints: the rotated points' bounds, one more pass
-    auto& lo = const_cast<std::array<float, 3>&>(lo_);
-    auto& hi = const_cast<std::array<float, 3>&>(hi_);
-    bool first = true;
-    for_each([&](const PointChunk& c) {
-      for (std::size_t j = 0; j < c.n; ++j) {
-        if (first) lo = hi = {c.xyz[3 * j], c.xyz[3 * j + 1], c.xyz[3 * j + 2]}, first = false;
-        for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], c.xyz[3 * j + k]), hi[k] = std::max(hi[k], c.xyz[3 * j + k]);
-      }
-    });
+    const auto b = bounds_by_pass(*this);
+    const_cast<std::array<float, 3>&>(lo_) = b.first, const_cast<std::array<float, 3>&>(hi_) = b.second;
     bounds_stale_ = false;
   }
   return {lo_, hi_};
