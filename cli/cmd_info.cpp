@@ -3,24 +3,20 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "cli/inputs.hpp"
 #include "pipeline/core/error.hpp"
 #include "pipeline/io/manifest.hpp"
 
 namespace roomtrace::cli {
 
 Run add_info(CLI::App& app) {
-  struct Args {
-    std::vector<std::string> inputs;
-    std::string manifest, format, columns;
-  };
-  auto a = std::make_shared<Args>();
+  auto a = std::make_shared<InputArgs>();
   CLI::App* sub = app.add_subcommand("info", "Read scans and print their point counts, bounds, origins and attributes as JSON");
-  sub->add_option("inputs", a->inputs, "scan files (PLY, XYZ/PTS/TXT, PCD, 3DTK .3d, LAS, E57: one entry per scan inside)");
-  sub->add_option("--manifest", a->manifest, "scans.json tying scans to origins/poses");
-  sub->add_option("--format", a->format, "force the format of the INPUT files (ply, xyz, pts, pcd, uos, xyz3dtk, las, e57)");
-  sub->add_option("--columns", a->columns, "text formats: column names, e.g. \"x y z r g b label instance\"");
+  add_input_options(sub, *a);
   return [a]() {
     if (a->inputs.empty() && a->manifest.empty()) throw InputError("info: give at least one INPUT file or --manifest");
+    const JobInputs in = job_inputs(*a);
+    a->inputs = in.files, a->manifest = in.manifest;
     std::unique_ptr<io::Manifest> m;
     if (!a->manifest.empty()) m = std::make_unique<io::Manifest>(io::load_manifest(a->manifest));
     io::ReadOptions ro;

@@ -44,7 +44,7 @@ Run add_reconstruct(CLI::App& app) {
     o.job_id = std::filesystem::absolute(a->out).lexically_normal().filename().string();
     if (sub->count("--seed")) o.seed = a->seed, o.voxel.random_seed = o.rht.random_seed = o.ransac.random_seed = a->seed;
     if (sub->count("--memory-mb")) o.memory_mb = a->memory_mb, o.memory_option = "--memory-mb";
-    const JobInputs in{a->in.inputs, a->in.manifest, a->in.format, a->in.columns};
+    const JobInputs in = job_inputs(a->in);
     // The input's points from the headers (what points/s counts); the job itself refuses bad headers.
     std::uint64_t points = 0;
     try {

@@ -188,6 +188,17 @@ TEST(Cli, ReconstructWritesAModelThatEvalScores) {
   EXPECT_EQ(rep["surfaces"]["wall"]["matched"], 4);
   EXPECT_EQ(rep["surfaces"]["wall"]["spurious"], 0);
   EXPECT_LT(rep["surfaces"]["max_offset_cm"].get<double>(), 2.0);
+  // The scene's folder is its scans.json; a folder without one is refused, naming it.
+  r = run("reconstruct " + dir + " -o " + dir + "/out_folder", true);
+  ASSERT_EQ(r.code, 0) << r.out;
+  std::ifstream inf(dir + "/out_folder/model.json");
+  EXPECT_EQ(nlohmann::json::parse(inf)["rooms"][0]["surfaces"].size(), 6u);
+  r = run("reconstruct " + dir + "/out -o " + dir + "/bad", true);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find(dir + "/out: a folder without scans.json"), std::string::npos) << r.out;
+  r = run("info " + dir);
+  ASSERT_EQ(r.code, 0);
+  EXPECT_EQ(nlohmann::json::parse(r.out)["scans"].size(), 1u);
   // A scan of a bare floor: the job fails with one line naming what is missing.
   r = run("reconstruct " + std::string(ROOMTRACE_TEST_DATA) + "/invalid/xyz_too_few_columns.xyz -o " + dir + "/bad", true);
   EXPECT_EQ(r.code, 1);
