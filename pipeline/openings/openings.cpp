@@ -56,6 +56,9 @@ const auto kOcc = static_cast<std::uint8_t>(CellLabel::occupied);
 const auto kOccl = static_cast<std::uint8_t>(CellLabel::occluded);
 const auto kEmpty = static_cast<std::uint8_t>(CellLabel::empty);
 const auto kOpening = static_cast<std::uint8_t>(CellLabel::opening);
+// What an empty cell that is no opening becomes: missing data, hidden from a known origin or
+// unobserved when none is known (nobody's ray says it is hidden).
+std::uint8_t missing_label(const SurfaceLabels& s) { return s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved); }
 
 struct WallImages {
   int W = 0, H = 0;
@@ -704,9 +707,9 @@ std::vector<std::vector<ThroughTrim>> through_wall(const OpeningsResult& ops, co
       const Opening& o = ops.walls[wi].openings[oi];
       double lo = o.u0, hi = o.u1;
       for (auto& [a, b] : opposite) {
-        if (a != A.id || !surface.count(b)) continue;
-        const SurfaceLabels& B = *surface[b];
-        if (B.labels.data.empty()) continue;
+        auto bt = surface.find(b);
+        if (a != A.id || bt == surface.end() || bt->second->labels.data.empty()) continue;
+        const SurfaceLabels& B = *bt->second;
         // Per column of the opening (A's cells): is the other face wall there, or its hole?
         const double c = A.grid.cell, cb = B.grid.cell;
         const int x0 = static_cast<int>(std::lround(lo / c)), x1 = static_cast<int>(std::lround(hi / c));
@@ -1196,17 +1199,17 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       // Relabel: every cell of the opening is opening (a closed leaf, a mullion or a fan
       // inside it included), so nothing is inpainted there. What was there is kept until the
       // through-the-wall check (below) has passed it.
-      auto& was = under[wi].emplace_back();
+      auto& was = under[wi].emplace_back();  // kept only where a wall's other face is known
       for (int y = f.y0; y < f.y1; ++y)
         for (int x = f.x0; x < f.x1; ++x) {
           std::uint8_t& l = s.labels.at(x, s.labels.height - 1 - y);
-          was.push_back(l);
+          if (!opposite.empty()) was.push_back(l);
           if (l != static_cast<std::uint8_t>(CellLabel::none)) l = kOpening;
         }
     }
     // Every other empty cell is missing data: the inpainting mask (unobserved when no
     // viewpoint is known: nobody's ray says it is hidden).
-    const std::uint8_t missing = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
+    const std::uint8_t missing = missing_label(s);
     for (auto& l : s.labels.data)
       if (l == kEmpty) l = missing;
     if (!opt.debug_dir.empty()) debug_images(opt.debug_dir, s.id, w, lines, cands, finals);
@@ -1217,7 +1220,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
   for (auto& s : occ.surfaces)
     if (s.kind != "wall")
       for (auto& l : s.labels.data)
-        if (l == kEmpty) l = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
+        if (l == kEmpty) l = missing_label(s);
   // Through the wall: where the other face is seen as wall beside its hole, this face's
   // opening is a shadow (an open leaf's at its hinge): trimmed to the hole, or dropped.
   const std::vector<std::vector<ThroughTrim>> trims = through_wall(res, occ, opposite);
@@ -1230,7 +1233,7 @@ OpeningsResult detect_openings(OcclusionResult& occ, const std::vector<double>& 
       const int y0 = static_cast<int>(std::lround(o.v0 / c)), y1 = static_cast<int>(std::lround(o.v1 / c));
       const bool drop = t->u1 - t->u0 < opt.min_width;
       const int k0 = drop ? x1 : static_cast<int>(std::lround(t->u0 / c)), k1 = drop ? x1 : static_cast<int>(std::lround(t->u1 / c));
-      const std::uint8_t missing = s.blocked.data.empty() ? kOccl : static_cast<std::uint8_t>(CellLabel::unobserved);
+      const std::uint8_t missing = missing_label(s);
       std::size_t i = 0;
       for (int y = y0; y < y1; ++y)
         for (int x = x0; x < x1; ++x, ++i)
