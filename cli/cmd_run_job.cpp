@@ -30,14 +30,16 @@ Run add_run_job(CLI::App& app) {
   auto threads = std::make_shared<int>(0);
   auto memory_mb = std::make_shared<std::uint64_t>(0);
   auto admission = std::make_shared<bool>(false);
+  auto progress_ms = std::make_shared<int>(250);
   CLI::App* sub = app.add_subcommand("run-job", "Run one daemon job folder (used by `roomtrace serve`)");
   sub->group("");  // internal
   sub->add_option("dir", *dir, "job folder")->required();
   sub->add_option("--work", *work, "output folder inside DIR");
   sub->add_option("--threads", *threads, "threads of the pipeline's parallel stages (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--memory-mb", *memory_mb, "the daemon's job_memory_mb: the job's memory budget when its options give none or a larger one");
+  sub->add_option("--progress-interval-ms", *progress_ms, "the shortest time between two progress lines within a stage")->check(CLI::Range(1, 60000));
   sub->add_flag("--admission", *admission, "report each memory estimate on stdout and wait for a line on stdin before going on");
-  return [dir, work, threads, memory_mb, admission]() {
+  return [dir, work, threads, memory_mb, admission, progress_ms]() {
     std::signal(SIGTERM, on_term);
     set_job_threads(*threads);
     namespace fs = std::filesystem;
@@ -57,10 +59,10 @@ Run add_run_job(CLI::App& app) {
       // front instead of killed at the limit; a smaller budget of the job's own stays.
       if (*memory_mb > 0 && (o.memory_mb == 0 || o.memory_mb > *memory_mb))
         o.memory_mb = *memory_mb, o.memory_option = "server config job_memory_mb";
-      // The job's percent (job_percent), a few lines a second at most: the pipe is read by the
+      // The job's percent (job_percent), at most one line per --progress-interval-ms (4 a second by default) within a stage: the pipe is read by the
       // daemon's worker, which writes each to the store.
       std::mutex m;
-      ProgressThrottle throttle(0.25);
+      ProgressThrottle throttle(*progress_ms / 1000.0);
       ctx.on_progress = [&](const std::string& stage, double pct) {
         const double total = job_percent(stage, pct);
         std::lock_guard<std::mutex> l(m);

@@ -65,6 +65,7 @@ void ServerConfig::check() const {
   if (workers < 0) bad("workers", std::to_string(workers), "must be >= 0 (0 = one per 2 cores)");
   if (job_threads < 0) bad("job_threads", std::to_string(job_threads), "must be >= 0 (0 = all cores)");
   if (job_nice < 0 || job_nice > 19) bad("job_nice", std::to_string(job_nice), "must be 0-19 (0 = the daemon's own priority)");
+  if (progress_interval_ms < 1 || progress_interval_ms > 60000) bad("progress_interval_ms", std::to_string(progress_interval_ms), "must be 1-60000 ms");
   if (io_threads < 1) bad("io_threads", std::to_string(io_threads), "must be >= 1");
   if (max_upload_mb < 1) bad("max_upload_mb", std::to_string(max_upload_mb), "must be >= 1");
   if (max_json_kb < 1) bad("max_json_kb", std::to_string(max_json_kb), "must be >= 1");
@@ -89,7 +90,7 @@ ServerConfig load_config(const std::string& path) {
   if (!path.empty()) j = load_json_file(path);
   const std::string where = path.empty() ? "config" : path;
   JsonFields f(j, where);
-  f.get("listen", c.listen).get("data_dir", c.data_dir).get("workers", c.workers).get("job_threads", c.job_threads).get("job_nice", c.job_nice).get("io_threads", c.io_threads)
+  f.get("listen", c.listen).get("data_dir", c.data_dir).get("workers", c.workers).get("job_threads", c.job_threads).get("job_nice", c.job_nice).get("progress_interval_ms", c.progress_interval_ms).get("io_threads", c.io_threads)
       .get("max_upload_mb", c.max_upload_mb).get("max_json_kb", c.max_json_kb).get("header_limit_kb", c.header_limit_kb)
       .get("max_queue", c.max_queue).get("job_timeout_s", c.job_timeout_s).get("job_memory_mb", c.job_memory_mb)
       .get("read_timeout_s", c.read_timeout_s).get("idle_timeout_s", c.idle_timeout_s)
@@ -127,6 +128,7 @@ ServerConfig load_config(const std::string& path) {
   num("ROOMTRACE_WORKERS", c.workers);
   num("ROOMTRACE_JOB_THREADS", c.job_threads);
   num("ROOMTRACE_JOB_NICE", c.job_nice);
+  num("ROOMTRACE_PROGRESS_INTERVAL_MS", c.progress_interval_ms);
   num("ROOMTRACE_IO_THREADS", c.io_threads);
   num("ROOMTRACE_MAX_UPLOAD_MB", c.max_upload_mb);
   num("ROOMTRACE_MAX_QUEUE", c.max_queue);

@@ -21,6 +21,7 @@ struct ServerConfig {
   int status_cache_ms = 1000;      // ms, the longest a cached job status may lag another daemon's change
   int workers = 0;                 // pipeline processes at once; 0 = one per 2 cores
   int job_threads = 0;             // threads of one job's parallel stages; 0 = all cores
+  int progress_interval_ms = 250;  // ms, the shortest time between two progress updates of a job within a stage
   int job_nice = 10;               // nice value of the job processes (0-19): the daemon's HTTP and queue work keeps the CPU first
   int io_threads = 2;              // HTTP I/O threads
   std::uint64_t max_upload_mb = 4096;   // MiB, one upload or bundle body

@@ -341,7 +341,8 @@ void Runner::run(const Job& j) {
   const bool admission = cfg_.job_memory_mb > 0;
   const int nice_value = cfg_.job_nice;
   const std::string log = (dir / "job.log").string(), dir_s = dir.string(), threads_s = std::to_string(cfg_.job_threads),
-                    memory_s = std::to_string(cfg_.job_memory_mb);
+                    memory_s = std::to_string(cfg_.job_memory_mb),
+                    progress_s = std::to_string(cfg_.progress_interval_ms);
   const int logfd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   const double t0 = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
   const pid_t parent = ::getpid();
@@ -376,6 +377,7 @@ void Runner::run(const Job& j) {
     ::dup2(grantfd[0], 0);
     if (logfd >= 0) ::dup2(logfd, 2);
     const char* argv[] = {binary_.c_str(), "run-job", dir_s.c_str(), "--work", work_name.c_str(), "--threads", threads_s.c_str(), "--memory-mb", memory_s.c_str(),
+                          "--progress-interval-ms", progress_s.c_str(),
                           admission ? "--admission" : nullptr, nullptr};
     ::execv(binary_.c_str(), const_cast<char* const*>(argv));
     ::_exit(127);

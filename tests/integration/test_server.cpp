@@ -642,8 +642,11 @@ TEST(Server, AJobThatDoesNotFitBesideTheRunningOneWaitsInTheQueueThenSucceeds) {
 
 // What a client polling a job sees: the percent only grows, ends at 100, and moves while a
 // stage runs, not only from one stage to the next.
+// At the default 250 ms between updates a stage of the big office shorter than half a second
+// shows one percent on a fast machine (CI: one stage of nine moved); at 20 ms each stage
+// longer than a few polls shows two.
 TEST(Server, ProgressPercentOnlyGrowsAndMovesWithinStages) {
-  Daemon d;
+  Daemon d(json{{"progress_interval_ms", 20}});
   const std::string jid = d.job(d.upload(scenes().big), scenes().big_origin);
   std::vector<std::pair<std::string, double>> seen;
   json j;
@@ -652,7 +655,7 @@ TEST(Server, ProgressPercentOnlyGrowsAndMovesWithinStages) {
     const json p = j.value("progress", json::object());
     if (p.value("stage", json()).is_string()) seen.emplace_back(p["stage"].get<std::string>(), p.value("percent", 0.0));
     if (j["status"] == "successful" || j["status"] == "failed") break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   ASSERT_EQ(j["status"], "successful") << j.dump();
   ASSERT_FALSE(seen.empty());
@@ -816,6 +819,10 @@ TEST(ServerConfig, ExampleConfigLoadsAndEnvironmentOverrides) {
   c.job_nice = 20;
   EXPECT_THROW(c.check(), std::exception);
   c.job_nice = 10;
+  EXPECT_EQ(c.progress_interval_ms, 250);
+  c.progress_interval_ms = 0;
+  EXPECT_THROW(c.check(), std::exception);
+  c.progress_interval_ms = 250;
   setenv("ROOMTRACE_MAX_QUEUE", "many", 1);
   EXPECT_THROW(roomtrace::server::load_config(example), std::exception);
   unsetenv("ROOMTRACE_MAX_QUEUE");
