@@ -94,8 +94,8 @@ void write_ply(const std::string& path, const PointCloud& c, const PlyWriteOptio
 namespace {
 class StreamSink final : public PlyPointSink {
  public:
-  StreamSink(std::FILE* f, bool dbl, std::vector<bool> ints)
-      : f_(f), dbl_(dbl), ints_(std::move(ints)), rec_((dbl ? 24 : 12) + 4 * ints_.size()) {
+  StreamSink(std::FILE* f, bool dbl, std::vector<PlyColumn> cols) : f_(f), dbl_(dbl), cols_(std::move(cols)), rec_(dbl ? 24 : 12) {
+    for (auto& c : cols_) rec_ += type_bytes(c.type);
     for (auto& b : buf_) b.resize(kBuf);
   }
   ~StreamSink() override {
@@ -122,15 +122,27 @@ class StreamSink final : public PlyPointSink {
       const float p[3] = {static_cast<float>(w[0]), static_cast<float>(w[1]), static_cast<float>(w[2])};
       std::memcpy(o, p, 12), o += 12;
     }
-    for (std::size_t k = 0; k < ints_.size(); ++k, o += 4) {
-      if (ints_[k]) {
-        const std::int32_t u = static_cast<std::int32_t>(std::lround(v[k]));
-        std::memcpy(o, &u, 4);
+    for (std::size_t k = 0; k < cols_.size(); ++k) {
+      const PlyColumn::Type t = cols_[k].type;
+      if (t == PlyColumn::f32) {
+        std::memcpy(o, &v[k], 4), o += 4;
+        continue;
+      }
+      const long u = std::lround(v[k]);
+      const long hi = t == PlyColumn::u8 ? 255 : t == PlyColumn::u16 ? 65535 : 2147483647L;
+      if (u < (t == PlyColumn::i32 ? -2147483647L - 1 : 0) || u > hi)
+        throw std::logic_error("PLY column " + cols_[k].name + ": " + std::to_string(u) + " does not fit its type");
+      if (t == PlyColumn::u8) *o++ = static_cast<char>(static_cast<std::uint8_t>(u));
+      else if (t == PlyColumn::u16) {
+        const std::uint16_t s = static_cast<std::uint16_t>(u);
+        std::memcpy(o, &s, 2), o += 2;
       } else {
-        std::memcpy(o, &v[k], 4);
+        const std::int32_t s = static_cast<std::int32_t>(u);
+        std::memcpy(o, &s, 4), o += 4;
       }
     }
   }
+  static std::size_t type_bytes(PlyColumn::Type t) { return t == PlyColumn::u8 ? 1 : t == PlyColumn::u16 ? 2 : 4; }
   // Everything handed over is written (and a write error thrown) when this returns.
   void flush() {
     flush_async();
@@ -141,7 +153,7 @@ class StreamSink final : public PlyPointSink {
  private:
   static constexpr std::size_t kBuf = 4u << 20;
   // The full buffer goes to the disk on a thread of its own while the other one fills: the
-  // kernel's copy of ~24 bytes a point overlaps the work that makes the points.
+  // kernel's copy of 16–24 bytes a point overlaps the work that makes the points.
   void flush_async() {
     wait();
     if (!pos_) return;
@@ -161,7 +173,7 @@ class StreamSink final : public PlyPointSink {
   }
   std::FILE* f_;
   bool dbl_;
-  std::vector<bool> ints_;
+  std::vector<PlyColumn> cols_;
   std::size_t rec_;
   std::vector<char> buf_[2];
   int cur_ = 0;
@@ -181,7 +193,7 @@ std::string count_slot(std::size_t n) {
 }
 }  // namespace
 
-std::size_t write_ply_streamed(const std::string& path, const Vec3d& o, const std::vector<std::string>& columns,
+std::size_t write_ply_streamed(const std::string& path, const Vec3d& o, const std::vector<PlyColumn>& columns,
                                const std::function<void(PlyPointSink&)>& produce) {
   const bool dbl = std::fabs(o[0]) > 1e4 || std::fabs(o[1]) > 1e4 || std::fabs(o[2]) > 1e4;
   std::size_t n = 0;
@@ -191,14 +203,13 @@ std::size_t write_ply_streamed(const std::string& path, const Vec3d& o, const st
     h += count_slot(0);
     const char* xt = dbl ? "double" : "float";
     for (const char* ax : {"x", "y", "z"}) h += std::string("property ") + xt + " " + ax + "\n";
-    std::vector<bool> ints;
     for (auto& c : columns) {
-      ints.push_back(is_int_attr(c));
-      h += std::string("property ") + (ints.back() ? "int " : "float ") + c + "\n";
+      const char* t = c.type == PlyColumn::u8 ? "uchar " : c.type == PlyColumn::u16 ? "ushort " : c.type == PlyColumn::i32 ? "int " : "float ";
+      h += std::string("property ") + t + c.name + "\n";
     }
     h += "end_header\n";
     if (std::fwrite(h.data(), 1, h.size(), f) != h.size()) throw std::runtime_error("short write");
-    StreamSink sink(f, dbl, ints);
+    StreamSink sink(f, dbl, columns);
     produce(sink);
     sink.flush();
     n = sink.count();

@@ -16,9 +16,16 @@ struct PlyWriteOptions {
 // nx/ny/nz, label/instance/scan_id/surface/source as int, the rest float). Atomic.
 void write_ply(const std::string& path, const PointCloud& cloud, const PlyWriteOptions& opt = {});
 
+// A column of write_ply_streamed: its PLY type. Values come in as float; the integer types
+// take them rounded, and a value outside the type's range is an error (not wrapped).
+struct PlyColumn {
+  enum Type { u8, u16, i32, f32 };
+  std::string name;
+  Type type = f32;
+};
+
 // A binary PLY written point by point, for clouds too large to hold (the reconstructed
-// cloud): float columns `columns` (int when the name is label/instance/scan_id/surface/
-// source/plane) after x y z. The vertex count, unknown until the end, is patched into a
+// cloud): `columns` after x y z. The vertex count, unknown until the end, is patched into a
 // header slot kept by a padded comment. Atomic like write_ply.
 class PlyPointSink {
  public:
@@ -31,7 +38,7 @@ class PlyPointSink {
   virtual void add_records(const char* records, std::size_t n) = 0;
 };
 // Returns the number of points written.
-std::size_t write_ply_streamed(const std::string& path, const Vec3d& offset, const std::vector<std::string>& columns,
+std::size_t write_ply_streamed(const std::string& path, const Vec3d& offset, const std::vector<PlyColumn>& columns,
                                const std::function<void(PlyPointSink&)>& produce);
 
 }  // namespace roomtrace::io

@@ -484,8 +484,11 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   InpaintSummary isum;
   stage("reconstruct.inpaint", [&] {
     DoorLeaves leaves(ops, occ, oo, all.offset());
-    // Written as the points are made: the reconstructed cloud is about as large as the input.
-    io::write_ply_streamed((fs::path(out_dir) / "reconstructed.ply").string(), all.offset(), {"label", "surface", "source"},
+    // Written as the points are made: the reconstructed cloud is about as large as the input,
+    // so each point takes 16 bytes (float xyz, uchar label and source, ushort surface), not 24.
+    const io::PlyColumn::Type surface_t = occ.surfaces.size() <= 65536 ? io::PlyColumn::u16 : io::PlyColumn::i32;
+    io::write_ply_streamed((fs::path(out_dir) / "reconstructed.ply").string(), all.offset(),
+                           {{"label", io::PlyColumn::u8}, {"surface", surface_t}, {"source", io::PlyColumn::u8}},
                            [&](io::PlyPointSink& out) {
                              const ReconstructRecords records{out.record_bytes(),
                                                               [&](const Vec3d& w, const float* v, char* o) { out.encode(w, v, o); },

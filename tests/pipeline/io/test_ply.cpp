@@ -114,7 +114,7 @@ TEST(Ply, StreamedWriterPatchesTheCountAndMatchesTheWholeCloudWriter) {
   auto& val = c.attribute("weight");
   for (int i = 0; i < 123457; ++i) lab.data[i] = static_cast<float>(i % 3), val.data[i] = 0.25f * i;
   io::write_ply(tmp.file("whole.ply"), c);
-  const std::size_t n = io::write_ply_streamed(tmp.file("streamed.ply"), c.offset(), {"label", "weight"}, [&](io::PlyPointSink& out) {
+  const std::size_t n = io::write_ply_streamed(tmp.file("streamed.ply"), c.offset(), {{"label", io::PlyColumn::i32}, {"weight", io::PlyColumn::f32}}, [&](io::PlyPointSink& out) {
     for (std::size_t i = 0; i < c.size(); ++i) {
       const float v[2] = {lab.data[i], val.data[i]};
       out.add(c.world(i), v);
@@ -127,11 +127,40 @@ TEST(Ply, StreamedWriterPatchesTheCountAndMatchesTheWholeCloudWriter) {
   EXPECT_EQ(a.cloud.find("label")->data, b.cloud.find("label")->data);
   EXPECT_EQ(a.cloud.find("weight")->data, b.cloud.find("weight")->data);
   // Nothing written: a header promising no points, not the placeholder's.
-  io::write_ply_streamed(tmp.file("empty.ply"), {0, 0, 0}, {"label"}, [](io::PlyPointSink&) {});
+  io::write_ply_streamed(tmp.file("empty.ply"), {0, 0, 0}, {{"label", io::PlyColumn::u8}}, [](io::PlyPointSink&) {});
   std::ifstream f(tmp.file("empty.ply"));
   std::string text((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("\nelement vertex 0\ncomment"), std::string::npos);
   EXPECT_EQ(text.substr(text.size() - 11), "end_header\n");
+}
+
+// The reconstructed cloud's columns: uchar label and source, ushort surface, 16 bytes a point
+// after float xyz; read back as written, and a value the type cannot hold is refused.
+TEST(Ply, StreamedWriterSmallIntegerColumnsTakeTheirBytesAndReadBack) {
+  rt_test::TempDir tmp;
+  const std::vector<io::PlyColumn> cols = {{"label", io::PlyColumn::u8}, {"surface", io::PlyColumn::u16}, {"source", io::PlyColumn::u8}};
+  const std::size_t n = io::write_ply_streamed(tmp.file("s.ply"), {10, 20, 0}, cols, [&](io::PlyPointSink& out) {
+    EXPECT_EQ(out.record_bytes(), 16u);
+    for (int i = 0; i < 1000; ++i) {
+      const float v[3] = {static_cast<float>(i % 3), static_cast<float>(i * 60), static_cast<float>(i % 2)};
+      out.add({10 + i * 0.01, 20.0, 1.5}, v);
+    }
+  });
+  EXPECT_EQ(n, 1000u);
+  std::ifstream f(tmp.file("s.ply"), std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("property uchar label\nproperty ushort surface\nproperty uchar source\nend_header\n"), std::string::npos);
+  EXPECT_EQ(text.size() - (text.find("end_header\n") + 11), 16u * 1000);
+  io::Scan s = io::read_scan(tmp.file("s.ply"));
+  ASSERT_EQ(s.cloud.size(), 1000u);
+  EXPECT_NEAR(s.cloud.world(999)[0], 19.99, 1e-5);
+  EXPECT_EQ(s.cloud.find("label")->data[998], 2);
+  EXPECT_EQ(s.cloud.find("surface")->data[999], 59940);
+  EXPECT_EQ(s.cloud.find("source")->data[999], 1);
+  EXPECT_THROW(io::write_ply_streamed(tmp.file("bad.ply"), {0, 0, 0}, cols, [&](io::PlyPointSink& out) {
+    const float v[3] = {0, 70000, 0};
+    out.add({0, 0, 0}, v);
+  }), std::runtime_error);  // "…/bad.ply: PLY column surface: 70000 does not fit its type"
 }
 
 TEST(Ply, WriterKeepsMillimetresOfGeoreferencedClouds) {
