@@ -81,6 +81,7 @@ class PointCloud {
 
   std::optional<Vec3d> origin;       // scanner position (world), when known
   std::size_t dropped_nonfinite = 0; // NaN/Inf points skipped while reading
+  std::size_t streamed = 0;          // points a reader handed to ReadOptions::on_points and did not keep
 
  private:
   void set_offset_from(double x, double y, double z);

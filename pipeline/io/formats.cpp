@@ -120,7 +120,7 @@ Scan read_scan(const std::string& path, const ReadOptions& opt) {
   }
   if (s.cloud.dropped_nonfinite > 0)
     s.warnings.push_back(path + ": dropped " + std::to_string(s.cloud.dropped_nonfinite) + " points with NaN/Inf coordinates");
-  if (s.cloud.empty() && !opt.header_only) throw InputError(path + ": no valid points");
+  if (s.cloud.empty() && s.cloud.streamed == 0 && !opt.header_only) throw InputError(path + ": no valid points");
   return s;
 }
 

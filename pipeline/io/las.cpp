@@ -72,7 +72,7 @@ PointCloud read_las(std::FILE* f, const std::string& name, const ReadOptions& op
                    " bytes) but only " + std::to_string(*left) + " bytes follow the header");
   if (opt.on_header) opt.on_header(count);
   if (opt.header_only) return cloud;
-  cloud.reserve(r.reserve_hint(count, rec_len));
+  if (!opt.on_points) cloud.reserve(r.reserve_hint(count, rec_len));
 
   const std::size_t batch = std::max<std::size_t>(1, (1u << 20) / rec_len);
   std::uint64_t k = 0;
@@ -95,6 +95,7 @@ PointCloud read_las(std::FILE* f, const std::string& name, const ReadOptions& op
     }
     r.consume(have * rec_len);
     k += have;
+    hand_on_points(cloud, opt);
   }
   return cloud;
 }

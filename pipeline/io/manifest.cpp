@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -165,19 +166,43 @@ void for_each_input(const std::vector<std::string>& files, const Manifest* manif
     // Scanner-frame points are read on their own offset, then moved into the shared one.
     const bool may_transform = scale != 1.0 || e.frame == "scanner";
     o.offset = may_transform ? std::nullopt : offset;
+    const bool scanner = e.frame == "scanner";
+    std::string fmt = o.format.empty() ? detect_format(e.file) : o.format;
+    for (auto& ch : fmt) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    const double sc = fmt == "uos" || fmt == "xyz3dtk" ? 1.0 : scale;  // the 3DTK reader makes them metres
+    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d t = Eigen::Vector3d::Zero();
+    if (scanner) {
+      R = Eigen::Quaterniond(e.quat_wxyz[0], e.quat_wxyz[1], e.quat_wxyz[2], e.quat_wxyz[3]).toRotationMatrix();
+      t = Eigen::Vector3d(e.position->data()) * scale;
+    }
+    auto move = [&](const Vec3d& w) { Eigen::Vector3d p = R * (Eigen::Vector3d(w[0], w[1], w[2]) * sc) + t; return Vec3d{p.x(), p.y(), p.z()}; };
+    // Streamed: each window moved into the shared frame and offset as the whole scan is below.
+    PointCloud moved;
+    if (base.on_points) {
+      o.on_points = [&](const float* xyz, std::size_t n, const Vec3d& at) {
+        if (sc == 1.0 && !scanner && (!offset || at == *offset)) return base.on_points(xyz, n, at);
+        if (offset && !moved.has_offset()) moved.set_offset(*offset);
+        for (std::size_t i = 0; i < n; ++i) {
+          const Vec3d w = move(Vec3d{at[0] + xyz[3 * i], at[1] + xyz[3 * i + 1], at[2] + xyz[3 * i + 2]});
+          moved.add_world(w[0], w[1], w[2]);
+        }
+        base.on_points(moved.xyz().data(), n, moved.offset());
+        moved.truncate(0);
+      };
+    }
+    if (base.on_open) base.on_open(e.file);
     std::vector<Scan> read = read_scans(e.file, o);
     if (read.size() > 1 && (e.position || e.origin))
       throw InputError(e.file + ": holds " + std::to_string(read.size()) +
                        " scans; a manifest pose or origin needs one of them selected (\"scan\": index or guid)");
     for (Scan& s : read) {
-      const bool tdtk = s.format == "uos" || s.format == "xyz3dtk";  // the reader made them metres
-      const double sc = tdtk ? 1.0 : scale;
-      const bool scanner = e.frame == "scanner";
-      if (sc != 1.0 || scanner || (offset && s.cloud.offset() != *offset)) {
-        Eigen::Quaterniond q(e.quat_wxyz[0], e.quat_wxyz[1], e.quat_wxyz[2], e.quat_wxyz[3]);
-        const Eigen::Matrix3d R = scanner ? q.toRotationMatrix() : Eigen::Matrix3d::Identity();
-        const Eigen::Vector3d t = scanner ? Eigen::Vector3d(Eigen::Vector3d(e.position->data()) * scale) : Eigen::Vector3d::Zero();
-        auto move = [&](const Vec3d& w) { Eigen::Vector3d p = R * (Eigen::Vector3d(w[0], w[1], w[2]) * sc) + t; return Vec3d{p.x(), p.y(), p.z()}; };
+      if (base.on_points) {
+        hand_on_points(s.cloud, o);  // a reader that does not stream: its points now
+        if (moved.has_offset()) s.cloud.set_offset(moved.offset());
+        if (s.cloud.origin && (sc != 1.0 || scanner)) s.cloud.origin = move(*s.cloud.origin);
+        else if (!s.cloud.origin && scanner) s.cloud.origin = Vec3d{t.x(), t.y(), t.z()};
+      } else if (sc != 1.0 || scanner || (offset && s.cloud.offset() != *offset)) {
         PointCloud c;
         if (offset) c.set_offset(*offset);
         c.reserve(s.cloud.size());

@@ -38,6 +38,10 @@ Manifest load_manifest(const std::string& path);
 // The same, handing each scan to `each` as soon as it is read (a job keeps one scan at a
 // time beside what it has merged, not every scan twice).
 // `progress` (optional) gets the share of the inputs' bytes read so far, 0-1, once per read window.
+// With base.on_points the points are streamed (ReadOptions::on_points), in the job's frame
+// and shared offset, units and poses applied; `each` then gets each scan after its last
+// window, without points (their count in cloud.streamed). base.on_open(path) is called
+// before each input is opened.
 void for_each_input(const std::vector<std::string>& files, const Manifest* manifest, const ReadOptions& base,
                     const std::function<void(Scan&&)>& each, const std::function<void(double)>& progress = {});
 

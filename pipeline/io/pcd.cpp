@@ -188,7 +188,7 @@ PointCloud read_pcd(std::FILE* file, const std::string& name, const ReadOptions&
   }
   if (opt.on_header) opt.on_header(points);
   if (opt.header_only) return cloud;
-  cloud.reserve(r.reserve_hint(points, data == "binary" ? step : data == "ascii" ? 2 * fields.size() : 1));
+  if (!opt.on_points) cloud.reserve(r.reserve_hint(points, data == "binary" ? step : data == "ascii" ? 2 * fields.size() : 1));
 
   if (data == "ascii") {
     std::size_t per = 0;
@@ -222,6 +222,7 @@ PointCloud read_pcd(std::FILE* file, const std::string& name, const ReadOptions&
       }
       r.consume(have * step);
       k += have;
+      hand_on_points(cloud, opt);
     }
     return cloud;
   }

@@ -247,7 +247,7 @@ class PlyReader {
 
     check_fits(e);
     const std::size_t min_bytes = fmt_ == Fmt::ascii ? 2 * np : std::max<std::size_t>(1, e.stride());
-    cloud_.reserve(r_.reserve_hint(e.count, min_bytes));
+    if (!opt_.on_points) cloud_.reserve(r_.reserve_hint(e.count, min_bytes));
 
     if (fmt_ == Fmt::ascii) {
       std::string_view line;
@@ -335,6 +335,7 @@ class PlyReader {
       cloud_.truncate(before + kept);
       r_.consume(have * stride);
       got_ += have;
+      hand_on_points(cloud_, opt_);
     }
   }
 

@@ -30,7 +30,25 @@ struct ReadOptions {
   bool xyz_only = false;
   // Bytes of this file read so far, called once per read window (1 MiB): the job's progress.
   std::function<void(std::uint64_t bytes)> on_bytes;
+  // Streamed: each window of points read (n points, 3 floats each, local to `offset`) is
+  // handed here and not kept, so a scan is never held whole (the scan comes back without
+  // points, their count in cloud.streamed; other attributes are dropped). Binary PLY, binary
+  // PCD and LAS stream a window (~1 MiB of the file) at a time; the other formats hand their
+  // points on once read. for_each_input hands them on in the job's frame and offset.
+  std::function<void(const float* xyz, std::size_t n, const Vec3d& offset)> on_points;
+  // for_each_input: called with each input's path before it is opened.
+  std::function<void(const std::string& path)> on_open;
 };
+
+// The points a reader holds so far go to opt.on_points (when set) and the cloud keeps none:
+// called by the readers after each window.
+inline void hand_on_points(PointCloud& c, const ReadOptions& opt) {
+  if (!opt.on_points || c.empty()) return;
+  opt.on_points(c.xyz().data(), c.size(), c.offset());
+  c.streamed += c.size();
+  c.truncate(0);
+  for (auto& a : c.attributes_mut()) a.data.clear();
+}
 
 // Known format names: ply, xyz (also .txt/.pts text columns), pts, pcd, uos (3DTK .3d),
 // xyz3dtk (3DTK xyz), las, e57; laz is recognised and refused.

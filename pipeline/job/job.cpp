@@ -253,10 +253,12 @@ SpilledInputs replay_inputs(const JobInputs& a, const Context& ctx) {
   if (!a.manifest.empty()) m = std::make_shared<const io::Manifest>(io::load_manifest(a.manifest));
   io::ReadOptions ro;
   ro.format = a.format, ro.columns = a.columns, ro.xyz_only = true;  // as spill_inputs reads them
-  ReplayedPoints::Reader read = [files = a.files, m, ro](const Context& c, const std::function<void(io::Scan&&)>& each) {
+  ReplayedPoints::Reader read = [files = a.files, m, ro](const Context& c, const ReplayedPoints::Hooks& hooks, const std::function<void(io::Scan&&)>& each) {
     std::function<void(double)> progress;
     if (c.on_progress) progress = [&c](double f) { c.progress("io", 100 * f); };
-    io::for_each_input(files, m.get(), ro, each, progress);
+    io::ReadOptions o = ro;
+    o.on_open = hooks.open, o.on_points = hooks.points;
+    io::for_each_input(files, m.get(), o, each, progress);
   };
   r.points = std::make_unique<ReplayedPoints>(read, ctx, [&](const io::Scan& s) {
     for (auto& w : s.warnings) r.warnings.push_back(w);

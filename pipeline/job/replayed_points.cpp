@@ -3,6 +3,11 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <condition_variable>
+#include <deque>
+#include <exception>
+#include <mutex>
+#include <thread>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -12,67 +17,134 @@
 namespace roomtrace {
 
 namespace {
-// Fletcher-like over 64-bit words (b weighs each word by its place): a changed or moved
-// coordinate changes it. A sum per word, no multiply: a few % of a pass's parsing.
-std::uint64_t checksum(const std::vector<float>& xyz) {
+// Fletcher-like over the scan's floats taken as 64-bit words in order (b weighs each word by
+// its place), fed window by window: a changed or moved coordinate changes it. A sum per
+// word, no multiply: a few % of a pass's parsing.
+struct Checksum {
   std::uint64_t a = 0, b = 0;
-  const char* p = reinterpret_cast<const char*>(xyz.data());
-  for (std::size_t i = 0; i < xyz.size() / 2; ++i) {
-    std::uint64_t w;
-    std::memcpy(&w, p + 8 * i, 8);
-    a += w, b += a;
+  bool half = false;  // a float waits for its word's upper half
+  std::uint32_t low = 0;
+  void word(std::uint64_t w) { a += w, b += a; }
+  void add(const float* p, std::size_t floats) {
+    std::size_t i = 0;
+    if (half && floats) {
+      std::uint32_t hi;
+      std::memcpy(&hi, p, 4);
+      word(low | (static_cast<std::uint64_t>(hi) << 32)), half = false, i = 1;
+    }
+    for (; i + 1 < floats; i += 2) {
+      std::uint64_t w;
+      std::memcpy(&w, p + i, 8);
+      word(w);
+    }
+    if (i < floats) std::memcpy(&low, p + i, 4), half = true;
   }
-  if (xyz.size() % 2) {
-    std::uint32_t w;
-    std::memcpy(&w, &xyz.back(), 4);
-    a += w, b += a;
+  std::uint64_t value() const {
+    std::uint64_t A = a, B = b;
+    if (half) A += low, B += A;
+    return A ^ (B * 0x9e3779b97f4a7c15ull);
   }
-  return a ^ (b * 0x9e3779b97f4a7c15ull);
-}
+};
 
 [[noreturn]] void changed(const std::string& file, const std::string& what) {
   throw InputError(file + ": changed since the job first read it (" + what +
                    "); a job re-reads its binary scans at each pass: leave them unchanged until it ends");
 }
+
+struct Stopped {};  // the consumer of a pass gave up: the reading thread unwinds
 }  // namespace
 
-ReplayedPoints::Seen ReplayedPoints::take(io::Scan& s) const {
-  Seen r;
-  r.file = s.file;
-  struct stat st {};
-  if (::stat(s.file.c_str(), &st) != 0) changed(s.file, "it is gone");
-  r.dev = st.st_dev, r.ino = st.st_ino, r.size = static_cast<std::uint64_t>(st.st_size);
-  r.mtime_ns = static_cast<std::int64_t>(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
-  r.ctime_ns = static_cast<std::int64_t>(st.st_ctim.tv_sec) * 1000000000 + st.st_ctim.tv_nsec;
-  r.n = s.cloud.size();
-  r.offset = s.cloud.offset();
-  // Re-based to the first scan's offset exactly as spill_inputs does.
-  const Vec3d& base = have_offset_ ? offset_ : r.offset;
-  const double d[3] = {r.offset[0] - base[0], r.offset[1] - base[1], r.offset[2] - base[2]};
-  std::vector<float>& xyz = s.cloud.xyz_mut();
-  if (d[0] != 0 || d[1] != 0 || d[2] != 0)
-    for (std::size_t i = 0; i < xyz.size(); ++i) xyz[i] = static_cast<float>(xyz[i] + d[i % 3]);
-  r.sum = checksum(xyz);
-  return r;
+void ReplayedPoints::pass(const Context& ctx, Recorded* rec, const std::function<float*()>& take_buffer, const std::function<void(const PointChunk&)>& emit,
+                          const std::function<void(const io::Scan&)>& seen) const {
+  const bool first = rec != nullptr;
+  const std::vector<std::size_t>& starts = first ? rec->starts : starts_;
+  const std::vector<Seen>& scans = first ? rec->scans : scans_;
+  const Vec3d& base = first ? rec->offset : offset_;
+  std::size_t k = 0;      // the scan being read
+  Seen now;               // its identity, this pass
+  Checksum sum;
+  bool opened = false, have_at = false;
+  float* buf = nullptr;   // the chunk being filled
+  std::size_t fill = 0, done = 0;  // points in buf; of this scan handed on
+  auto hand_on = [&] {
+    if (!fill) return;
+    emit(PointChunk{starts[k] + done, fill, static_cast<int>(k), buf});
+    done += fill, fill = 0, buf = nullptr;
+  };
+  Hooks hooks;
+  hooks.open = [&](const std::string& file) {
+    now = Seen{};
+    now.file = file;
+    struct stat st {};
+    if (::stat(file.c_str(), &st) != 0) changed(file, "it is gone");
+    now.dev = st.st_dev, now.ino = st.st_ino, now.size = static_cast<std::uint64_t>(st.st_size);
+    now.mtime_ns = static_cast<std::int64_t>(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
+    now.ctime_ns = static_cast<std::int64_t>(st.st_ctim.tv_sec) * 1000000000 + st.st_ctim.tv_nsec;
+    if (first) {
+      rec->starts.push_back(rec->n);
+    } else {
+      if (k >= scans.size()) changed(file, "more scans than the " + std::to_string(scans.size()) + " first read");
+      const Seen& was = scans[k];
+      if (file != was.file) changed(was.file, "scan " + std::to_string(k) + " now comes from " + file);
+      if (now.dev != was.dev || now.ino != was.ino) changed(was.file, "replaced by another file");
+      if (now.size != was.size) changed(was.file, std::to_string(was.size) + " bytes then, " + std::to_string(now.size) + " now");
+      if (now.mtime_ns != was.mtime_ns || now.ctime_ns != was.ctime_ns) changed(was.file, "written since");
+    }
+    sum = Checksum{}, opened = true, have_at = false, fill = 0, done = 0;
+  };
+  hooks.points = [&](const float* xyz, std::size_t n, const Vec3d& at) {
+    if (!have_at) {
+      now.offset = at, have_at = true;
+      if (first && !rec->have_offset) rec->offset = at, rec->have_offset = true;
+      if (!first && at != scans[k].offset) changed(now.file, "its points differ");
+    }
+    // Re-based to the first scan's offset exactly as spill_inputs does.
+    const double d[3] = {at[0] - base[0], at[1] - base[1], at[2] - base[2]};
+    const bool same = d[0] == 0 && d[1] == 0 && d[2] == 0;
+    while (n) {
+      if (!buf) buf = take_buffer();
+      const std::size_t m = std::min(n, SpilledPoints::kChunk - fill);
+      float* o = buf + 3 * fill;
+      if (same) std::memcpy(o, xyz, 12 * m);
+      else
+        for (std::size_t i = 0; i < 3 * m; ++i) o[i] = static_cast<float>(xyz[i] + d[i % 3]);
+      sum.add(o, 3 * m);
+      xyz += 3 * m, n -= m, fill += m;
+      if (fill == SpilledPoints::kChunk) hand_on();
+    }
+  };
+  read_(ctx, hooks, [&](io::Scan&& s) {
+    if (!opened) changed(s.file, "read without being opened");
+    // Checked before the last chunk goes: a scan of one chunk is refused before any of it is used.
+    now.n = done + fill, now.sum = sum.value();
+    if (first) {
+      if (seen) seen(s);
+      rec->n += now.n;
+      rec->scans.push_back(now);
+    } else {
+      const Seen& was = scans[k];
+      if (now.n != was.n) changed(was.file, std::to_string(was.n) + " points then, " + std::to_string(now.n) + " now");
+      if (now.sum != was.sum) changed(was.file, "its points differ");
+    }
+    hand_on();
+    opened = false;
+    ++k;
+  });
+  if (!first && k != scans.size()) changed(scans[k].file, std::to_string(k) + " scans read, " + std::to_string(scans.size()) + " the first time");
 }
 
 ReplayedPoints::ReplayedPoints(Reader read, const Context& ctx, const std::function<void(const io::Scan&)>& seen) : read_(std::move(read)) {
-  read_(ctx, [&](io::Scan&& s) {
-    if (seen) seen(s);
-    Seen k = take(s);
-    if (!have_offset_) offset_ = k.offset, have_offset_ = true;
-    starts_.push_back(n_);
-    const std::vector<float>& xyz = s.cloud.xyz();
-    for (std::size_t i = 0; i < k.n; ++i)  // as SpilledPoints::add_scan
-      for (int c = 0; c < 3; ++c) {
-        const float v = xyz[3 * i + c];
-        if (n_ == 0 && i == 0) lo_[c] = hi_[c] = v;
-        lo_[c] = std::min(lo_[c], v), hi_[c] = std::max(hi_[c], v);
+  std::vector<float> buf(3 * SpilledPoints::kChunk);
+  Recorded rec;
+  pass(ctx, &rec, [&] { return buf.data(); }, [&](const PointChunk& c) {
+    for (std::size_t i = 0; i < c.n; ++i)  // as SpilledPoints::add_scan
+      for (int a = 0; a < 3; ++a) {
+        const float v = c.xyz[3 * i + a];
+        if (c.first == 0 && i == 0) lo_[a] = hi_[a] = v;
+        lo_[a] = std::min(lo_[a], v), hi_[a] = std::max(hi_[a], v);
       }
-    n_ += k.n;
-    scans_.push_back(std::move(k));
-    s.cloud = PointCloud();
-  });
+  }, seen);
+  offset_ = rec.offset, n_ = rec.n, starts_ = std::move(rec.starts), scans_ = std::move(rec.scans);
 }
 
 void ReplayedPoints::set_rotation(const std::array<std::array<double, 3>, 3>& R) {
@@ -80,28 +152,66 @@ void ReplayedPoints::set_rotation(const std::array<std::array<double, 3>, 3>& R)
 }
 
 void ReplayedPoints::for_each(const std::function<void(const PointChunk&)>& f) const {
-  std::size_t k = 0;
-  read_(Context{}, [&](io::Scan&& s) {
-    if (k >= scans_.size()) changed(s.file, "more scans than the " + std::to_string(scans_.size()) + " first read");
-    const Seen& was = scans_[k];
-    if (s.file != was.file) changed(was.file, "scan " + std::to_string(k) + " now comes from " + s.file);
-    const Seen now = take(s);
-    if (now.dev != was.dev || now.ino != was.ino) changed(was.file, "replaced by another file");
-    if (now.size != was.size) changed(was.file, std::to_string(was.size) + " bytes then, " + std::to_string(now.size) + " now");
-    if (now.mtime_ns != was.mtime_ns || now.ctime_ns != was.ctime_ns) changed(was.file, "written since");
-    if (now.n != was.n) changed(was.file, std::to_string(was.n) + " points then, " + std::to_string(now.n) + " now");
-    if (now.offset != was.offset || now.sum != was.sum) changed(was.file, "its points differ");
-    std::vector<float>& xyz = s.cloud.xyz_mut();
-    for (std::size_t i = 0; i < now.n; i += SpilledPoints::kChunk) {
-      const std::size_t m = std::min(now.n - i, SpilledPoints::kChunk);
-      float* p = xyz.data() + 3 * i;
-      if (rotated_) rotate_points(R_, p, m);
-      f(PointChunk{starts_[k] + i, m, static_cast<int>(k), p});
+  // Three chunk buffers: one being filled by the reading thread, one waiting, one with f.
+  constexpr int kBuffers = 3;
+  std::vector<std::vector<float>> bufs(kBuffers, std::vector<float>(3 * SpilledPoints::kChunk));
+  std::mutex m;
+  std::condition_variable cv;
+  std::vector<float*> free_bufs;
+  for (auto& b : bufs) free_bufs.push_back(b.data());
+  std::deque<PointChunk> full;
+  bool finished = false, stop = false;
+  std::exception_ptr error;
+  std::thread reader([&] {
+    try {
+      pass(Context{}, nullptr, [&] {
+        std::unique_lock<std::mutex> l(m);
+        cv.wait(l, [&] { return stop || !free_bufs.empty(); });
+        if (stop) throw Stopped{};
+        float* b = free_bufs.back();
+        free_bufs.pop_back();
+        return b;
+      }, [&](const PointChunk& c) {
+        if (rotated_) rotate_points(R_, const_cast<float*>(c.xyz), c.n);
+        std::lock_guard<std::mutex> l(m);
+        full.push_back(c);
+        cv.notify_all();
+      }, nullptr);
+    } catch (const Stopped&) {
+    } catch (...) {
+      std::lock_guard<std::mutex> l(m);
+      error = std::current_exception();
     }
-    s.cloud = PointCloud();  // one scan held, not the file's
-    ++k;
+    std::lock_guard<std::mutex> l(m);
+    finished = true;
+    cv.notify_all();
   });
-  if (k != scans_.size()) changed(scans_[k].file, std::to_string(k) + " scans read, " + std::to_string(scans_.size()) + " the first time");
+  try {
+    for (;;) {
+      PointChunk c;
+      {
+        std::unique_lock<std::mutex> l(m);
+        cv.wait(l, [&] { return finished || !full.empty(); });
+        if (full.empty()) break;
+        c = full.front();
+        full.pop_front();
+      }
+      f(c);
+      std::lock_guard<std::mutex> l(m);
+      free_bufs.push_back(const_cast<float*>(c.xyz));
+      cv.notify_all();
+    }
+  } catch (...) {
+    {
+      std::lock_guard<std::mutex> l(m);
+      stop = true;
+      cv.notify_all();
+    }
+    reader.join();
+    throw;
+  }
+  reader.join();
+  if (error) std::rethrow_exception(error);
 }
 
 std::pair<std::array<float, 3>, std::array<float, 3>> ReplayedPoints::bounds_local() const {

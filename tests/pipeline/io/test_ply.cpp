@@ -163,6 +163,30 @@ TEST(Ply, StreamedWriterSmallIntegerColumnsTakeTheirBytesAndReadBack) {
   }), std::runtime_error);  // "…/bad.ply: PLY column surface: 70000 does not fit its type"
 }
 
+// Streamed (ReadOptions::on_points), a binary PLY comes in windows of about 1 MiB of the
+// file, the same floats the whole read gives, and the scan keeps none of them.
+TEST(Ply, StreamedReadHandsOnWindowsAndKeepsNoPoints) {
+  rt_test::TempDir tmp;
+  PointCloud c;
+  for (int i = 0; i < 200000; ++i) c.add_world(500 + i * 0.001, 2.0, -i * 0.0005);
+  c.attribute("intensity");
+  io::write_ply(tmp.file("w.ply"), c);
+  const io::Scan whole = io::read_scan(tmp.file("w.ply"));
+  std::vector<float> got;
+  std::size_t windows = 0, largest = 0;
+  io::ReadOptions o;
+  o.on_points = [&](const float* xyz, std::size_t n, const Vec3d& at) {
+    EXPECT_EQ(at, whole.cloud.offset());
+    got.insert(got.end(), xyz, xyz + 3 * n), ++windows, largest = std::max(largest, n);
+  };
+  const io::Scan s = io::read_scan(tmp.file("w.ply"), o);
+  EXPECT_TRUE(s.cloud.empty());
+  EXPECT_EQ(s.cloud.streamed, 200000u);
+  EXPECT_EQ(got, whole.cloud.xyz());
+  EXPECT_GT(windows, 3u);
+  EXPECT_LE(largest * 16, (1u << 20) + 16);  // 16-byte records: x y z intensity
+}
+
 TEST(Ply, WriterKeepsMillimetresOfGeoreferencedClouds) {
   rt_test::TempDir tmp;
   PointCloud c;
