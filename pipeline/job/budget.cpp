@@ -60,14 +60,14 @@ MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double,
                       " m) needs " + std::to_string(e.grid_bytes >> 20) + " MiB, more than occlusion.max_grid_mb = " + std::to_string(o.max_grid_mb) +
                       "; raise occlusion.voxel or occlusion.max_grid_mb");
   // Occlusion holds the grid and, for scanners outside the room (every storey), a copy grown
-  // by a voxel (OccupancyGrid::dilated): at least two, one more per room once rooms are known.
+  // by a voxel (OccupancyGrid::dilated).
   check_memory(e, b, "the occupancy grid");
   return e;
 }
 
 MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b) {
   for (const RoomModel& r : rooms) e.surface_cells += surface_cells(r, o);
-  e.grid_copies = static_cast<int>(rooms.size()) + 1;
+  e.grid_copies = 2;  // label_occlusion's one grid over every room, and its grown copy
   check_memory(e, b, "the surface grids");
   return e;
 }

@@ -633,9 +633,10 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
   const int nt = thread_count(opt.threads);
   std::vector<RoomPass> rps;
   for (const RoomModel& room : rooms) rps.push_back(start_room(room, scan_origins, opt));
-  // Each room's occupancy grid over its box and its scanners' (a ray from a scanner to a cell
-  // stays inside both), anchored there as when rooms were labelled one at a time: all filled
-  // by the one pass; rooms whose grids share an anchor share one grid.
+  // One occupancy grid over every room's box and its scanners' (a ray from a scanner to a
+  // cell stays inside both), filled by the one pass. A grid per room (each anchored at its own
+  // box, as when rooms were labelled one at a time) cost a storey of 15 rooms 15 bit sets a
+  // point and 15 grids of ~38 MB; one room's grid is anchored as before.
   const bool estimated = std::any_of(rps.begin(), rps.end(), [](const RoomPass& r) { return r.res.summary.origin_estimated; });
   // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
   // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve. The surface
@@ -659,11 +660,9 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     for (auto& o : rp.origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
     const Vector3d pad = Vector3d::Constant(opt.distance + voxel + (rp.need_behind ? opt.see_through : 0.0));
     lo = lo - pad - offv, hi = hi + pad - offv;
-    std::size_t g = 0;
-    while (g < boxes.size() && boxes[g].first != lo) ++g;
-    if (g == boxes.size()) boxes.push_back({lo, hi});
-    boxes[g].second = boxes[g].second.cwiseMax(hi);
-    grid_of.push_back(g);
+    if (boxes.empty()) boxes.push_back({lo, hi});
+    boxes[0].first = boxes[0].first.cwiseMin(lo), boxes[0].second = boxes[0].second.cwiseMax(hi);
+    grid_of.push_back(0);
   }
   ctx.check_cancel();
   std::vector<OccupancyGrid> grids;
