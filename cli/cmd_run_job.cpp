@@ -49,9 +49,8 @@ Run add_run_job(CLI::App& app) {
       const nlohmann::json job = load_json_file((d / "job.json").string());
       JobOptions o;
       read_job_options(job.value("options", nlohmann::json::object()), "options", o);
-      // Daemon jobs still spill (the daemon's sweep of interrupted runs' spill files and its
-      // tests rely on it); replaying their uploads is a next step.
-      o.spill_points = true;
+      // A job's inputs are hard links to its uploads, which nothing writes or removes, so
+      // binary scans are replayed from them like the CLI's; E57 and text uploads spill.
       o.job_id = fs::absolute(d).filename().string();
       Context ctx;
       ctx.cancel = &g_cancel;

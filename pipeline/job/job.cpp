@@ -338,8 +338,9 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   const MemoryBudget budget{opt.memory_mb, opt.memory_option};
   MemoryEstimate promised = check_input_memory(count_job_inputs(in), budget);
   if (on_memory) on_memory(promised.mib(), "inputs");
+  const bool replayed = !opt.spill_points && inputs_replay_fast(in);
   SpilledInputs loaded = stage("io", [&] {
-    return !opt.spill_points && inputs_replay_fast(in) ? replay_inputs(in, ctx) : spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx);
+    return replayed ? replay_inputs(in, ctx) : spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx);
   });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);
@@ -550,7 +551,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   res.model = {{"schema", "roomtrace.model/1"}, {"units", "m"}, {"origin_offset", {off[0], off[1], off[2]}},
                {"frame", frame_json}, {"profile", jprofile},
                {"rooms", jrooms}, {"walls", walls_json(storey)}, {"connections", connections_json(storey)}, {"scanners", storey.scanners}, {"warnings", warnings},
-               {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans},
+               {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans}, {"points_source", replayed ? "replayed" : "spilled"},
                           {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()}, {"peak_rss_mb_by_stage", memory},
                           {"ingest", {{"spacing_m", me.spacing}, {"noise_m", me.noise}, {"neighbourhood_m", me.neighbourhood}, {"extent_m", me.extent},
                                       {"samples", me.samples}, {"seconds", ing.seconds}}},

@@ -79,7 +79,6 @@ void ReplayedPoints::pass(const Context& ctx, Recorded* rec, const std::function
     if (::stat(file.c_str(), &st) != 0) changed(file, "it is gone");
     now.dev = st.st_dev, now.ino = st.st_ino, now.size = static_cast<std::uint64_t>(st.st_size);
     now.mtime_ns = static_cast<std::int64_t>(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
-    now.ctime_ns = static_cast<std::int64_t>(st.st_ctim.tv_sec) * 1000000000 + st.st_ctim.tv_nsec;
     if (first) {
       rec->starts.push_back(rec->n);
     } else {
@@ -88,7 +87,9 @@ void ReplayedPoints::pass(const Context& ctx, Recorded* rec, const std::function
       if (file != was.file) changed(was.file, "scan " + std::to_string(k) + " now comes from " + file);
       if (now.dev != was.dev || now.ino != was.ino) changed(was.file, "replaced by another file");
       if (now.size != was.size) changed(was.file, std::to_string(was.size) + " bytes then, " + std::to_string(now.size) + " now");
-      if (now.mtime_ns != was.mtime_ns || now.ctime_ns != was.ctime_ns) changed(was.file, "written since");
+      // Not the change time: a daemon job's input is a hard link to its upload, and linking
+      // the upload into the next job (or unlinking an old one) changes it, not the points.
+      if (now.mtime_ns != was.mtime_ns) changed(was.file, "written since");
     }
     sum = Checksum{}, opened = true, have_at = false, fill = 0, done = 0;
   };

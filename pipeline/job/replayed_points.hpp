@@ -47,7 +47,7 @@ class ReplayedPoints : public RotatablePoints {
   struct Seen {
     std::string file;
     std::uint64_t dev = 0, ino = 0, size = 0;
-    std::int64_t mtime_ns = 0, ctime_ns = 0;
+    std::int64_t mtime_ns = 0;
     std::size_t n = 0;
     Vec3d offset{0, 0, 0};
     std::uint64_t sum = 0;

@@ -7,6 +7,8 @@
 #   bash tests/bench/bench_rss_curve.sh [build/bin/roomtrace] [rss_curve.json] [docs/rss_curve.png]
 # STEPS="0.15 0.106 0.075 0.053" picks the sizes (storey default 0.15 deg: 25.6 M points);
 # BASELINE=path/to/older/roomtrace also runs an older binary on the smallest size.
+# SCENES=DIR keeps each generated scene in DIR/storey_SEED_STEP and uses one found there
+# (reruns skip synth: the 200 M point scene takes 5 minutes to generate).
 set -euo pipefail
 BIN=${1:-build/bin/roomtrace}
 OUT=${2:-rss_curve.json}
@@ -34,14 +36,18 @@ PY
 }
 baseline=""
 for step in $STEPS; do
-  rm -rf "$T/scene"
-  /usr/bin/time -f "%e %M" -o "$T/synth_time" "$BIN" synth --preset storey --seed "$SEED" --step "$step" -o "$T/scene" 2>&1 | tail -1 >&2
-  echo "synth step $step: $(cat "$T/synth_time") (s, KB)" >&2
-  r=$(run "$BIN" "$T/scene" "$step")
+  scene="$T/scene"
+  [ -n "${SCENES:-}" ] && scene="$SCENES/storey_${SEED}_$step"
+  if [ -z "${SCENES:-}" ] || [ ! -f "$scene/scans.json" ]; then
+    rm -rf "$scene"
+    /usr/bin/time -f "%e %M" -o "$T/synth_time" "$BIN" synth --preset storey --seed "$SEED" --step "$step" -o "$scene" 2>&1 | tail -1 >&2
+    echo "synth step $step: $(cat "$T/synth_time") (s, KB)" >&2
+  fi
+  r=$(run "$BIN" "$scene" "$step")
   echo "$r" >&2
   runs+=("$r")
   if [ -n "${BASELINE:-}" ] && [ -z "$baseline" ]; then
-    baseline=$(run "$BASELINE" "$T/scene" "$step")
+    baseline=$(run "$BASELINE" "$scene" "$step")
     echo "baseline: $baseline" >&2
   fi
   rm -rf "$T/scene" "$T/out"

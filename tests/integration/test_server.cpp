@@ -37,7 +37,7 @@ namespace {
 
 // One scan of a generated office (small) and a larger one that takes a while to reconstruct.
 struct Scenes {
-  std::string dir, small, big;
+  std::string dir, small, big, big_e57;  // big_e57: the big scan as E57, which a job spills
   json small_origin, big_origin;
   Scenes() {
     char tmpl[] = "/tmp/roomtrace-server-scenes-XXXXXX";
@@ -45,7 +45,8 @@ struct Scenes {
     const std::string bin = ROOMTRACE_BIN;
     EXPECT_EQ(sh(bin + " synth --preset office --seed 6 --step 0.3 --cell 0.1 -o " + dir + "/small > /dev/null 2>&1"), 0);
     EXPECT_EQ(sh(bin + " synth --preset office --seed 7 --step 0.12 --cell 0.1 -o " + dir + "/big > /dev/null 2>&1"), 0);
-    small = dir + "/small/scan_000.ply", big = dir + "/big/scan_000.ply";
+    small = dir + "/small/scan_000.ply", big = dir + "/big/scan_000.ply", big_e57 = dir + "/big.e57";
+    EXPECT_EQ(sh(bin + " convert " + big + " -o " + big_e57 + " > /dev/null 2>&1"), 0);
     std::ifstream a(dir + "/small/scans.json"), b(dir + "/big/scans.json");
     small_origin = json::parse(a)["scans"][0]["origin"], big_origin = json::parse(b)["scans"][0]["origin"];
   }
@@ -557,13 +558,13 @@ bool wait_for_file(const std::string& dir, int seconds) {
 }
 }  // namespace
 
-// A job's spilled points (12 bytes a point, OUT/points.spill.tmp) are removed by the job
+// A job's spilled points (E57 and text uploads: 12 bytes a point, OUT/points.spill.tmp) are removed by the job
 // when it ends; a job process killed with -9 cannot, so the daemon does: when such a run
 // ends, and at its start for runs its dead predecessor left.
 TEST(Server, NoSpillFileRemainsAfterAJobOrTheDaemonIsKilledWithNine) {
   auto d = std::make_unique<Daemon>(json{{"workers", 1}});
   const std::string jobs = d->data() + "/d/jobs";
-  const std::string uid = d->upload(scenes().big);
+  const std::string uid = d->upload(scenes().big_e57);  // E57 spills; a PLY upload is replayed
   const std::string j1 = d->job(uid, scenes().big_origin);
   ASSERT_TRUE(wait_for_file(jobs + "/" + j1, 120)) << "the job never spilled its points";
   for (pid_t p : job_processes(d->pid())) ::kill(p, SIGKILL);
@@ -584,6 +585,12 @@ TEST(Server, NoSpillFileRemainsAfterAJobOrTheDaemonIsKilledWithNine) {
   j = d->wait(j2, {"successful", "failed"});
   EXPECT_EQ(j["status"], "successful") << j.dump();
   EXPECT_EQ(spill_files(jobs), std::vector<std::string>{});
+  EXPECT_EQ(d->get("/v1/jobs/" + j2 + "/results").js()["stats"]["points_source"], "spilled");
+
+  // A binary PLY upload is read again from the job's input at each pass: nothing spilled.
+  const std::string j3 = d->job(d->upload(scenes().big), scenes().big_origin);
+  EXPECT_EQ(d->wait(j3, {"successful", "failed"})["status"], "successful");
+  EXPECT_EQ(d->get("/v1/jobs/" + j3 + "/results").js()["stats"]["points_source"], "replayed");
 }
 
 // The stages between a job's grid and surfaces estimates are in no estimate: a job there

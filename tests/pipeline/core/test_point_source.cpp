@@ -184,6 +184,13 @@ TEST(PointSource, ReplayedInputsRefuseAScanChangedBetweenPasses) {
     return std::string(std::istreambuf_iterator<char>(f), {});
   }();
   auto write = [&](const std::string& bytes) { std::ofstream(s1, std::ios::binary | std::ios::trunc) << bytes; };
+  {  // linked into another job's folder and unlinked again (the daemon's uploads): not a change
+    SpilledInputs re = replay_inputs(in);
+    const Seen first = replay_of(*re.points);
+    std::filesystem::create_hard_link(s1, d.file("link.ply"));
+    std::filesystem::remove(d.file("link.ply"));
+    EXPECT_TRUE(same_bits(replay_of(*re.points).xyz, first.xyz));
+  }
   {  // one coordinate's bits changed, same size
     SpilledInputs re = replay_inputs(in);
     replay_of(*re.points);
