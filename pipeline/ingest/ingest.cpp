@@ -159,6 +159,20 @@ std::optional<Pair> pair_along(const Vector3d& d, const std::vector<Sample>& s, 
 
 }  // namespace
 
+std::vector<std::size_t> ingest_sample(std::size_t n, const IngestOptions& opt) {
+  // 20000 for the extent, then the candidate seeds (drawn whether taken or not, as the seed
+  // loop draws them).
+  std::vector<std::size_t> drawn;
+  if (n == 0) return drawn;
+  std::mt19937_64 g(opt.random_seed + 7);
+  std::uniform_int_distribution<std::size_t> u(0, n - 1);
+  for (int i = 0; i < 20000; ++i) drawn.push_back(u(g));
+  std::mt19937_64 rng(opt.random_seed);
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  for (int i = 0; i < 12 * opt.samples; ++i) drawn.push_back(pick(rng));
+  return drawn;
+}
+
 IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<Vec3d>>& origins, const std::string& name,
                            const IngestOptions& opt) {
   opt.check();
@@ -167,17 +181,7 @@ IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<V
   CloudMeasures& m = r.measures;
   m.points = cloud.size();
   if (cloud.size() < 100) throw InputError(name + ": only " + std::to_string(cloud.size()) + " points: too few to hold a room");
-  // The random points drawn below, fetched in one pass: 20000 for the extent, then the
-  // candidate seeds (drawn whether taken or not, as the seed loop draws them).
-  std::vector<std::size_t> drawn;
-  {
-    std::mt19937_64 g(opt.random_seed + 7);
-    std::uniform_int_distribution<std::size_t> u(0, cloud.size() - 1);
-    for (int i = 0; i < 20000; ++i) drawn.push_back(u(g));
-    std::mt19937_64 rng(opt.random_seed);
-    std::uniform_int_distribution<std::size_t> pick(0, cloud.size() - 1);
-    for (int i = 0; i < 12 * opt.samples; ++i) drawn.push_back(pick(rng));
-  }
+  const std::vector<std::size_t> drawn = ingest_sample(cloud.size(), opt);
   std::vector<float> at = cloud.fetch(drawn);
 
   // Extent of the bulk (1-99 % of a sample): far outliers seen through windows do not count.

@@ -67,5 +67,8 @@ IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& 
 // (about the local origin). The origins are leveled here.
 IngestResult ingest_points(const PointSource& points, std::vector<std::optional<Vec3d>>& origins, const std::string& name,
                            const IngestOptions& opt);
+// The indices of the random points ingest_points fetches from a cloud of n points (in the
+// order it draws them): a job that knows n before its first pass can keep them then.
+std::vector<std::size_t> ingest_sample(std::size_t n, const IngestOptions& opt);
 
 }  // namespace roomtrace

@@ -246,7 +246,7 @@ bool inputs_replay_fast(const JobInputs& a) {
   return inputs_replay_fast(a.files, m.get(), a.format);
 }
 
-SpilledInputs replay_inputs(const JobInputs& a, const Context& ctx) {
+SpilledInputs replay_inputs(const JobInputs& a, const Context& ctx, std::vector<std::size_t> keep) {
   SpilledInputs r;
   // The manifest is read once: every pass reads the files it named then.
   std::shared_ptr<const io::Manifest> m;
@@ -264,7 +264,7 @@ SpilledInputs replay_inputs(const JobInputs& a, const Context& ctx) {
     for (auto& w : s.warnings) r.warnings.push_back(w);
     r.origins.push_back(s.cloud.origin);
     r.files.push_back(s.file);
-  });
+  }, std::move(keep));
   return r;
 }
 
@@ -340,7 +340,9 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   if (on_memory) on_memory(promised.mib(), "inputs");
   const bool replayed = !opt.spill_points && inputs_replay_fast(in);
   SpilledInputs loaded = stage("io", [&] {
-    return replayed ? replay_inputs(in, ctx) : spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx);
+    // The binary headers' count is the points' unless some are NaN: then ingest's fetch
+    // misses the kept ones and makes a pass.
+    return replayed ? replay_inputs(in, ctx, ingest_sample(promised.points, opt.ingest)) : spill_inputs(in, (fs::path(out_dir) / "points.spill.tmp").string(), ctx);
   });
   std::vector<std::string> warnings = std::move(loaded.warnings);
   std::vector<std::optional<Vec3d>> scan_origins = std::move(loaded.origins);

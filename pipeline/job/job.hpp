@@ -89,7 +89,8 @@ struct SpilledInputs {
 // Progress of stage "io" (the share of the inputs' bytes read) through ctx.
 SpilledInputs spill_inputs(const JobInputs& in, const std::string& path, const Context& ctx = {});
 // The same points, read again from the inputs at each pass (ReplayedPoints): nothing written.
-SpilledInputs replay_inputs(const JobInputs& in, const Context& ctx = {});
+// The points at the indices `keep` (ingest's sample of the promised count) are kept on the way.
+SpilledInputs replay_inputs(const JobInputs& in, const Context& ctx = {}, std::vector<std::size_t> keep = {});
 // Whether every input replays about as fast as a spill file (binary PLY and PCD, LAS).
 bool inputs_replay_fast(const JobInputs& in);
 // A JSON file; InputError naming the file when it cannot be read or parsed.

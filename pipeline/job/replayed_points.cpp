@@ -134,10 +134,17 @@ void ReplayedPoints::pass(const Context& ctx, Recorded* rec, const std::function
   if (!first && k != scans.size()) changed(scans[k].file, std::to_string(k) + " scans read, " + std::to_string(scans.size()) + " the first time");
 }
 
-ReplayedPoints::ReplayedPoints(Reader read, const Context& ctx, const std::function<void(const io::Scan&)>& seen) : read_(std::move(read)) {
+ReplayedPoints::ReplayedPoints(Reader read, const Context& ctx, const std::function<void(const io::Scan&)>& seen, std::vector<std::size_t> keep)
+    : read_(std::move(read)), kept_idx_(std::move(keep)) {
+  std::sort(kept_idx_.begin(), kept_idx_.end());
+  kept_idx_.erase(std::unique(kept_idx_.begin(), kept_idx_.end()), kept_idx_.end());
+  kept_xyz_.assign(3 * kept_idx_.size(), 0.f);
+  std::size_t kept = 0;  // of kept_idx_ found so far (the passes go in index order)
   std::vector<float> buf(3 * SpilledPoints::kChunk);
   Recorded rec;
   pass(ctx, &rec, [&] { return buf.data(); }, [&](const PointChunk& c) {
+    for (; kept < kept_idx_.size() && kept_idx_[kept] < c.first + c.n; ++kept)
+      std::copy_n(c.xyz + 3 * (kept_idx_[kept] - c.first), 3, &kept_xyz_[3 * kept]);
     for (std::size_t i = 0; i < c.n; ++i)  // as SpilledPoints::add_scan
       for (int a = 0; a < 3; ++a) {
         const float v = c.xyz[3 * i + a];
@@ -146,6 +153,18 @@ ReplayedPoints::ReplayedPoints(Reader read, const Context& ctx, const std::funct
       }
   }, seen);
   offset_ = rec.offset, n_ = rec.n, starts_ = std::move(rec.starts), scans_ = std::move(rec.scans);
+  kept_idx_.resize(kept), kept_xyz_.resize(3 * kept);  // indices past the points read (NaNs dropped) are not kept
+}
+
+std::vector<float> ReplayedPoints::fetch(const std::vector<std::size_t>& idx) const {
+  std::vector<float> out(3 * idx.size());
+  for (std::size_t i = 0; i < idx.size(); ++i) {
+    const auto it = std::lower_bound(kept_idx_.begin(), kept_idx_.end(), idx[i]);
+    if (it == kept_idx_.end() || *it != idx[i]) return PointSource::fetch(idx);
+    std::copy_n(&kept_xyz_[3 * static_cast<std::size_t>(it - kept_idx_.begin())], 3, &out[3 * i]);
+  }
+  if (rotated_) rotate_points(R_, out.data(), idx.size());
+  return out;
 }
 
 void ReplayedPoints::set_rotation(const std::array<std::array<double, 3>, 3>& R) {

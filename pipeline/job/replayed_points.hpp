@@ -27,8 +27,9 @@ class ReplayedPoints : public RotatablePoints {
   // call must give the same scans each time, the files being unchanged.
   using Reader = std::function<void(const Context& ctx, const Hooks& hooks, const std::function<void(io::Scan&&)>& each)>;
   // The first pass (progress through ctx): each scan's count, offset, bounds and checksum are
-  // kept; seen(scan) gets each scan after its points (origins, warnings).
-  ReplayedPoints(Reader read, const Context& ctx, const std::function<void(const io::Scan&)>& seen);
+  // kept; seen(scan) gets each scan after its points (origins, warnings). The points at the
+  // indices `keep` are kept too: a fetch of those alone (ingest's sample) needs no pass.
+  ReplayedPoints(Reader read, const Context& ctx, const std::function<void(const io::Scan&)>& seen, std::vector<std::size_t> keep = {});
   std::size_t size() const override { return n_; }
   const Vec3d& offset() const override { return offset_; }
   const std::vector<std::size_t>& scan_starts() const override { return starts_; }
@@ -42,6 +43,8 @@ class ReplayedPoints : public RotatablePoints {
   void for_each(const std::function<void(const PointChunk&)>& f) const override;
   std::pair<std::array<float, 3>, std::array<float, 3>> bounds_local() const override;
   void set_rotation(const std::array<std::array<double, 3>, 3>& R) override;
+  // From the kept points when every index is one of them, else by a pass.
+  std::vector<float> fetch(const std::vector<std::size_t>& idx) const override;
 
  private:
   struct Seen {
@@ -71,6 +74,8 @@ class ReplayedPoints : public RotatablePoints {
   std::vector<std::size_t> starts_;
   std::vector<Seen> scans_;
   std::array<float, 3> lo_{}, hi_{};
+  std::vector<std::size_t> kept_idx_;  // sorted, unique
+  std::vector<float> kept_xyz_;        // theirs, unrotated
   bool rotated_ = false;
   std::array<std::array<double, 3>, 3> R_{};
   mutable bool bounds_stale_ = false;

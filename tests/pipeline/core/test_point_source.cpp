@@ -143,12 +143,18 @@ TEST(PointSource, ReplayedInputsYieldExactlyTheSpilledPoints) {
   EXPECT_EQ(re.points->size(), sp.points->size());
   EXPECT_EQ(re.points->scan_starts(), sp.points->scan_starts());
   EXPECT_EQ(re.points->offset(), sp.points->offset());
+  const std::vector<std::size_t> idx{0, 1299999, 1300000, 1320010, 1320011, sp.points->size() - 1, 5};
+  // The points of a sample kept by the first pass (ingest's fetch), served without a pass.
+  SpilledInputs kept = replay_inputs(in, {}, {5, 0, 1299999, 1300000, 1320010, 1320011, sp.points->size() - 1, sp.points->size() + 7});
   for (int turn = 0; turn < 2; ++turn) {
     if (turn == 1) {  // leveled: a small tilt about x, as ingest sets it
       const double a = 0.03;
       const std::array<std::array<double, 3>, 3> R{{{1, 0, 0}, {0, std::cos(a), -std::sin(a)}, {0, std::sin(a), std::cos(a)}}};
-      sp.points->set_rotation(R), re.points->set_rotation(R);
+      sp.points->set_rotation(R), re.points->set_rotation(R), kept.points->set_rotation(R);
     }
+    EXPECT_TRUE(same_bits(kept.points->fetch(idx), sp.points->fetch(idx))) << "turn " << turn;
+    const std::vector<std::size_t> more{3, 1299999};  // 3 was not kept: a pass
+    EXPECT_TRUE(same_bits(kept.points->fetch(more), sp.points->fetch(more))) << "turn " << turn;
     const Seen a = replay_of(*sp.points), b = replay_of(*re.points);
     EXPECT_GT(a.chunks.size(), 3u);  // the large scan in more than one chunk
     EXPECT_EQ(b.chunks, a.chunks);
@@ -158,9 +164,13 @@ TEST(PointSource, ReplayedInputsYieldExactlyTheSpilledPoints) {
     const auto [lo_b, hi_b] = re.points->bounds_local();
     EXPECT_EQ(lo_b, lo_a);
     EXPECT_EQ(hi_b, hi_a);
-    const std::vector<std::size_t> idx{0, 1299999, 1300000, 1320010, 1320011, sp.points->size() - 1, 5};
     EXPECT_TRUE(same_bits(re.points->fetch(idx), sp.points->fetch(idx)));
   }
+  // The kept sample is served from memory: with a scan truncated, fetching it still works,
+  // while an index not kept needs a pass, which refuses the changed scan.
+  std::filesystem::resize_file(d.file("s2.ply"), std::filesystem::file_size(d.file("s2.ply")) - 1200);
+  EXPECT_TRUE(same_bits(kept.points->fetch(idx), sp.points->fetch(idx)));
+  EXPECT_THROW(kept.points->fetch({3}), InputError);
 }
 
 // A scan file changed, replaced or truncated after the first pass fails the next pass with
