@@ -27,7 +27,7 @@ struct MemoryEstimate {
   std::uint64_t points = 0;       // all the inputs' (for the message)
   std::uint64_t held_points = 0;  // the largest scan's
   std::uint64_t grid_bytes = 0, surface_cells = 0;
-  int grid_copies = 2;  // one grid per room, all held through the pass, and a grown copy
+  int grid_copies = 2;  // the occupancy grid(s) held through occlusion's pass, and grown copies
   double mib() const;
   std::string describe() const;  // "25600000 points, a 600 x 400 x 150 voxel grid (4.3 MiB), ..."
   std::array<std::int64_t, 3> grid_dims{0, 0, 0};
@@ -57,6 +57,7 @@ MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double,
 
 // With the rooms found: their surface grids' cells (occlusion.cell) added to e, checked
 // before the occlusion stage makes them.
-MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, const OcclusionOptions& o, const MemoryBudget& b);
+MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, bool all_origins_known, const OcclusionOptions& o,
+                                    const MemoryBudget& b);
 
 }  // namespace roomtrace

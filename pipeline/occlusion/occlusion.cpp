@@ -636,7 +636,9 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
   // One occupancy grid over every room's box and its scanners' (a ray from a scanner to a
   // cell stays inside both), filled by the one pass. A grid per room (each anchored at its own
   // box, as when rooms were labelled one at a time) cost a storey of 15 rooms 15 bit sets a
-  // point and 15 grids of ~38 MB; one room's grid is anchored as before.
+  // point and 15 grids of ~38 MB; one room's grid is anchored as before. Without known
+  // origins the voxel follows the spacing (up to 15 cm on a sparse merged cloud) and a shared
+  // lattice moves a room's voxels by that much: there (small clouds) each room keeps its own.
   const bool estimated = std::any_of(rps.begin(), rps.end(), [](const RoomPass& r) { return r.res.summary.origin_estimated; });
   // A virtual viewpoint's rays meet sparse clouds (a mapping system's 5-7 cm) through voxels
   // no finer than the spacing: at 2 cm a shelf sampled every 6 cm is a sieve. The surface
@@ -660,11 +662,15 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     for (auto& o : rp.origins) lo = lo.cwiseMin(v3(o)), hi = hi.cwiseMax(v3(o));
     const Vector3d pad = Vector3d::Constant(opt.distance + voxel + (rp.need_behind ? opt.see_through : 0.0));
     lo = lo - pad - offv, hi = hi + pad - offv;
-    if (boxes.empty()) boxes.push_back({lo, hi});
-    boxes[0].first = boxes[0].first.cwiseMin(lo), boxes[0].second = boxes[0].second.cwiseMax(hi);
-    grid_of.push_back(0);
+    std::size_t g = 0;
+    if (estimated)
+      while (g < boxes.size() && boxes[g].first != lo) ++g;
+    if (g == boxes.size()) boxes.push_back({lo, hi});
+    boxes[g].first = boxes[g].first.cwiseMin(lo), boxes[g].second = boxes[g].second.cwiseMax(hi);
+    grid_of.push_back(g);
   }
   ctx.check_cancel();
+  for (RoomPass& rp : rps) rp.res.summary.grids = static_cast<int>(boxes.size());
   std::vector<OccupancyGrid> grids;
   for (auto& [lo, hi] : boxes) grids.push_back(OccupancyGrid::empty(voxel, a3(lo), a3(hi), opt.max_grid_mb << 20));
   std::vector<std::optional<OccupancyGrid>> grown(grids.size());

@@ -63,6 +63,7 @@ struct SurfaceLabels {
 struct OcclusionSummary {
   std::size_t cells = 0, rays = 0, voxel_steps = 0;
   int scanners = 0;
+  int grids = 0;  // occupancy grids the pass filled: one over every room when origins are known
   bool origin_estimated = false;
   double spacing = 0;  // m, surface per point of the cloud, square-rooted (measured when no origin is known)
   double voxel = 0;    // m, the voxel the rays walked

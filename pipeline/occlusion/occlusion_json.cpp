@@ -8,7 +8,7 @@ json to_json(const SurfaceGrid& g) {
 }
 
 json to_json(const OcclusionSummary& s) {
-  return {{"cells", s.cells}, {"rays", s.rays}, {"voxel_steps", s.voxel_steps}, {"scanners", s.scanners},
+  return {{"cells", s.cells}, {"rays", s.rays}, {"voxel_steps", s.voxel_steps}, {"scanners", s.scanners}, {"grids", s.grids},
           {"origin_estimated", s.origin_estimated}, {"spacing_m", s.spacing}, {"voxel_m", s.voxel}, {"seconds", s.seconds}, {"ray_seconds", s.ray_seconds},
           {"voxel_steps_per_s", s.ray_seconds > 0 ? s.voxel_steps / s.ray_seconds : 0.0}};
 }

@@ -190,6 +190,13 @@ TEST(Occlusion, RoomsLabelledInOnePassAsOneAtATime) {
   }
   EXPECT_EQ(label_at(surface(both[0], "R1.W1"), {1.5, 0, 1.5}), CellLabel::occluded);  // behind the screen
   EXPECT_EQ(label_at(surface(both[1], "R2.W1"), {5.2, 0, 1.0}), CellLabel::empty);     // the second room's hole
+  // Scanners known (one is enough): one grid for both rooms. Without any origin
+  // (voxels as coarse as the spacing) each room keeps the grid anchored at its own box.
+  EXPECT_EQ(both[0].summary.grids, 1);
+  const std::vector<OcclusionResult> one = label_occlusion(CloudPoints(all), {r1, r2}, {Vec3d{2, 2.5, 1.5}, std::nullopt}, {});
+  EXPECT_EQ(one[0].summary.grids, 1);
+  const std::vector<OcclusionResult> none = label_occlusion(CloudPoints(all), {r1, r2}, {std::nullopt, std::nullopt}, {});
+  EXPECT_EQ(none[0].summary.grids, 2);
 }
 
 TEST(Occlusion, CellsOutsideTheFieldOfViewAreNotEmpty) {
