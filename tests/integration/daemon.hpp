@@ -55,6 +55,15 @@ struct Response {
   json js() const { return json::parse(body, nullptr, false); }
 };
 
+// Removes a test's folder when it goes out of scope.
+struct RemoveAtEnd {
+  std::string path;
+  ~RemoveAtEnd() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+
 class Daemon {
  public:
   // Daemons sharing one data folder need a tag each (their config and log files).
@@ -71,7 +80,10 @@ class Daemon {
   }
   ~Daemon() {
     stop(SIGKILL);
-    if (owns_) fs::remove_all(data_);
+    std::error_code ec;
+    if (owns_) fs::remove_all(data_, ec);
+    fs::remove(data_ + tag_ + ".config.json", ec);  // beside the data folder: not removed with it
+    for (int k = 1; k <= starts_; ++k) fs::remove(data_ + tag_ + ".log." + std::to_string(k), ec);
   }
   void start() {
     const std::string cfg = data_ + tag_ + ".config.json";

@@ -283,6 +283,7 @@ void three_daemons_one_queue(int njobs, const std::vector<Kill>& kills, bool ran
 
   char tmpl[] = "/tmp/roomtrace-pg-root-XXXXXX";
   const std::string root = mkdtemp(tmpl);
+  const RemoveAtEnd remove_root{root};
   const json cfg = {{"workers", 1}, {"store", url}, {"lease_s", lease}};
   std::vector<std::unique_ptr<Daemon>> d;
   for (int k = 0; k < 3; ++k) d.push_back(std::make_unique<Daemon>(cfg, root, "." + std::to_string(k)));
@@ -412,6 +413,7 @@ TEST(PgServer, PausedDaemonLosesItsLeaseAndItsLateWritesAreRefused) {
   Inputs in(1, 0.15, 7);
   char tmpl[] = "/tmp/roomtrace-pg-root-XXXXXX";
   const std::string root = mkdtemp(tmpl);
+  const RemoveAtEnd remove_root{root};
   const json cfg = {{"workers", 1}, {"store", url}, {"lease_s", 2}};
   Daemon a(cfg, root, ".a"), b(cfg, root, ".b");
   const std::string jid = a.job(a.upload(in.ply[0]), in.origin[0]);

@@ -33,7 +33,8 @@ struct Reports {
   }
 };
 const std::string& office() {  // one generated office, shared by the tests
-  static rt_test::TempDir* tmp = new rt_test::TempDir;
+  static rt_test::TempDir tmp_dir;  // removed at exit (a leaked one left a folder per test process)
+  static rt_test::TempDir* tmp = &tmp_dir;
   static const std::string dir = [] {
     SynthOptions so;
     so.preset = "office", so.seed = 31, so.step_deg = 0.4;
