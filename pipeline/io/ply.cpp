@@ -280,7 +280,9 @@ class PlyReader {
       for (got_ = 0; got_ < e.count; ++got_) {
         binary_record(e, vals);
         push(vals.data());
+        if ((got_ & 0xffff) == 0xffff) hand_on_points(cloud_, opt_);  // streamed: windows of 65,536 points
       }
+      hand_on_points(cloud_, opt_);
       return;
     }
     // Hot path: fixed-size records decoded straight into the arrays, no per-point dispatch

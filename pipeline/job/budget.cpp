@@ -65,12 +65,12 @@ MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double,
   return e;
 }
 
-MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, bool all_origins_known, const OcclusionOptions& o,
+MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, bool origins_known, const OcclusionOptions& o,
                                     const MemoryBudget& b) {
   for (const RoomModel& r : rooms) e.surface_cells += surface_cells(r, o);
-  // label_occlusion's one grid over every room, and its grown copy; without known origins a
+  // label_occlusion's one grid over every room, and its grown copy; with no scanner known a
   // grid per room (as before 2026-12-21) and a grown copy.
-  e.grid_copies = all_origins_known ? 2 : static_cast<int>(rooms.size()) + 1;
+  e.grid_copies = origins_known ? 2 : static_cast<int>(rooms.size()) + 1;
   check_memory(e, b, "the surface grids");
   return e;
 }

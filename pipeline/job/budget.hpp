@@ -57,7 +57,7 @@ MemoryEstimate check_grid_memory(MemoryEstimate points, const std::array<double,
 
 // With the rooms found: their surface grids' cells (occlusion.cell) added to e, checked
 // before the occlusion stage makes them.
-MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, bool all_origins_known, const OcclusionOptions& o,
+MemoryEstimate check_surface_memory(MemoryEstimate e, const std::vector<RoomModel>& rooms, bool origins_known, const OcclusionOptions& o,
                                     const MemoryBudget& b);
 
 }  // namespace roomtrace

@@ -402,7 +402,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   for (auto& w : pr.summary.warnings) warnings.push_back(w);
   Storey storey = stage("room", [&] { return build_storey(cloud, pr, scan_origins, opt.room); });
   for (auto& w : storey.summary.warnings) warnings.push_back(w);
-  const MemoryEstimate planned = check_surface_memory(mem, storey.rooms, std::all_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); }),
+  // label_occlusion keeps a grid per room only when no scanner is known (its rooms' origins estimated).
+  const MemoryEstimate planned = check_surface_memory(mem, storey.rooms, std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); }),
                                                       opt.occlusion, budget);
   if (on_memory) on_memory(planned.mib(), "surfaces");
   // Every room's surfaces, labelled with every scanner (rays pass through doors), from one

@@ -99,6 +99,9 @@ void ReplayedPoints::pass(const Context& ctx, Recorded* rec, const std::function
       if (first && !rec->have_offset) rec->offset = at, rec->have_offset = true;
       if (!first && at != scans[k].offset) changed(now.file, "its points differ");
     }
+    // More points than the first read found: refused before they go (they would have indices
+    // of the next scan).
+    if (!first && done + fill + n > scans[k].n) changed(now.file, "more than the " + std::to_string(scans[k].n) + " points first read");
     // Re-based to the first scan's offset exactly as spill_inputs does.
     const double d[3] = {at[0] - base[0], at[1] - base[1], at[2] - base[2]};
     const bool same = d[0] == 0 && d[1] == 0 && d[2] == 0;

@@ -210,6 +210,17 @@ TEST(PointSource, ReplayedInputsRefuseAScanChangedBetweenPasses) {
     fails_naming(*re.points, s1);
   }
   write(original);
+  {  // the NaN point made a real one (same size) and the old modification time put back: one
+     // point more than the first read found
+    SpilledInputs re = replay_inputs(in);
+    const auto when = std::filesystem::last_write_time(s1);
+    std::string b = original;
+    b.replace(b.size() - 12, 12, original.substr(original.size() - 24, 12));
+    write(b);
+    std::filesystem::last_write_time(s1, when);
+    fails_naming(*re.points, s1);
+  }
+  write(original);
   {  // truncated
     SpilledInputs re = replay_inputs(in);
     write(original.substr(0, original.size() - 12 * 100));

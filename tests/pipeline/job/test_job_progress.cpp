@@ -96,6 +96,13 @@ TEST(JobBudget, TheEstimateFollowsPointsGridAndCellsAndTheGridLimitIsCheckedUpFr
     EXPECT_NE(std::string(e.what()).find("voxel occupancy grid"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("more than the memory budget of 1000 MiB (server config job_memory_mb)"), std::string::npos) << e.what();
   }
+  // The surfaces' estimate: one grid and its grown copy when a scanner is known (occlusion's
+  // one grid over every room), a grid per room and a grown copy when none is.
+  oc.max_grid_mb = 4096;
+  const std::vector<RoomModel> rooms(15);
+  const MemoryBudget none{0, "memory_mb"};
+  EXPECT_EQ(check_surface_memory(g, rooms, true, oc, none).grid_copies, 2);
+  EXPECT_EQ(check_surface_memory(g, rooms, false, oc, none).grid_copies, 16);
 }
 
 // Every stage the job runs is placed in the job's percent, in pipeline order, and the long
