@@ -2,7 +2,6 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
-#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -11,6 +10,7 @@
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/json_schema.hpp"
 #include "pipeline/io/byte_reader.hpp"
+#include "pipeline/io/parse_util.hpp"
 
 namespace roomtrace::io {
 namespace fs = std::filesystem;
@@ -167,8 +167,8 @@ void for_each_input(const std::vector<std::string>& files, const Manifest* manif
     const bool may_transform = scale != 1.0 || e.frame == "scanner";
     o.offset = may_transform ? std::nullopt : offset;
     const bool scanner = e.frame == "scanner";
-    std::string fmt = o.format.empty() ? detect_format(e.file) : o.format;
-    for (auto& ch : fmt) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    const std::string fmt = o.format.empty() ? detect_format(e.file) : lower(o.format);
+    o.format = fmt;  // detected once: read_scans need not read the file's head again
     const double sc = fmt == "uos" || fmt == "xyz3dtk" ? 1.0 : scale;  // the 3DTK reader makes them metres
     Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
     Eigen::Vector3d t = Eigen::Vector3d::Zero();

@@ -12,13 +12,15 @@
 
 namespace roomtrace::io {
 namespace {
-enum class Kind { u8, i32, f32 };
+using Kind = PlyColumn::Type;
 struct Col {
   const Attribute* a;
   int comp;
   std::string name;
   Kind kind;
 };
+// The PLY header's type name, with its trailing space.
+const char* type_name(Kind t) { return t == Kind::u8 ? "uchar " : t == Kind::u16 ? "ushort " : t == Kind::i32 ? "int " : "float "; }
 bool is_int_attr(const std::string& n) {
   return n == "label" || n == "instance" || n == "scan_id" || n == "surface" || n == "source" || n == "plane";
 }
@@ -46,7 +48,7 @@ void write_ply(const std::string& path, const PointCloud& c, const PlyWriteOptio
     const char* xt = dbl ? "double" : "float";
     for (const char* ax : {"x", "y", "z"}) h += std::string("property ") + xt + " " + ax + "\n";
     for (auto& col : cols)
-      h += std::string("property ") + (col.kind == Kind::u8 ? "uchar " : col.kind == Kind::i32 ? "int " : "float ") + col.name + "\n";
+      h += std::string("property ") + type_name(col.kind) + col.name + "\n";
     h += "end_header\n";
     std::fwrite(h.data(), 1, h.size(), f);
     std::vector<char> buf;
@@ -203,10 +205,7 @@ std::size_t write_ply_streamed(const std::string& path, const Vec3d& o, const st
     h += count_slot(0);
     const char* xt = dbl ? "double" : "float";
     for (const char* ax : {"x", "y", "z"}) h += std::string("property ") + xt + " " + ax + "\n";
-    for (auto& c : columns) {
-      const char* t = c.type == PlyColumn::u8 ? "uchar " : c.type == PlyColumn::u16 ? "ushort " : c.type == PlyColumn::i32 ? "int " : "float ";
-      h += std::string("property ") + t + c.name + "\n";
-    }
+    for (auto& c : columns) h += std::string("property ") + type_name(c.type) + c.name + "\n";
     h += "end_header\n";
     if (std::fwrite(h.data(), 1, h.size(), f) != h.size()) throw std::runtime_error("short write");
     StreamSink sink(f, dbl, columns);

@@ -392,8 +392,8 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     }
   }
   promised.points = std::max<std::uint64_t>(promised.points, n_in);
-  MemoryEstimate mem = check_grid_memory(promised, ing.measures.extent,
-                                         std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); }), opt.occlusion, budget);
+  const bool origins_known = std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); });
+  MemoryEstimate mem = check_grid_memory(promised, ing.measures.extent, origins_known, opt.occlusion, budget);
   if (on_memory) on_memory(mem.mib(), "grid");
   PointCloud cloud = stage("preprocess.voxel", [&] { return reduced_cloud(all, voxel_reduce_stream(all, opt.voxel, ctx)); });
   const bool rht = opt.method == "rht";
@@ -403,8 +403,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   Storey storey = stage("room", [&] { return build_storey(cloud, pr, scan_origins, opt.room); });
   for (auto& w : storey.summary.warnings) warnings.push_back(w);
   // label_occlusion keeps a grid per room only when no scanner is known (its rooms' origins estimated).
-  const MemoryEstimate planned = check_surface_memory(mem, storey.rooms, std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); }),
-                                                      opt.occlusion, budget);
+  const MemoryEstimate planned = check_surface_memory(mem, storey.rooms, origins_known, opt.occlusion, budget);
   if (on_memory) on_memory(planned.mib(), "surfaces");
   // Every room's surfaces, labelled with every scanner (rays pass through doors), from one
   // pass over the points, which also samples them for the surfaces' spread (inpainting).
