@@ -220,7 +220,7 @@ std::pair<std::array<float, 3>, std::array<float, 3>> SpilledPoints::bounds_loca
 }
 
 void for_each_near(const PointSource& src, const std::vector<float>& seeds, double cell,
-                   const std::function<void(std::uint32_t, const float*)>& f) {
+                   const std::function<void(std::uint32_t, const float*)>& f, const std::function<void(const PointChunk&)>& also) {
   const double inv = 1 / cell;
   auto key = [&](const float* p, int dx, int dy, int dz) {
     auto c = [&](float v, int d) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * inv)) + d + (1 << 20)) & 0x1fffff; };
@@ -255,6 +255,7 @@ void for_each_near(const PointSource& src, const std::vector<float>& seeds, doub
     for (const auto& h : hits)
       for (const auto& [j, seeds_here] : h)
         for (auto s : *seeds_here) f(s, c.xyz + 3 * j);
+    if (also) also(c);
   });
 }
 

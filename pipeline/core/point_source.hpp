@@ -107,8 +107,9 @@ class SpilledPoints : public RotatablePoints {
 
 // Every point in the 27 cells (edge `cell`, lattice at the local origin) around each seed
 // (3 floats each), in one pass: f(seed, point). A bit filter skips most points far from
-// every seed cheaply.
+// every seed cheaply. also, if given, sees every chunk of the pass (after its lookups).
 void for_each_near(const PointSource& src, const std::vector<float>& seeds, double cell,
-                   const std::function<void(std::uint32_t seed, const float* p)>& f);
+                   const std::function<void(std::uint32_t seed, const float* p)>& f,
+                   const std::function<void(const PointChunk&)>& also = {});
 
 }  // namespace roomtrace

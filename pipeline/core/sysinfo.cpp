@@ -10,6 +10,12 @@ double peak_rss_mb() {
   getrusage(RUSAGE_SELF, &ru);
   return ru.ru_maxrss / 1024.0;  // ru_maxrss is in KiB on Linux
 }
+double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 double now_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }

@@ -48,12 +48,12 @@ std::uint64_t cell_key(const float* p, double inv) {
 
 // Every point within `cell` of a seed: f(seed, point, squared distance), in one pass.
 template <class F>
-void around_seeds(const PointSource& src, const std::vector<float>& seeds, double cell, F&& f) {
+void around_seeds(const PointSource& src, const std::vector<float>& seeds, double cell, F&& f, const std::function<void(const PointChunk&)>& also = {}) {
   for_each_near(src, seeds, cell, [&](std::uint32_t s, const float* r) {
     const float* p = &seeds[3 * s];
     const double d2 = (double(r[0]) - p[0]) * (r[0] - p[0]) + (double(r[1]) - p[1]) * (r[1] - p[1]) + (double(r[2]) - p[2]) * (r[2] - p[2]);
     if (d2 <= cell * cell) f(s, r, d2);
-  });
+  }, also);
 }
 
 // Median of the seeds' nearest-neighbour distances (squared in `best`, 1e300: none found).
@@ -174,7 +174,7 @@ std::vector<std::size_t> ingest_sample(std::size_t n, const IngestOptions& opt) 
 }
 
 IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<Vec3d>>& origins, const std::string& name,
-                           const IngestOptions& opt) {
+                           const IngestOptions& opt, const std::function<void(const PointChunk&)>& also) {
   opt.check();
   const double t0 = now_seconds();
   IngestResult r;
@@ -232,7 +232,7 @@ IngestResult ingest_points(const PointSource& cloud, std::vector<std::optional<V
     around_seeds(cloud, seeds, kLeastNeighbourhood, [&](std::uint32_t s, const float* q, double d2) {
       if (d2 <= 0.05 * 0.05 && d2 > 1e-8 && d2 < best[s]) best[s] = d2;  // nn_spacing(cloud, seeds, 0.05)
       add_near(s, q);
-    });
+    }, also);
     spacing = median_nn(best, found);
   }
   if (!(spacing < 0.03)) spacing = nn_spacing(cloud, seeds, 0.4, found);

@@ -6,6 +6,7 @@
 // units wrong). The job picks the sensor profile from the measures (job.hpp).
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -64,9 +65,10 @@ IngestResult ingest_cloud(PointCloud& cloud, std::vector<std::optional<Vec3d>>& 
 
 // The same over a stream (a few passes: the sampled points, then their neighbourhoods); the
 // points are not touched: when frame.leveled, the caller applies frame.rotation to them
-// (about the local origin). The origins are leveled here.
+// (about the local origin). The origins are leveled here. also, if given, sees every chunk
+// of the first full pass over the points, as they come (a job's voxel reduction rides on it).
 IngestResult ingest_points(const PointSource& points, std::vector<std::optional<Vec3d>>& origins, const std::string& name,
-                           const IngestOptions& opt);
+                           const IngestOptions& opt, const std::function<void(const PointChunk&)>& also = {});
 // The indices of the random points ingest_points fetches from a cloud of n points (in the
 // order it draws them): a job that knows n before its first pass can keep them then.
 std::vector<std::size_t> ingest_sample(std::size_t n, const IngestOptions& opt);

@@ -315,18 +315,19 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   fs::create_directories(out_dir);
   // Every artifact is flushed in one go at the end (a crash before leaves temp names only).
   ArtifactBatch batch(out_dir);
-  json timings = json::object(), memory = json::object();
+  json timings = json::object(), cpu = json::object(), memory = json::object();
   RssSampler rss;
   auto stage = [&](const char* name, auto&& fn) {
     ctx.check_cancel();
     ctx.progress(name, 0);
-    const double t0 = now_seconds();
+    const double t0 = now_seconds(), c0 = cpu_seconds();
     rss.restart();
     auto r = fn();
     // The CLI keeps freed memory in the heap (main.cpp); a stage's large temporaries go
     // back to the system here, so the next stage starts from what is really held.
     malloc_trim(0);
     timings[name] = now_seconds() - t0;
+    cpu[name] = std::round(1000 * (cpu_seconds() - c0)) / 1000;  // over the wall time: how many cores the stage kept busy
     memory[name] = std::round(rss.restart());
     ctx.progress(name, 100);
     return r;
@@ -353,8 +354,18 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   const std::string name = n_scans == 1 ? loaded.files[0] : !in.manifest.empty() ? in.manifest : std::to_string(n_scans) + " scans";
   const std::size_t n_in = all.size();
   // Measure the cloud, level it when it is not z-up, and pick the profile it needs.
+  // The voxel reduction rides on ingest's pass over the points, with the options given: it
+  // is kept when ingest leaves the frame as it is and the profile picked keeps the voxel
+  // options (they are not a profile's), else made again by a pass of its own.
+  std::optional<VoxelReducer> early;
+  early.emplace(all, opt.voxel);
   IngestResult ing = stage("ingest", [&] {
-    IngestResult r = ingest_points(all, scan_origins, name, opt.ingest);
+    const double total = static_cast<double>(std::max<std::size_t>(1, all.size()));
+    IngestResult r = ingest_points(all, scan_origins, name, opt.ingest, [&](const PointChunk& c) {
+      ctx.check_cancel();
+      early->add(c);
+      ctx.progress("ingest", 100.0 * static_cast<double>(c.first + c.n) / total);
+    });
     if (r.frame.leveled) all.set_rotation(r.frame.rotation);  // every later pass sees the leveled points
     return r;
   });
@@ -395,7 +406,10 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   const bool origins_known = std::any_of(scan_origins.begin(), scan_origins.end(), [](auto& o) { return o.has_value(); });
   MemoryEstimate mem = check_grid_memory(promised, ing.measures.extent, origins_known, opt.occlusion, budget);
   if (on_memory) on_memory(mem.mib(), "grid");
-  PointCloud cloud = stage("preprocess.voxel", [&] { return reduced_cloud(all, voxel_reduce_stream(all, opt.voxel, ctx)); });
+  const VoxelOptions& ev = given.voxel;
+  if (ing.frame.leveled || ev.voxel_size != opt.voxel.voxel_size || ev.random_seed != opt.voxel.random_seed || ev.pick != opt.voxel.pick) early.reset();
+  PointCloud cloud = stage("preprocess.voxel", [&] { return reduced_cloud(all, early ? early->finish(ctx) : voxel_reduce_stream(all, opt.voxel, ctx)); });
+  early.reset();
   const bool rht = opt.method == "rht";
   PlanesResult pr = stage(rht ? "planes.rht" : "planes.ransac",
                           [&] { return rht ? detect_planes_rht(cloud, opt.rht, ctx) : detect_planes_ransac(cloud, opt.ransac, ctx); });
@@ -555,7 +569,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
                {"frame", frame_json}, {"profile", jprofile},
                {"rooms", jrooms}, {"walls", walls_json(storey)}, {"connections", connections_json(storey)}, {"scanners", storey.scanners}, {"warnings", warnings},
                {"stats", {{"points_in", n_in}, {"points_used", cloud.size()}, {"scans", n_scans}, {"points_source", replayed ? "replayed" : "spilled"},
-                          {"timings_s", timings}, {"peak_rss_mb", peak_rss_mb()}, {"peak_rss_mb_by_stage", memory},
+                          {"timings_s", timings}, {"cpu_s", cpu}, {"peak_rss_mb", peak_rss_mb()}, {"peak_rss_mb_by_stage", memory},
                           {"ingest", {{"spacing_m", me.spacing}, {"noise_m", me.noise}, {"neighbourhood_m", me.neighbourhood}, {"extent_m", me.extent},
                                       {"samples", me.samples}, {"seconds", ing.seconds}}},
                           {"planes", to_json(pr.summary)}, {"room", to_json(storey.summary)}, {"occlusion", to_json(occ.summary)}, {"openings", to_json(ops)},
@@ -578,6 +592,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
     return 0;
   });
   res.model["stats"]["timings_s"] = timings;
+  res.model["stats"]["cpu_s"] = cpu;
   res.model["stats"]["peak_rss_mb_by_stage"] = memory;
   res.model["stats"]["peak_rss_mb"] = peak_rss_mb();
   write_text_atomic((fs::path(out_dir) / "model.json").string(), res.model.dump(1) + "\n");

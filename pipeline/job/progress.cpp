@@ -8,9 +8,10 @@
 namespace roomtrace {
 namespace {
 // Seconds per stage of the storey benchmark (25.6 M points, 16 scans; README "The storey
-// benchmark"); `large` has the same order with inpainting longer. Shares follow these.
+// benchmark"); `large` has the same order with inpainting longer. Shares follow these. The
+// voxel reduction rides on ingest's pass: its own stage is the sort and merge that follow.
 constexpr std::pair<const char*, double> kStageSeconds[] = {
-    {"io", 1.8},           {"ingest", 1.0},      {"preprocess.voxel", 1.1},   {"planes", 2.4},
+    {"io", 1.8},           {"ingest", 1.9},      {"preprocess.voxel", 0.2},   {"planes", 2.4},
     {"room", 0.8},         {"occlusion.raytrace", 6.3}, {"openings.svm", 1.4}, {"reconstruct.inpaint", 2.0},
     {"export.images", 1.5}, {"export.plan", 0.1}, {"export.glb", 0.1}, {"export.obj", 0.1}, {"export.ifc", 0.1}};
 }  // namespace

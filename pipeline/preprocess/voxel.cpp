@@ -100,17 +100,12 @@ void VoxelOptions::check() const {
     throw OptionError("VoxelOptions.voxel_size = " + std::to_string(voxel_size) + ": must be a positive number of metres");
 }
 
-ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& opt, const Context& ctx) {
-  opt.check();
-  ReducedPoints out;
-  if (src.size() == 0) return out;
-  const auto [lo, hi] = src.bounds_local();
-  const Lattice L = lattice_of(lo, hi, opt.voxel_size);
-  // Block (16^3 voxels, found through a cached map: consecutive points are near each other)
-  // -> a small open-addressing table of its occupied voxels: entry (cell + 1) << 32 | slot.
-  // The blocks are shared among the threads like a checkerboard ((bx + by + bz) mod threads):
-  // every thread reads every point and keeps the voxels of its own blocks, so a voxel's
-  // winner is the one point-order-free choice whatever the threads.
+// Block (16^3 voxels, found through a cached map: consecutive points are near each other)
+// -> a small open-addressing table of its occupied voxels: entry (cell + 1) << 32 | slot.
+// The blocks are shared among the threads like a checkerboard ((bx + by + bz) mod threads):
+// every thread reads every point and keeps the voxels of its own blocks, so a voxel's
+// winner is the one point-order-free choice whatever the threads.
+struct VoxelReducer::State {
   struct Part {
     BlockMap blocks;
     std::vector<std::vector<std::uint64_t>> tables;
@@ -120,9 +115,32 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
     std::vector<float> xyz;
     std::vector<int> scan;
   };
-  const int nt = thread_count(0);
-  std::vector<Part> parts(static_cast<std::size_t>(nt));
-  const std::uint64_t salt = splitmix64(opt.random_seed);
+  Lattice L{};
+  int nt = 1;
+  std::uint64_t salt = 0;
+  std::vector<Part> parts;
+  bool empty = true;
+};
+
+VoxelReducer::VoxelReducer(const PointSource& src, const VoxelOptions& opt) : s_(std::make_unique<State>()) {
+  opt.check();
+  s_->empty = src.size() == 0;
+  if (s_->empty) return;
+  if (src.size() >= (1ull << 32))
+    throw InputError(std::to_string(src.size()) + " points in one job: at most 4,294,967,295 (split the scans over several jobs)");
+  const auto [lo, hi] = src.bounds_local();
+  s_->L = lattice_of(lo, hi, opt.voxel_size);
+  s_->nt = thread_count(0);
+  s_->parts.resize(static_cast<std::size_t>(s_->nt));
+  s_->salt = splitmix64(opt.random_seed);
+}
+VoxelReducer::~VoxelReducer() = default;
+
+void VoxelReducer::add(const PointChunk& c) {
+  if (s_->empty) return;
+  const Lattice& L = s_->L;
+  const int nt = s_->nt;
+  const std::uint64_t salt = s_->salt;
   auto insert = [](std::vector<std::uint64_t>& t, std::uint64_t e) {
     const std::size_t mask = t.size() - 1;
     std::size_t h = ((e >> 32) * 0x9e3779b97f4a7c15ull >> 40) & mask;
@@ -133,74 +151,95 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
   // block coordinates are below 2^21, so their sum fits 32 bits.
   const std::uint32_t nt32 = static_cast<std::uint32_t>(nt);
   const bool pow2 = (nt32 & (nt32 - 1)) == 0;
+  parallel_for(s_->parts.size(), nt, [&](std::size_t me) {
+    State::Part& P = s_->parts[me];
+    std::int64_t v[3];
+    for (std::size_t j = 0; j < c.n; ++j) {
+      const float* p = c.xyz + 3 * j;
+      L.voxel(p, v);
+      if (nt > 1) {
+        const std::uint32_t sum = static_cast<std::uint32_t>((v[0] >> kBlockBits) + (v[1] >> kBlockBits) + (v[2] >> kBlockBits));
+        if ((pow2 ? sum & (nt32 - 1) : sum % nt32) != me) continue;
+      }
+      const std::uint32_t b = P.blocks.id(Lattice::block_key(v));
+      if (b >= P.tables.size()) P.tables.emplace_back(16, 0), P.filled.push_back(0);
+      std::vector<std::uint64_t>& t = P.tables[b];
+      const std::uint64_t cell = static_cast<std::uint64_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
+                                                            ((v[2] & (kBlock - 1)) << (2 * kBlockBits))) + 1;
+      const std::size_t mask = t.size() - 1;
+      std::size_t h = (cell * 0x9e3779b97f4a7c15ull >> 40) & mask;
+      while (t[h] && (t[h] >> 32) != cell) h = (h + 1) & mask;
+      const std::uint64_t i = c.first + j;
+      const std::uint64_t r = splitmix64(salt ^ i);
+      if (t[h]) {
+        const std::uint32_t s = static_cast<std::uint32_t>(t[h]);
+        if (r < P.rank[s]) P.best[s] = i, P.rank[s] = r, std::copy_n(p, 3, &P.xyz[3 * s]), P.scan[s] = c.scan;
+        continue;
+      }
+      const std::uint64_t s = P.best.size();
+      P.best.push_back(i), P.rank.push_back(r), P.xyz.insert(P.xyz.end(), p, p + 3), P.scan.push_back(c.scan);
+      t[h] = cell << 32 | s;
+      if (2 * ++P.filled[b] > t.size()) {
+        std::vector<std::uint64_t> g(2 * t.size(), 0);
+        for (auto e : t)
+          if (e) insert(g, e);
+        t.swap(g);
+      }
+    }
+  });
+}
+
+ReducedPoints VoxelReducer::finish(const Context& ctx) {
+  ReducedPoints out;
+  if (s_->empty) return out;
+  std::vector<State::Part>& parts = s_->parts;
+  // Every kept point in index order: each part's slots sorted, then merged. The sort keys are
+  // (index << 32 | slot), one word each: sorting slots by an indirect index was a cache miss
+  // per comparison. Indices stay below 2^32 (the constructor refuses larger sources).
+  std::vector<std::vector<std::uint64_t>> order(parts.size());
+  parallel_for(parts.size(), s_->nt, [&](std::size_t q) {
+    State::Part& P = parts[q];
+    std::vector<std::vector<std::uint64_t>>().swap(P.tables), P.blocks = BlockMap();
+    std::vector<std::uint64_t>().swap(P.rank);
+    order[q].resize(P.best.size());
+    for (std::size_t s = 0; s < order[q].size(); ++s) order[q][s] = P.best[s] << 32 | s;
+    std::sort(order[q].begin(), order[q].end());
+  });
+  std::size_t kept = 0;
+  for (auto& o : order) kept += o.size();
+  ctx.progress("preprocess.voxel", 50);
+  out.index.reserve(kept), out.xyz.reserve(3 * kept), out.scan.reserve(kept);
+  std::vector<std::size_t> head(parts.size(), 0);
+  const std::size_t every = std::max<std::size_t>(1, kept / 10);
+  for (std::size_t n = 0; n < kept; ++n) {
+    if (n % every == every - 1) ctx.progress("preprocess.voxel", 50 + 50.0 * static_cast<double>(n) / static_cast<double>(kept));
+    std::size_t q = parts.size();
+    for (std::size_t r = 0; r < parts.size(); ++r)
+      if (head[r] < order[r].size() && (q == parts.size() || order[r][head[r]] < order[q][head[q]])) q = r;
+    const State::Part& P = parts[q];
+    const std::uint64_t key = order[q][head[q]++];
+    const std::uint32_t s = static_cast<std::uint32_t>(key);
+    out.index.push_back(key >> 32);
+    out.xyz.insert(out.xyz.end(), &P.xyz[3 * s], &P.xyz[3 * s] + 3);
+    out.scan.push_back(P.scan[s]);
+  }
+  parts.clear();
+  s_->empty = true;  // handed out: a second finish() gives nothing
+  return out;
+}
+
+ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& opt, const Context& ctx) {
+  VoxelReducer r(src, opt);
+  if (src.size() == 0) return {};
   const double total = static_cast<double>(src.size());
   const std::size_t every = std::max<std::size_t>(1, src.size() / 50);  // progress 50 times
   src.for_each([&](const PointChunk& c) {
     ctx.check_cancel();
     for (std::size_t j = c.first % every ? every - c.first % every : 0; j < c.n; j += every)
       ctx.progress("preprocess.voxel", 100.0 * static_cast<double>(c.first + j) / total);
-    parallel_for(parts.size(), nt, [&](std::size_t me) {
-      Part& P = parts[me];
-      std::int64_t v[3];
-      for (std::size_t j = 0; j < c.n; ++j) {
-        const float* p = c.xyz + 3 * j;
-        L.voxel(p, v);
-        if (nt > 1) {
-          const std::uint32_t sum = static_cast<std::uint32_t>((v[0] >> kBlockBits) + (v[1] >> kBlockBits) + (v[2] >> kBlockBits));
-          if ((pow2 ? sum & (nt32 - 1) : sum % nt32) != me) continue;
-        }
-        const std::uint32_t b = P.blocks.id(Lattice::block_key(v));
-        if (b >= P.tables.size()) P.tables.emplace_back(16, 0), P.filled.push_back(0);
-        std::vector<std::uint64_t>& t = P.tables[b];
-        const std::uint64_t cell = static_cast<std::uint64_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
-                                                              ((v[2] & (kBlock - 1)) << (2 * kBlockBits))) + 1;
-        const std::size_t mask = t.size() - 1;
-        std::size_t h = (cell * 0x9e3779b97f4a7c15ull >> 40) & mask;
-        while (t[h] && (t[h] >> 32) != cell) h = (h + 1) & mask;
-        const std::uint64_t i = c.first + j;
-        const std::uint64_t r = splitmix64(salt ^ i);
-        if (t[h]) {
-          const std::uint32_t s = static_cast<std::uint32_t>(t[h]);
-          if (r < P.rank[s]) P.best[s] = i, P.rank[s] = r, std::copy_n(p, 3, &P.xyz[3 * s]), P.scan[s] = c.scan;
-          continue;
-        }
-        const std::uint64_t s = P.best.size();
-        P.best.push_back(i), P.rank.push_back(r), P.xyz.insert(P.xyz.end(), p, p + 3), P.scan.push_back(c.scan);
-        t[h] = cell << 32 | s;
-        if (2 * ++P.filled[b] > t.size()) {
-          std::vector<std::uint64_t> g(2 * t.size(), 0);
-          for (auto e : t)
-            if (e) insert(g, e);
-          t.swap(g);
-        }
-      }
-    });
+    r.add(c);
   });
-  // Every kept point in index order: each part's slots sorted, then merged.
-  std::vector<std::vector<std::uint32_t>> order(parts.size());
-  parallel_for(parts.size(), nt, [&](std::size_t q) {
-    Part& P = parts[q];
-    std::vector<std::vector<std::uint64_t>>().swap(P.tables), P.blocks = BlockMap();
-    std::vector<std::uint64_t>().swap(P.rank);
-    order[q].resize(P.best.size());
-    for (std::size_t s = 0; s < order[q].size(); ++s) order[q][s] = static_cast<std::uint32_t>(s);
-    std::sort(order[q].begin(), order[q].end(), [&](std::uint32_t a, std::uint32_t b) { return P.best[a] < P.best[b]; });
-  });
-  std::size_t kept = 0;
-  for (auto& o : order) kept += o.size();
-  out.index.reserve(kept), out.xyz.reserve(3 * kept), out.scan.reserve(kept);
-  std::vector<std::size_t> head(parts.size(), 0);
-  for (std::size_t n = 0; n < kept; ++n) {
-    std::size_t q = parts.size();
-    for (std::size_t r = 0; r < parts.size(); ++r)
-      if (head[r] < order[r].size() && (q == parts.size() || parts[r].best[order[r][head[r]]] < parts[q].best[order[q][head[q]]])) q = r;
-    const Part& P = parts[q];
-    const std::uint32_t s = order[q][head[q]++];
-    out.index.push_back(P.best[s]);
-    out.xyz.insert(out.xyz.end(), &P.xyz[3 * s], &P.xyz[3 * s] + 3);
-    out.scan.push_back(P.scan[s]);
-  }
-  return out;
+  return r.finish();  // the pass is the stage's progress: the sort and merge are quick
 }
 
 PointCloud reduced_cloud(const PointSource& src, const ReducedPoints& r) {

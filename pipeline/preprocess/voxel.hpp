@@ -3,6 +3,7 @@
 // occupancy grid that the ray tracer walks.
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -29,6 +30,22 @@ struct ReducedPoints {
   std::vector<std::size_t> index;
   std::vector<float> xyz;  // 3 per point, local frame of the source
   std::vector<int> scan;   // the chunk's scan (-1: not known)
+};
+// The same reduction fed chunk by chunk, so that another pass over the points (the job's
+// ingest) can carry it: add() every chunk of one pass over src (on every core), then finish().
+// The lattice is src's bounds at construction.
+class VoxelReducer {
+ public:
+  VoxelReducer(const PointSource& src, const VoxelOptions& opt);
+  ~VoxelReducer();
+  VoxelReducer(const VoxelReducer&) = delete;
+  VoxelReducer& operator=(const VoxelReducer&) = delete;
+  void add(const PointChunk& c);
+  ReducedPoints finish(const Context& ctx = {});  // progress of stage "preprocess.voxel": 50 once sorted, then to 100
+  struct State;
+
+ private:
+  std::unique_ptr<State> s_;
 };
 // Progress (stage "preprocess.voxel", per chunk) and cancellation through ctx.
 ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& opt, const Context& ctx = {});

@@ -203,6 +203,28 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
   // Measured points: near the plane, inside the surface, not in an opening, clutter gone.
   index(pad);
   const Vec3d& off = full.offset();
+  // The same tests as plane_dist and in_surface on the chunks' local coordinates: each
+  // surface's plane and grid axes with the offset folded into their constants (the pass
+  // tests every point against two to four surfaces; a storey's pass makes billions of these).
+  struct Local {
+    double n[4], u[4], v[4];  // dot with (x, y, z, 1); u and v in cells
+    double band;
+    int W, H, stride;
+    const std::uint8_t* lab;
+  };
+  std::vector<Local> loc(ns);
+  for (std::size_t k = 0; k < ns; ++k) {
+    const SurfaceLabels& s = occ.surfaces[k];
+    const auto& g = s.grid;
+    const double d[3] = {off[0] - g.origin[0], off[1] - g.origin[1], off[2] - g.origin[2]};
+    Local& L = loc[k];
+    for (int i = 0; i < 3; ++i) L.n[i] = s.normal[i], L.u[i] = g.u[i] / g.cell, L.v[i] = g.v[i] / g.cell;
+    L.n[3] = s.normal[0] * d[0] + s.normal[1] * d[1] + s.normal[2] * d[2];
+    L.u[3] = (g.u[0] * d[0] + g.u[1] * d[1] + g.u[2] * d[2]) / g.cell;
+    L.v[3] = (g.v[0] * d[0] + g.v[1] * d[1] + g.v[2] * d[2]) / g.cell;
+    L.band = band[k], L.W = g.width, L.H = g.height, L.stride = s.labels.width, L.lab = s.labels.data.data();
+  }
+  const double nx0 = off[0] - x0, ny0 = off[1] - y0;  // plan index of a local point: floor((q + off - x0) / pc) + 1
   // Progress: the measured points' pass 0-30 %, then each surface's inpainting to 100 %.
   const double total = static_cast<double>(std::max<std::size_t>(1, full.size()));
   // The tests run on every core over parts of each chunk; the kept points are then emitted
@@ -242,10 +264,16 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
       out.clear();
       for (std::size_t j = part * per, e = std::min(c.n, (part + 1) * per); j < e; ++j) {
         const float* q = c.xyz + 3 * j;
-        const Vec3d p{off[0] + q[0], off[1] + q[1], off[2] + q[2]};
-        for (auto k : near_of(p)) {
-          std::uint8_t l;
-          if (std::fabs(plane_dist(k, p)) > band[k] || !in_surface(k, p, l)) continue;
+        const double x = q[0], y = q[1], z = q[2];
+        const int pi = static_cast<int>(std::floor((x + nx0) / pc)) + 1, pj = static_cast<int>(std::floor((y + ny0) / pc)) + 1;
+        if (pi < 0 || pj < 0 || pi >= gw || pj >= gh) continue;
+        for (auto k : near[static_cast<std::size_t>(pj) * gw + pi]) {
+          const Local& L = loc[k];
+          if (std::fabs(L.n[0] * x + L.n[1] * y + L.n[2] * z + L.n[3]) > L.band) continue;
+          const double su = L.u[0] * x + L.u[1] * y + L.u[2] * z + L.u[3], sv = L.v[0] * x + L.v[1] * y + L.v[2] * z + L.v[3];
+          if (su < 0 || sv < 0 || su >= L.W || sv >= L.H) continue;
+          const std::uint8_t l = L.lab[static_cast<std::size_t>(L.H - 1 - static_cast<int>(sv)) * L.stride + static_cast<int>(su)];
+          if (l == static_cast<std::uint8_t>(CellLabel::none) || l == static_cast<std::uint8_t>(CellLabel::opening)) continue;
           out.push_back({static_cast<std::uint32_t>(j), k});
         }
       }

@@ -18,7 +18,7 @@ import os
 import sys
 
 # Stats that measure the run, not the model.
-VOLATILE = {"timings_s", "peak_rss_mb", "peak_rss_mb_by_stage", "seconds", "ray_seconds", "voxel_steps_per_s"}
+VOLATILE = {"timings_s", "cpu_s", "peak_rss_mb", "peak_rss_mb_by_stage", "seconds", "ray_seconds", "voxel_steps_per_s"}
 
 
 def strip(x):

@@ -175,6 +175,9 @@ TEST(Cli, ReconstructWritesAModelThatEvalScores) {
   EXPECT_TRUE(m["stats"]["timings_s"].contains("planes.rht"));
   EXPECT_TRUE(m["stats"]["timings_s"].contains("room"));
   EXPECT_TRUE(m["stats"]["timings_s"].contains("occlusion.raytrace"));
+  // CPU seconds per stage, the same stages: plane detection works, so it spends some.
+  EXPECT_EQ(m["stats"]["cpu_s"].size(), m["stats"]["timings_s"].size());
+  EXPECT_GT(m["stats"]["cpu_s"]["planes.rht"].get<double>(), 0.0);
   for (auto& s : m["rooms"][0]["surfaces"]) {
     EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/" + s["labels_image"].get<std::string>())) << s["id"];
     EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/out/surfaces/" + s["id"].get<std::string>() + "_depth.png")) << s["id"];

@@ -225,7 +225,7 @@ TEST(JobSpill, BinaryScansAreReplayedNotSpilledUnlessAsked) {
     nlohmann::json m = run_job(in, o, dir, c).model;
     EXPECT_GE(checked, 1);
     EXPECT_FALSE(std::filesystem::exists(dir + "/points.spill.tmp"));
-    m["stats"].erase("timings_s"), m["stats"].erase("peak_rss_mb"), m["stats"].erase("peak_rss_mb_by_stage");
+    m["stats"].erase("timings_s"), m["stats"].erase("cpu_s"), m["stats"].erase("peak_rss_mb"), m["stats"].erase("peak_rss_mb_by_stage");
     m["stats"]["ingest"].erase("seconds"), m["stats"]["inpaint"].erase("seconds");
     models[spill] = m;
   }

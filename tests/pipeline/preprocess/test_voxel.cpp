@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <random>
@@ -53,6 +54,28 @@ TEST(Voxel, SameSeedSamePointsOtherSeedOthers) {
   EXPECT_EQ(a, b);
   o.random_seed = 99;
   EXPECT_NE(a, voxel_select(c, o));
+}
+
+// The reducer a job's ingest pass feeds: chunks of any size, in any order, give the points
+// one pass over the whole cloud keeps (a voxel's winner depends on the indices alone).
+TEST(Voxel, ReducerFedChunksInAnyOrderKeepsTheSamePoints) {
+  PointCloud c = random_cloud(120000, 2.5, 3);
+  VoxelOptions o;
+  o.voxel_size = 0.1;
+  const std::vector<std::size_t> whole = voxel_select(c, o);
+  const CloudPoints src(c);
+  for (std::size_t step : {std::size_t{1000}, std::size_t{33333}}) {
+    VoxelReducer r(src, o);
+    std::vector<PointChunk> chunks;
+    for (std::size_t a = 0; a < c.size(); a += step) chunks.push_back({a, std::min(step, c.size() - a), -1, c.local(a)});
+    std::reverse(chunks.begin(), chunks.end());
+    for (const PointChunk& k : chunks) r.add(k);
+    const ReducedPoints got = r.finish();
+    EXPECT_EQ(got.index, whole) << step;
+    ASSERT_EQ(got.xyz.size(), 3 * whole.size());
+    for (std::size_t k = 0; k < whole.size(); k += 97) EXPECT_EQ(got.xyz[3 * k], c.local(whole[k])[0]);
+    EXPECT_TRUE(r.finish().index.empty());  // handed out once
+  }
 }
 
 TEST(Voxel, PickIsUniformWithinAVoxel) {
