@@ -117,6 +117,7 @@ Run add_train(CLI::App& app) {
           apply_profile(pick_profile(ing.measures, why), jo, std::max(0.02, ing.measures.spacing));
           scale_to_spacing(ing.measures.spacing, jo);
           scale_to_extent(ing.measures.extent, jo);
+          scale_to_noise(ing.measures.noise, jo);
         }
         PointCloud reduced = voxel_reduce(all, jo.voxel);
         const json truth = load_json_file((dir / "truth.json").string());

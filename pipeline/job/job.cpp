@@ -64,6 +64,10 @@ void apply_rgbd(JobOptions& o) {
   // The sweep rarely reaches the top of a wall: on scene0451_01 the walls end 0.4-0.5 m under
   // the ceiling seen beside them.
   o.room.wall_top_tolerance = 0.6;
+  // Depth noise puts a seen wall's cells a centimetre or two behind its plane: on ScanNet
+  // scene0451_01 recess 1 cm (every cell) gives openings P 0.25 / R 0.14, 2 cm 0.80 / 0.57,
+  // 3 cm 0.86 / 0.86, 4.5 cm 1.00 / 0.86; so no shallower reveal either.
+  o.openings.reveal = o.openings.recess;
 }
 }  // namespace
 
@@ -117,6 +121,15 @@ std::vector<std::string> scale_to_spacing(double s, JobOptions& o) {
   const int mi = std::max(30, static_cast<int>(o.rht.fit.min_inliers * std::min(1.0, std::pow(0.02 / s, 2))));
   if (mi < o.rht.fit.min_inliers) o.rht.fit.min_inliers = o.ransac.fit.min_inliers = mi, set.push_back("rht.fit.min_inliers=" + std::to_string(mi));
   return set;
+}
+
+std::vector<std::string> scale_to_noise(double noise, JobOptions& o) {
+  const double fine = OpeningOptions{}.reveal;
+  if (!(noise < kRgbdNoise) || o.openings.reveal <= fine) return {};
+  o.openings.reveal = fine;
+  char b[48];
+  std::snprintf(b, sizeof b, "openings.reveal=%g", fine);
+  return {b};
 }
 
 std::vector<std::string> scale_to_extent(const std::array<double, 3>& ext, JobOptions& o) {
@@ -382,6 +395,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       std::vector<std::string> set = apply_profile(picked, a, std::max(0.02, ing.measures.spacing));
       for (auto& x : scale_to_spacing(ing.measures.spacing, a)) set.push_back(x);
       for (auto& x : scale_to_extent(ing.measures.extent, a)) set.push_back(x);
+      for (auto& x : scale_to_noise(ing.measures.noise, a)) set.push_back(x);
       read_job_options(given.overrides, "options", a);
       a.profile = "auto", a.method = given.method, a.seed = given.seed, a.debug_images = given.debug_images, a.job_id = given.job_id, a.spill_points = given.spill_points;
       a.voxel.random_seed = given.voxel.random_seed, a.rht.random_seed = given.rht.random_seed, a.ransac.random_seed = given.ransac.random_seed;
@@ -393,7 +407,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       if (picked != "laser" || !set.empty()) {
         std::string w = "profile auto: " + picked + " (" + reason + ")";
         if (!set.empty()) {
-          w += "; grids follow the spacing and extent:";
+          w += "; grids follow the spacing, extent and noise:";
           for (auto& x : set) w += " " + x;
         }
         warnings.push_back(w);

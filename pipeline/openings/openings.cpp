@@ -38,6 +38,7 @@ void OpeningOptions::check() const {
   if (!(min_side_support >= 0 && min_side_support <= 1)) bad("min_side_support", min_side_support, "must be in [0, 1]");
   if (!(door_floor_tolerance >= 0)) bad("door_floor_tolerance", door_floor_tolerance, "must be >= 0");
   if (!(recess > 0)) bad("recess", recess, "must be positive");
+  if (!(reveal > 0) || reveal > recess) bad("reveal", reveal, "must be positive and at most recess");
   if (!(pier > 0)) bad("pier", pier, "must be positive");
   if (!(door_hidden_width >= 0)) bad("door_hidden_width", door_hidden_width, "must be zero or positive");
   if (!(min_head >= 0)) bad("min_head", min_head, "must be zero or positive");
@@ -113,6 +114,31 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
       else if (l == unobs) l = has_blocked && s.blocked.at(x, w.H - 1 - y) ? kOccl : kEmpty;
       eff[i] = l;
     }
+  // No origin known (points filed at their normal's foot): cells between `reveal` and
+  // `recess` deep go with their neighbours, recessed where most of those are recessed or
+  // empty (a reveal, a pane's frame). With origins the same rule moved the heads of windows
+  // 4 cm apart onto one edge position (seminar 203 lost one), so it waits for that.
+  if (w.no_origin && opt.reveal < opt.recess) {
+    std::vector<std::uint8_t> shallow(w.lab.size(), 0);
+    for (std::size_t i = 0; i < w.lab.size(); ++i) shallow[i] = eff[i] == kOcc && w.depth[i] < -opt.reveal;
+    std::vector<std::size_t> turn;
+    for (int y = 0; y < w.H; ++y)
+      for (int x = 0; x < w.W; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * w.W + x;
+        if (!shallow[i]) continue;
+        int n = 0;
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int xx = x + dx, yy = y + dy;
+            if ((dx || dy) && xx >= 0 && yy >= 0 && xx < w.W && yy < w.H) {
+              const std::size_t j = static_cast<std::size_t>(yy) * w.W + xx;
+              n += eff[j] == kEmpty || shallow[j];
+            }
+          }
+        if (n >= 5) turn.push_back(i);
+      }
+    for (std::size_t i : turn) eff[i] = kEmpty;
+  }
   w.lab.swap(eff);
   // The edge image: Canny plus Sobel x/y magnitude of an 8-bit image of the depth, where cells
   // without points sit far below the surface (empty) or halfway (occluded). Occupied cells

@@ -36,6 +36,10 @@ struct OpeningOptions {
   double pier = 0.16;                         // m, a band of plane-measured wall this wide across a rectangle splits it
   double recess = 0.045;                      // m, a cell whose nearest point lies deeper than this behind the wall plane is
                                               // recessed (a window pane), not wall: thinner than occlusion.distance
+  double reveal = 0.01;                       // m, no origin known: a cell between this and `recess` behind the plane is
+                                              // recessed too where 5 of its 8 neighbours are recessed or empty (a reveal, a
+                                              // pane's frame); an edge cell holding a few points just behind stays wall.
+                                              // The RGB-D profile and noisy clouds: = recess (job.cpp)
   int max_positions = 60;                     // distinct line positions per direction and wall (cap: pairs grow quadratically)
   int max_candidates = 20000;                 // per wall, after pruning (the best supported are kept)
   std::string model;                          // SVM file; empty = the model built into the binary

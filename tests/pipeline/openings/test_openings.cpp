@@ -283,6 +283,14 @@ TEST(Openings, ABadModelFileIsAClearError) {
   o = {};
   o.max_width = 0.1;
   EXPECT_THROW(o.check(), OptionError);
+  o = {};
+  o.reveal = 0.05;  // deeper than recess (4.5 cm)
+  try {
+    o.check();
+    FAIL();
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("reveal"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Openings, TrainingIsReproducible) {
@@ -413,6 +421,21 @@ TEST(OpeningScenes, MergedBasementColumnShadowIsNoDoor) {
   EXPECT_EQ(o["in_walls_without_openings"], 0) << o.dump(1);
   expect_found_with_its_size(o);
   expect_found_with_its_size(o, "door");
+}
+
+// A merged basement (seed 7310) whose window's frame and reveal sit 1-4.5 cm behind the wall
+// plane: those cells, read as wall, cut the window to under half its area (not matched);
+// as a reveal among opening-like cells it is found, and the door stays as it was.
+TEST(OpeningScenes, MergedBasementWindowFrameIsRevealNotWall) {
+  rt_test::TempDir tmp;
+  const json rep = merged_scene_report(tmp, "basement", 7310);
+  const json& o = rep["openings"];
+  EXPECT_EQ(o["matched"], o["truth"]) << o.dump(1);
+  EXPECT_EQ(o["model"], o["truth"]) << o.dump(1);
+  for (auto& m : o["matches"]) {
+    EXPECT_EQ(m["kind_model"], m["kind_truth"]) << m.dump();
+    EXPECT_GE(m["iou"].get<double>(), m["kind_truth"] == "door" ? 0.85 : 0.6) << m.dump();
+  }
 }
 
 // A merged basement whose window has a fan mounted 2 cm inside it and the vertical pipe
