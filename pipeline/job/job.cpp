@@ -395,7 +395,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       std::vector<std::string> set = apply_profile(picked, a, std::max(0.02, ing.measures.spacing));
       for (auto& x : scale_to_spacing(ing.measures.spacing, a)) set.push_back(x);
       for (auto& x : scale_to_extent(ing.measures.extent, a)) set.push_back(x);
-      for (auto& x : scale_to_noise(ing.measures.noise, a)) set.push_back(x);
+      const std::vector<std::string> by_noise = scale_to_noise(ing.measures.noise, a);
       read_job_options(given.overrides, "options", a);
       a.profile = "auto", a.method = given.method, a.seed = given.seed, a.debug_images = given.debug_images, a.job_id = given.job_id, a.spill_points = given.spill_points;
       a.voxel.random_seed = given.voxel.random_seed, a.rht.random_seed = given.rht.random_seed, a.ransac.random_seed = given.ransac.random_seed;
@@ -404,11 +404,16 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
       opt = a;
       jprofile["picked"] = picked;
       jprofile["spacing_scaled"] = set;
-      if (picked != "laser" || !set.empty()) {
+      if (!by_noise.empty()) jprofile["noise_scaled"] = by_noise;
+      if (picked != "laser" || !set.empty() || !by_noise.empty()) {
         std::string w = "profile auto: " + picked + " (" + reason + ")";
         if (!set.empty()) {
-          w += "; grids follow the spacing, extent and noise:";
+          w += "; grids follow the spacing and extent:";
           for (auto& x : set) w += " " + x;
+        }
+        if (!by_noise.empty()) {
+          w += "; openings follow the noise:";
+          for (auto& x : by_noise) w += " " + x;
         }
         warnings.push_back(w);
       }
