@@ -453,8 +453,9 @@ void Runner::run(const Job& j) {
         std::lock_guard<std::mutex> l(m_);
         Running& me = running_[j.id];
         me.rss = r;
-        // The voxel and plane stages come between the grid and the surfaces estimates and are
-        // in neither (planes ~430 MiB on the 51 M storey, against its grid estimate of 217): a
+        // The voxel tables (filled during ingest's pass) and the plane stage come before the
+        // surfaces estimate and are in no estimate (planes ~430 MiB on the 51 M storey, against
+        // its grid estimate of 217): a
         // growing job whose resident memory would take the total past the limit is paused
         // (SIGSTOP) until the other jobs are done, never killed.
         if (admission && me.growing) {
