@@ -65,9 +65,9 @@ std::string pick_profile(const CloudMeasures& m, std::string& reason);
 // Surface grids, occupancy voxels and plane patches no finer than the point spacing allows
 // (a wall sampled every 6 cm on a 2 cm grid is a sieve); returns "field=value" of each change.
 std::vector<std::string> scale_to_spacing(double spacing, JobOptions& o);
-// openings.reveal from the measured noise: under the RGB-D profile's 0.45 cm a cell 1 cm
-// behind the wall plane among recessed ones is recessed (a door's reveal seen at a grazing
-// angle; the default), noisier clouds keep the profile's (= recess); returns "field=value" of the change.
+// openings.reveal from the measured noise: under the RGB-D profile's 0.45 cm, where no origin
+// is known, a cell 1 cm behind the wall plane among recessed ones is recessed (a pane's frame,
+// a reveal; the default), noisier clouds keep the profile's (= recess); returns "field=value" of the change.
 std::vector<std::string> scale_to_noise(double noise, JobOptions& o);
 // Plane budget (max_planes) following the footprint (extent in m): a storey has more planes than a room.
 std::vector<std::string> scale_to_extent(const std::array<double, 3>& extent, JobOptions& o);

@@ -119,25 +119,13 @@ WallImages prepare(const SurfaceLabels& s, const OpeningOptions& opt) {
   // empty (a reveal, a pane's frame). With origins the same rule moved the heads of windows
   // 4 cm apart onto one edge position (seminar 203 lost one), so it waits for that.
   if (w.no_origin && opt.reveal < opt.recess) {
-    std::vector<std::uint8_t> shallow(w.lab.size(), 0);
-    for (std::size_t i = 0; i < w.lab.size(); ++i) shallow[i] = eff[i] == kOcc && w.depth[i] < -opt.reveal;
-    std::vector<std::size_t> turn;
+    auto at = [&](int x, int y) { return static_cast<std::size_t>(y) * w.W + x; };
+    auto shallow = [&](int x, int y) { return eff[at(x, y)] == kOcc && w.depth[at(x, y)] < -opt.reveal; };
+    Integral like;  // recessed, empty or shallow, before any cell turns
+    like.build(w.W, w.H, [&](int x, int y) { return eff[at(x, y)] == kEmpty || shallow(x, y) ? 1.0 : 0.0; });
     for (int y = 0; y < w.H; ++y)
-      for (int x = 0; x < w.W; ++x) {
-        const std::size_t i = static_cast<std::size_t>(y) * w.W + x;
-        if (!shallow[i]) continue;
-        int n = 0;
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int xx = x + dx, yy = y + dy;
-            if ((dx || dy) && xx >= 0 && yy >= 0 && xx < w.W && yy < w.H) {
-              const std::size_t j = static_cast<std::size_t>(yy) * w.W + xx;
-              n += eff[j] == kEmpty || shallow[j];
-            }
-          }
-        if (n >= 5) turn.push_back(i);
-      }
-    for (std::size_t i : turn) eff[i] = kEmpty;
+      for (int x = 0; x < w.W; ++x)
+        if (shallow(x, y) && like.sum(x - 1, y - 1, x + 2, y + 2) - 1 >= 5) eff[at(x, y)] = kEmpty;  // - 1: the cell itself
   }
   w.lab.swap(eff);
   // The edge image: Canny plus Sobel x/y magnitude of an 8-bit image of the depth, where cells
