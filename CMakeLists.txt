@@ -22,6 +22,12 @@ if(CCACHE_PROGRAM)
 endif()
 
 add_compile_options(-Wall -Wextra)
+# x86-64-v2 (SSE4.2 and POPCNT, every x86-64 CPU since 2009): floor() becomes one instruction
+# instead of a libm call (the passes take cell indices of every point). No FMA, so every
+# result keeps its bits (the `large` model and reconstructed.ply byte for byte the same).
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64)$")
+  add_compile_options(-march=x86-64-v2)
+endif()
 # Debug runs the whole suite under AddressSanitizer + UBSan; -O1 keeps it several times
 # faster than -O0 with the same checks (the suite generates and scans whole rooms).
 set(CMAKE_CXX_FLAGS_DEBUG "-g -O1" CACHE STRING "Debug flags" FORCE)

@@ -130,7 +130,10 @@ class StreamSink final : public PlyPointSink {
         std::memcpy(o, &v[k], 4), o += 4;
         continue;
       }
-      const long u = std::lround(v[k]);
+      // lround without its libm call for the usual small values (labels, surface ids): in
+      // double, x + 0.5 is exact and truncates to the same integer.
+      const double x = v[k];
+      const long u = std::fabs(x) < 2147483648.0 ? (x >= 0 ? static_cast<long>(x + 0.5) : -static_cast<long>(0.5 - x)) : std::lround(v[k]);
       const long hi = t == PlyColumn::u8 ? 255 : t == PlyColumn::u16 ? 65535 : 2147483647L;
       if (u < (t == PlyColumn::i32 ? -2147483647L - 1 : 0) || u > hi)
         throw std::logic_error("PLY column " + cols_[k].name + ": " + std::to_string(u) + " does not fit its type");

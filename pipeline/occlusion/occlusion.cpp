@@ -772,7 +772,8 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
             if (so) {
               const Vector3d ray = q - **so;
               const double dn = ray.dot(sf.f->n);
-              if (std::fabs(dn) > 1e-6 * ray.norm()) q -= ray * (e / dn);
+              // |dn| > 1e-6 |ray|, squared: no square root per point (a tenth of the pass).
+              if (dn * dn > 1e-12 * ray.squaredNorm()) q -= ray * (e / dn);
             }
             q -= sf.o;
             const int W = sf.f->grid.width, H = sf.f->grid.height;
