@@ -143,18 +143,17 @@ ReplayedPoints::ReplayedPoints(Reader read, const Context& ctx, const std::funct
   kept_idx_.erase(std::unique(kept_idx_.begin(), kept_idx_.end()), kept_idx_.end());
   kept_xyz_.assign(3 * kept_idx_.size(), 0.f);
   std::size_t kept = 0;  // of kept_idx_ found so far (the passes go in index order)
-  std::vector<float> buf(3 * SpilledPoints::kChunk);
   Recorded rec;
-  pass(ctx, &rec, [&] { return buf.data(); }, [&](const PointChunk& c) {
+  stream(ctx, &rec, seen, [&](const PointChunk& c) {
     for (; kept < kept_idx_.size() && kept_idx_[kept] < c.first + c.n; ++kept)
       std::copy_n(c.xyz + 3 * (kept_idx_[kept] - c.first), 3, &kept_xyz_[3 * kept]);
-    for (std::size_t i = 0; i < c.n; ++i)  // as SpilledPoints::add_scan
-      for (int a = 0; a < 3; ++a) {
-        const float v = c.xyz[3 * i + a];
-        if (c.first == 0 && i == 0) lo_[a] = hi_[a] = v;
-        lo_[a] = std::min(lo_[a], v), hi_[a] = std::max(hi_[a], v);
-      }
-  }, seen);
+    if (c.first == 0 && c.n)  // as SpilledPoints::add_scan
+      for (int a = 0; a < 3; ++a) lo_[a] = hi_[a] = c.xyz[a];
+    float lo[3] = {lo_[0], lo_[1], lo_[2]}, hi[3] = {hi_[0], hi_[1], hi_[2]};
+    for (std::size_t i = 0; i < c.n; ++i)
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], c.xyz[3 * i + a]), hi[a] = std::max(hi[a], c.xyz[3 * i + a]);
+    for (int a = 0; a < 3; ++a) lo_[a] = lo[a], hi_[a] = hi[a];
+  });
   offset_ = rec.offset, n_ = rec.n, starts_ = std::move(rec.starts), scans_ = std::move(rec.scans);
   kept_idx_.resize(kept), kept_xyz_.resize(3 * kept);  // indices past the points read (NaNs dropped) are not kept
 }
@@ -174,7 +173,10 @@ void ReplayedPoints::set_rotation(const std::array<std::array<double, 3>, 3>& R)
   R_ = R, rotated_ = true, bounds_stale_ = true;
 }
 
-void ReplayedPoints::for_each(const std::function<void(const PointChunk&)>& f) const {
+void ReplayedPoints::for_each(const std::function<void(const PointChunk&)>& f) const { stream(Context{}, nullptr, nullptr, f); }
+
+void ReplayedPoints::stream(const Context& ctx, Recorded* rec, const std::function<void(const io::Scan&)>& seen,
+                            const std::function<void(const PointChunk&)>& f) const {
   // Three chunk buffers: one being filled by the reading thread, one waiting, one with f.
   constexpr int kBuffers = 3;
   std::vector<std::vector<float>> bufs(kBuffers, std::vector<float>(3 * SpilledPoints::kChunk));
@@ -187,7 +189,7 @@ void ReplayedPoints::for_each(const std::function<void(const PointChunk&)>& f) c
   std::exception_ptr error;
   std::thread reader([&] {
     try {
-      pass(Context{}, nullptr, [&] {
+      pass(ctx, rec, [&] {
         std::unique_lock<std::mutex> l(m);
         cv.wait(l, [&] { return stop || !free_bufs.empty(); });
         if (stop) throw Stopped{};
@@ -195,11 +197,11 @@ void ReplayedPoints::for_each(const std::function<void(const PointChunk&)>& f) c
         free_bufs.pop_back();
         return b;
       }, [&](const PointChunk& c) {
-        if (rotated_) rotate_points(R_, const_cast<float*>(c.xyz), c.n);
+        if (rotated_ && !rec) rotate_points(R_, const_cast<float*>(c.xyz), c.n);
         std::lock_guard<std::mutex> l(m);
         full.push_back(c);
         cv.notify_all();
-      }, nullptr);
+      }, seen);
     } catch (const Stopped&) {
     } catch (...) {
       std::lock_guard<std::mutex> l(m);

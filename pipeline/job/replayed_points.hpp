@@ -29,6 +29,7 @@ class ReplayedPoints : public RotatablePoints {
   // The first pass (progress through ctx): each scan's count, offset, bounds and checksum are
   // kept; seen(scan) gets each scan after its points (origins, warnings). The points at the
   // indices `keep` are kept too: a fetch of those alone (ingest's sample) needs no pass.
+  // That pass reads ahead on a thread of its own, as for_each.
   ReplayedPoints(Reader read, const Context& ctx, const std::function<void(const io::Scan&)>& seen, std::vector<std::size_t> keep = {});
   std::size_t size() const override { return n_; }
   const Vec3d& offset() const override { return offset_; }
@@ -68,6 +69,8 @@ class ReplayedPoints : public RotatablePoints {
   // the first time, recorded into *rec (and each scan given to seen).
   void pass(const Context& ctx, Recorded* rec, const std::function<float*()>& take_buffer, const std::function<void(const PointChunk&)>& emit,
             const std::function<void(const io::Scan&)>& seen) const;
+  // A pass on a thread of its own, f given its chunks in order on this one.
+  void stream(const Context& ctx, Recorded* rec, const std::function<void(const io::Scan&)>& seen, const std::function<void(const PointChunk&)>& f) const;
   Reader read_;
   Vec3d offset_{0, 0, 0};
   std::size_t n_ = 0;

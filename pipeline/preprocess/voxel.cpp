@@ -93,6 +93,21 @@ Lattice lattice_of(const PointCloud& c, double voxel) {
   return lattice_of(lo, hi, voxel);
 }
 
+// Ascending by the upper 32 bits, stable (LSD radix, 11 bits a pass; a pass whose digits are
+// all 0 is skipped): the indices are unique, so the order std::sort gives (whose sort was
+// 44 % of this stage's CPU on `large`).
+void radix_sort_by_high_word(std::vector<std::uint64_t>& a) {
+  std::vector<std::uint64_t> tmp(a.size());
+  for (int shift = 32; shift < 64; shift += 11) {
+    std::vector<std::size_t> count(2049, 0);
+    for (const std::uint64_t x : a) ++count[((x >> shift) & 2047) + 1];
+    if (count[1] == a.size()) continue;
+    for (std::size_t d = 1; d < count.size(); ++d) count[d] += count[d - 1];
+    for (const std::uint64_t x : a) tmp[count[(x >> shift) & 2047]++] = x;
+    a.swap(tmp);
+  }
+}
+
 }  // namespace
 
 void VoxelOptions::check() const {
@@ -101,17 +116,22 @@ void VoxelOptions::check() const {
 }
 
 // Block (16^3 voxels, found through a cached map: consecutive points are near each other)
-// -> a small open-addressing table of its occupied voxels: entry (cell + 1) << 32 | slot.
+// -> a small open-addressing table of its occupied voxels, each entry holding the rank to
+// beat beside its cell, so a point's test touches one cache line.
 // The blocks are shared among the threads like a checkerboard ((bx + by + bz) mod threads):
 // every thread reads every point and keeps the voxels of its own blocks, so a voxel's
 // winner is the one point-order-free choice whatever the threads.
 struct VoxelReducer::State {
+  struct Entry {
+    std::uint64_t rank;  // hash(seed, best): the one to beat
+    std::uint32_t cell;  // cell in the block + 1; 0: empty
+    std::uint32_t slot;
+  };
   struct Part {
     BlockMap blocks;
-    std::vector<std::vector<std::uint64_t>> tables;
+    std::vector<std::vector<Entry>> tables;
     std::vector<std::uint32_t> filled;
     std::vector<std::uint64_t> best;  // per slot: the winning point's index
-    std::vector<std::uint64_t> rank;  // per slot: hash(seed, best), the one to beat
     std::vector<float> xyz;
     std::vector<int> scan;
   };
@@ -141,10 +161,12 @@ void VoxelReducer::add(const PointChunk& c) {
   const Lattice& L = s_->L;
   const int nt = s_->nt;
   const std::uint64_t salt = s_->salt;
-  auto insert = [](std::vector<std::uint64_t>& t, std::uint64_t e) {
+  using Entry = State::Entry;
+  auto slot_of = [](std::uint32_t cell) { return static_cast<std::size_t>(cell * 0x9e3779b97f4a7c15ull >> 40); };
+  auto insert = [&](std::vector<Entry>& t, const Entry& e) {
     const std::size_t mask = t.size() - 1;
-    std::size_t h = ((e >> 32) * 0x9e3779b97f4a7c15ull >> 40) & mask;
-    while (t[h]) h = (h + 1) & mask;
+    std::size_t h = slot_of(e.cell) & mask;
+    while (t[h].cell) h = (h + 1) & mask;
     t[h] = e;
   };
   // A block's owner without a division per point where the thread count allows (2, 4, ...);
@@ -153,37 +175,58 @@ void VoxelReducer::add(const PointChunk& c) {
   const bool pow2 = (nt32 & (nt32 - 1)) == 0;
   parallel_for(s_->parts.size(), nt, [&](std::size_t me) {
     State::Part& P = s_->parts[me];
+    // Points go by batches: first their blocks and cells, then the tables, each entry
+    // fetched a few points ahead (a block's table is far from the last one's: the table
+    // lookups were a cache miss each, a third of the pass).
+    struct Todo {
+      std::uint32_t j, b, cell;
+    };
+    constexpr std::size_t kBatch = 256, kAhead = 8;
+    Todo todo[kBatch];
     std::int64_t v[3];
-    for (std::size_t j = 0; j < c.n; ++j) {
-      const float* p = c.xyz + 3 * j;
-      L.voxel(p, v);
-      if (nt > 1) {
-        const std::uint32_t sum = static_cast<std::uint32_t>((v[0] >> kBlockBits) + (v[1] >> kBlockBits) + (v[2] >> kBlockBits));
-        if ((pow2 ? sum & (nt32 - 1) : sum % nt32) != me) continue;
+    for (std::size_t j0 = 0; j0 < c.n; j0 += kBatch) {
+      std::size_t m = 0;
+      for (std::size_t j = j0, je = std::min(c.n, j0 + kBatch); j < je; ++j) {
+        L.voxel(c.xyz + 3 * j, v);
+        if (nt > 1) {
+          const std::uint32_t sum = static_cast<std::uint32_t>((v[0] >> kBlockBits) + (v[1] >> kBlockBits) + (v[2] >> kBlockBits));
+          if ((pow2 ? sum & (nt32 - 1) : sum % nt32) != me) continue;
+        }
+        const std::uint32_t b = P.blocks.id(Lattice::block_key(v));
+        if (b >= P.tables.size()) P.tables.emplace_back(16, Entry{0, 0, 0}), P.filled.push_back(0);
+        const std::uint32_t cell = static_cast<std::uint32_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
+                                                              ((v[2] & (kBlock - 1)) << (2 * kBlockBits))) + 1;
+        todo[m++] = {static_cast<std::uint32_t>(j), b, cell};
       }
-      const std::uint32_t b = P.blocks.id(Lattice::block_key(v));
-      if (b >= P.tables.size()) P.tables.emplace_back(16, 0), P.filled.push_back(0);
-      std::vector<std::uint64_t>& t = P.tables[b];
-      const std::uint64_t cell = static_cast<std::uint64_t>((v[0] & (kBlock - 1)) | ((v[1] & (kBlock - 1)) << kBlockBits) |
-                                                            ((v[2] & (kBlock - 1)) << (2 * kBlockBits))) + 1;
-      const std::size_t mask = t.size() - 1;
-      std::size_t h = (cell * 0x9e3779b97f4a7c15ull >> 40) & mask;
-      while (t[h] && (t[h] >> 32) != cell) h = (h + 1) & mask;
-      const std::uint64_t i = c.first + j;
-      const std::uint64_t r = splitmix64(salt ^ i);
-      if (t[h]) {
-        const std::uint32_t s = static_cast<std::uint32_t>(t[h]);
-        if (r < P.rank[s]) P.best[s] = i, P.rank[s] = r, std::copy_n(p, 3, &P.xyz[3 * s]), P.scan[s] = c.scan;
-        continue;
-      }
-      const std::uint64_t s = P.best.size();
-      P.best.push_back(i), P.rank.push_back(r), P.xyz.insert(P.xyz.end(), p, p + 3), P.scan.push_back(c.scan);
-      t[h] = cell << 32 | s;
-      if (2 * ++P.filled[b] > t.size()) {
-        std::vector<std::uint64_t> g(2 * t.size(), 0);
-        for (auto e : t)
-          if (e) insert(g, e);
-        t.swap(g);
+      for (std::size_t q = 0; q < m; ++q) {
+        if (q + kAhead < m) {
+          const std::vector<Entry>& ta = P.tables[todo[q + kAhead].b];
+          __builtin_prefetch(&ta[slot_of(todo[q + kAhead].cell) & (ta.size() - 1)]);
+        }
+        const Todo& d = todo[q];
+        std::vector<Entry>& t = P.tables[d.b];
+        const std::size_t mask = t.size() - 1;
+        std::size_t h = slot_of(d.cell) & mask;
+        while (t[h].cell && t[h].cell != d.cell) h = (h + 1) & mask;
+        const std::uint64_t i = c.first + d.j;
+        const std::uint64_t r = splitmix64(salt ^ i);
+        const float* p = c.xyz + 3 * d.j;
+        if (t[h].cell) {
+          if (r < t[h].rank) {
+            const std::uint32_t s = t[h].slot;
+            t[h].rank = r, P.best[s] = i, std::copy_n(p, 3, &P.xyz[3 * s]), P.scan[s] = c.scan;
+          }
+          continue;
+        }
+        const std::uint32_t s = static_cast<std::uint32_t>(P.best.size());
+        P.best.push_back(i), P.xyz.insert(P.xyz.end(), p, p + 3), P.scan.push_back(c.scan);
+        t[h] = {r, d.cell, s};
+        if (2 * ++P.filled[d.b] > t.size()) {
+          std::vector<Entry> g(2 * t.size(), Entry{0, 0, 0});
+          for (const Entry& e : t)
+            if (e.cell) insert(g, e);
+          t.swap(g);
+        }
       }
     }
   });
@@ -199,11 +242,10 @@ ReducedPoints VoxelReducer::finish(const Context& ctx) {
   std::vector<std::vector<std::uint64_t>> order(parts.size());
   parallel_for(parts.size(), s_->nt, [&](std::size_t q) {
     State::Part& P = parts[q];
-    std::vector<std::vector<std::uint64_t>>().swap(P.tables), P.blocks = BlockMap();
-    std::vector<std::uint64_t>().swap(P.rank);
+    std::vector<std::vector<State::Entry>>().swap(P.tables), P.blocks = BlockMap();
     order[q].resize(P.best.size());
     for (std::size_t s = 0; s < order[q].size(); ++s) order[q][s] = P.best[s] << 32 | s;
-    std::sort(order[q].begin(), order[q].end());
+    radix_sort_by_high_word(order[q]);
   });
   std::size_t kept = 0;
   for (auto& o : order) kept += o.size();
@@ -242,10 +284,10 @@ ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& op
   return r.finish();  // the pass is the stage's progress: the sort and merge are quick
 }
 
-PointCloud reduced_cloud(const PointSource& src, const ReducedPoints& r) {
+PointCloud reduced_cloud(const PointSource& src, ReducedPoints r) {
   PointCloud c;
   c.set_offset(src.offset());
-  c.xyz_mut() = r.xyz;
+  c.xyz_mut() = std::move(r.xyz);
   if (!src.scan_starts().empty()) {
     Attribute& a = c.attribute("scan_id");
     for (std::size_t k = 0; k < r.scan.size(); ++k) a.data[k] = static_cast<float>(r.scan[k]);

@@ -50,7 +50,7 @@ class VoxelReducer {
 // Progress (stage "preprocess.voxel", per chunk) and cancellation through ctx.
 ReducedPoints voxel_reduce_stream(const PointSource& src, const VoxelOptions& opt, const Context& ctx = {});
 // As a cloud at the source's offset; attribute scan_id when the source knows scans.
-PointCloud reduced_cloud(const PointSource& src, const ReducedPoints& r);
+PointCloud reduced_cloud(const PointSource& src, ReducedPoints r);
 
 // Indices (ascending) of the points kept by Pick::random.
 std::vector<std::size_t> voxel_select(const PointCloud& cloud, const VoxelOptions& opt, const Context& ctx = {});
