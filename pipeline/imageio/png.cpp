@@ -98,16 +98,18 @@ Image<T> read(const std::string& path) {
 }
 }  // namespace
 
-// A fixed level keeps files byte-identical across runs. 6, not 9: on large's surface images
-// zlib takes 3.4x less time for 1.8 % more bytes (the depth images are most of it).
+// A fixed level keeps files byte-identical across runs. 8-bit gray (debug and truth images):
+// 6. 16-bit depth at 1; RGB (surface labels, debug overlays) as plan.png (level 1, SUB, RLE).
+// On `large` zlib's share of the job's CPU drops from 5.3 % to 0.9 % (zlib ran beside
+// the inpaint pass, which keeps both cores busy) for 11 % more bytes, the same pixels.
 void write_png(const std::string& path, const Image<std::uint8_t>& img) {
   encode_and_write(path, img.width, img.height, 1, 8, img.data.data(), static_cast<std::size_t>(img.width), 6);
 }
 void write_png(const std::string& path, const Image<std::uint16_t>& img) {
-  encode_and_write(path, img.width, img.height, 1, 16, reinterpret_cast<const std::uint8_t*>(img.data.data()), static_cast<std::size_t>(img.width) * 2, 6);
+  encode_and_write(path, img.width, img.height, 1, 16, reinterpret_cast<const std::uint8_t*>(img.data.data()), static_cast<std::size_t>(img.width) * 2, 1);
 }
 void write_png_rgb(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb) {
-  encode_and_write(path, width, height, 3, 8, rgb.data(), static_cast<std::size_t>(width) * 3, 6);
+  encode_and_write(path, width, height, 3, 8, rgb.data(), static_cast<std::size_t>(width) * 3, -1);
 }
 std::string encode_png_rgb_fast(int width, int height, const std::uint8_t* rgb, std::size_t stride) {
   std::string buf;
