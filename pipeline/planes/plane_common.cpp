@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/core/parallel.hpp"
 #include "pipeline/geometry2d/hull2d.hpp"
 
 namespace roomtrace {
@@ -122,29 +123,57 @@ Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
   CellIds id(std::max<std::size_t>(1024, n / 64));
   std::vector<std::uint32_t> cloud_cell(n);
   std::vector<Eigen::Vector3f> local(n);
+  // The positions on every core, the cell ids in order on this one; consecutive points share
+  // a cell more often than not, so the last key is tried first.
+  const int nt = thread_count(0);
+  const std::size_t per = (n + nt - 1) / nt;
+  parallel_for(static_cast<std::size_t>(nt), nt, [&](std::size_t t) {
+    for (std::size_t i = t * per, e = std::min(n, (t + 1) * per); i < e; ++i) {
+      const float* q = c.local(i);
+      local[i] = (Eigen::Vector3d(q[0], q[1], q[2]) - centre).cast<float>();
+    }
+  });
+  std::uint64_t last = ~0ull;  // no cell_key: its fields are 21 bits
+  std::uint32_t last_id = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    const float* q = c.local(i);
-    local[i] = (Eigen::Vector3d(q[0], q[1], q[2]) - centre).cast<float>();
     const std::array<std::int64_t, 3> g{static_cast<std::int64_t>(std::floor(local[i].x() * inv)),
                                         static_cast<std::int64_t>(std::floor(local[i].y() * inv)),
                                         static_cast<std::int64_t>(std::floor(local[i].z() * inv))};
-    bool fresh;
-    cloud_cell[i] = id.emplace(cell_key(g), static_cast<std::uint32_t>(cell_coord.size()), fresh);
-    if (fresh) cell_coord.push_back(g);
+    const std::uint64_t k = cell_key(g);
+    if (k != last) {
+      bool fresh;
+      last = k, last_id = id.emplace(k, static_cast<std::uint32_t>(cell_coord.size()), fresh);
+      if (fresh) cell_coord.push_back(g);
+    }
+    cloud_cell[i] = last_id;
   }
+  // Counted and scattered by parts on every core: in every cell a part's points go after the
+  // earlier parts' (the order of one thread).
+  std::vector<std::vector<std::uint32_t>> fill(static_cast<std::size_t>(nt), std::vector<std::uint32_t>(cell_coord.size(), 0));
+  parallel_for(static_cast<std::size_t>(nt), nt, [&](std::size_t t) {
+    for (std::size_t i = t * per, e = std::min(n, (t + 1) * per); i < e; ++i) ++fill[t][cloud_cell[i]];
+  });
   cell_start.assign(cell_coord.size() + 1, 0);
-  for (auto k : cloud_cell) ++cell_start[k + 1];
-  for (std::size_t k = 1; k < cell_start.size(); ++k) cell_start[k] += cell_start[k - 1];
-  std::vector<std::uint32_t> fill(cell_start.begin(), cell_start.end() - 1);
+  for (std::size_t k = 0; k < cell_coord.size(); ++k) {
+    std::uint32_t at = cell_start[k];
+    for (auto& f : fill) {
+      const std::uint32_t cnt = f[k];
+      f[k] = at, at += cnt;
+    }
+    cell_start[k + 1] = at;
+  }
   p.resize(n);
   cloud_index.resize(n);
   cell_of.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::uint32_t j = fill[cloud_cell[i]]++;
-    p[j] = local[i];
-    cloud_index[j] = static_cast<std::uint32_t>(i);
-    cell_of[j] = cloud_cell[i];
-  }
+  parallel_for(static_cast<std::size_t>(nt), nt, [&](std::size_t t) {
+    std::vector<std::uint32_t>& f = fill[t];
+    for (std::size_t i = t * per, e = std::min(n, (t + 1) * per); i < e; ++i) {
+      const std::uint32_t j = f[cloud_cell[i]]++;
+      p[j] = local[i];
+      cloud_index[j] = static_cast<std::uint32_t>(i);
+      cell_of[j] = cloud_cell[i];
+    }
+  });
   alive.resize(n);
   pos.resize(n);
   mute.assign(n, 0);
