@@ -2,10 +2,15 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
-#include <cmath>
 #include <array>
+#include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <exception>
 #include <iterator>
+#include <mutex>
 #include <sstream>
+#include <thread>
 
 #include "pipeline/core/error.hpp"
 #include "pipeline/core/parallel.hpp"
@@ -225,16 +230,39 @@ NeighbourGrid::NeighbourGrid(const Pool& pool) : cell_(pool.cell) {
   compact(pool);
 }
 
+namespace {
+// fn(part, begin, end) over [0, n) cut into one range a core (few: each part's output is
+// joined in order, so the result is one thread's).
+template <class F>
+void by_parts(std::size_t n, std::size_t parts, F&& fn) {
+  const std::size_t per = (n + parts - 1) / parts;
+  parallel_for(parts, static_cast<int>(parts), [&](std::size_t t) { fn(t, std::min(n, t * per), std::min(n, (t + 1) * per)); });
+}
+std::size_t parts_for(std::size_t n) { return n < 65536 ? 1 : static_cast<std::size_t>(thread_count(0)); }
+void join(std::vector<std::vector<std::uint32_t>>& parts, std::vector<std::uint32_t>& out) {
+  std::size_t total = 0;
+  for (auto& q : parts) total += q.size();
+  out.clear(), out.reserve(total);
+  for (auto& q : parts) out.insert(out.end(), q.begin(), q.end());
+}
+}  // namespace
+
 std::vector<std::uint32_t> NeighbourGrid::gather(const Pool& pool, const Eigen::Vector3d& n, double rho, double tol) const {
   const double reach = tol + 0.5 * cell_ * (std::fabs(n.x()) + std::fabs(n.y()) + std::fabs(n.z()));
-  std::vector<std::uint32_t> out;
-  for (std::size_t c = 0; c < centre_.size(); ++c) {
-    if (std::fabs(n.dot(centre_[c]) - rho) > reach) continue;
-    for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
-      const std::uint32_t i = cell_pts_[k];
-      if (pool.pos[i] >= 0 && std::fabs(n.dot(pool.at(i)) - rho) <= tol) out.push_back(i);
+  // By ranges of cells on every core (a floor's gather is a million points), joined in order.
+  std::vector<std::vector<std::uint32_t>> part(parts_for(centre_.size()));
+  by_parts(centre_.size(), part.size(), [&](std::size_t t, std::size_t c0, std::size_t c1) {
+    std::vector<std::uint32_t>& out = part[t];
+    for (std::size_t c = c0; c < c1; ++c) {
+      if (std::fabs(n.dot(centre_[c]) - rho) > reach) continue;
+      for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
+        const std::uint32_t i = cell_pts_[k];
+        if (pool.pos[i] >= 0 && std::fabs(n.dot(pool.at(i)) - rho) <= tol) out.push_back(i);
+      }
     }
-  }
+  });
+  std::vector<std::uint32_t> out;
+  join(part, out);
   return out;  // in cell order: deterministic, not sorted
 }
 
@@ -363,12 +391,21 @@ void tighten(const Pool& pool, const PlaneFitOptions& opt, std::vector<std::uint
     const Eigen::Vector3f nf = f.n.cast<float>();
     const float rf = static_cast<float>(f.rho), scale = static_cast<float>(20 / bin);
     res.resize(pts.size());
-    std::array<int, 41 * 20> fine{};
-    for (std::size_t k = 0; k < pts.size(); ++k) {
-      res[k] = nf.dot(pool.p[pts[k]]) - rf;
-      const float x = res[k] * scale + 20.5f * 20;  // fine index; coarse bin b = x / 20 is round(r / bin) + 20
-      if (x >= 0 && x < 41 * 20) ++fine[static_cast<int>(x)];
-    }
+    // Residuals and counts by parts on every core (integer counts: the same sums).
+    const std::size_t parts = parts_for(pts.size());
+    std::vector<std::array<int, 41 * 20>> fines(parts);
+    by_parts(pts.size(), parts, [&](std::size_t t, std::size_t k0, std::size_t k1) {
+      std::array<int, 41 * 20>& fine = fines[t];
+      fine.fill(0);
+      for (std::size_t k = k0; k < k1; ++k) {
+        res[k] = nf.dot(pool.p[pts[k]]) - rf;
+        const float x = res[k] * scale + 20.5f * 20;  // fine index; coarse bin b = x / 20 is round(r / bin) + 20
+        if (x >= 0 && x < 41 * 20) ++fine[static_cast<int>(x)];
+      }
+    });
+    std::array<int, 41 * 20> fine = fines[0];
+    for (std::size_t t = 1; t < parts; ++t)
+      for (int q = 0; q < 41 * 20; ++q) fine[q] += fines[t][q];
     std::array<int, 41> hist{};
     for (int q = 0; q < 41 * 20; ++q) hist[q / 20] += fine[q];
     int peak = 20, best_sum = -1;
@@ -392,10 +429,13 @@ void tighten(const Pool& pool, const PlaneFitOptions& opt, std::vector<std::uint
       if ((acc += folded[j]) * 2 >= total) break;
     const double mad = (j + 0.5) * bin / 20;
     const double band = std::clamp(3 * 1.4826 * mad, 0.25 * tol, tol);
+    std::vector<std::vector<std::uint32_t>> kept_by(parts);
+    by_parts(pts.size(), parts, [&](std::size_t t, std::size_t k0, std::size_t k1) {
+      for (std::size_t k = k0; k < k1; ++k)
+        if (std::fabs(res[k] - mode) <= band) kept_by[t].push_back(pts[k]);
+    });
     std::vector<std::uint32_t> kept;
-    kept.reserve(pts.size());
-    for (std::size_t k = 0; k < pts.size(); ++k)
-      if (std::fabs(res[k] - mode) <= band) kept.push_back(pts[k]);
+    join(kept_by, kept);
     if (static_cast<int>(kept.size()) < min_keep) break;
     const bool same = kept.size() == pts.size();
     pts.swap(kept);
@@ -406,8 +446,95 @@ void tighten(const Pool& pool, const PlaneFitOptions& opt, std::vector<std::uint
 
 }  // namespace
 
+void HullJob::make(Plane& out) const {
+  auto to3 = [&](const P2& q) {
+    const Eigen::Vector3d w = origin + q[0] * u + q[1] * v;
+    return std::array<double, 3>{w.x(), w.y(), w.z()};
+  };
+  out.convex_hull.clear(), out.outline.clear();
+  for (auto& q : convex_hull_2d(rim_inliers)) out.convex_hull.push_back(to3(q));
+  auto loops = alpha_shape_loops(cell_means, alpha2);
+  if (!loops.empty())
+    for (auto& q : loops[0]) out.outline.push_back(to3(q));
+}
+
+struct HullMaker::State {
+  std::mutex m;
+  std::condition_variable cv;
+  std::deque<std::pair<std::size_t, HullJob>> queue;
+  std::vector<std::pair<std::size_t, Plane>> made;  // hulls only
+  std::exception_ptr error;
+  bool closing = false;
+  std::thread thread;
+  void run() {
+    for (;;) {
+      std::pair<std::size_t, HullJob> job;
+      {
+        std::unique_lock<std::mutex> l(m);
+        cv.wait(l, [&] { return closing || !queue.empty(); });
+        if (queue.empty()) return;
+        job = std::move(queue.front());
+        queue.pop_front();
+      }
+      Plane h;
+      try {
+        if (!error) job.second.make(h);
+      } catch (...) {
+        std::lock_guard<std::mutex> l(m);
+        if (!error) error = std::current_exception();
+      }
+      std::lock_guard<std::mutex> l(m);
+      made.emplace_back(job.first, std::move(h));
+    }
+  }
+};
+
+HullMaker::HullMaker() : s_(std::make_unique<State>()) {
+  if (thread_count(0) > 1) s_->thread = std::thread([this] { s_->run(); });
+}
+
+HullMaker::~HullMaker() {
+  if (!s_->thread.joinable()) return;
+  {
+    std::lock_guard<std::mutex> l(s_->m);
+    s_->closing = true;
+    s_->queue.clear();  // abandoned (the detection threw): not made
+  }
+  s_->cv.notify_all();
+  s_->thread.join();
+}
+
+void HullMaker::add(std::size_t plane, HullJob job) {
+  if (!s_->thread.joinable()) {
+    Plane h;
+    job.make(h);
+    s_->made.emplace_back(plane, std::move(h));
+    return;
+  }
+  {
+    std::lock_guard<std::mutex> l(s_->m);
+    s_->queue.emplace_back(plane, std::move(job));
+  }
+  s_->cv.notify_one();
+}
+
+void HullMaker::finish(std::vector<Plane>& planes) {
+  if (s_->thread.joinable()) {
+    {
+      std::lock_guard<std::mutex> l(s_->m);
+      s_->closing = true;
+    }
+    s_->cv.notify_all();
+    s_->thread.join();
+  }
+  if (s_->error) std::rethrow_exception(s_->error);
+  for (auto& [k, h] : s_->made) planes[k].convex_hull = std::move(h.convex_hull), planes[k].outline = std::move(h.outline);
+  s_->made.clear();
+}
+
 Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t seed, Eigen::Vector3d n, double rho,
-                   const PlaneFitOptions& opt, const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected) {
+                   const PlaneFitOptions& opt, const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected,
+                   HullJob* hulls) {
   auto reject = [&](Verdict v, std::vector<std::uint32_t>& pts) {
     rejected.swap(pts);
     return v;
@@ -432,11 +559,19 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t se
   std::vector<std::array<std::int64_t, 2>> ab(in.size());
   std::vector<float> h(in.size());
   std::int64_t a0 = INT64_MAX, b0 = INT64_MAX, a1 = INT64_MIN, b1 = INT64_MIN;
-  for (std::size_t k = 0; k < in.size(); ++k) {
-    const Eigen::Vector3d d = pool.at(in[k]) - f.c;
-    ab[k] = {static_cast<std::int64_t>(std::floor(d.dot(f.u) / cell)), static_cast<std::int64_t>(std::floor(d.dot(f.v) / cell))};
-    h[k] = static_cast<float>(d.dot(f.n));
-    a0 = std::min(a0, ab[k][0]), a1 = std::max(a1, ab[k][0]), b0 = std::min(b0, ab[k][1]), b1 = std::max(b1, ab[k][1]);
+  {
+    const std::size_t parts = parts_for(in.size());
+    std::vector<std::array<std::int64_t, 4>> box(parts, {INT64_MAX, INT64_MAX, INT64_MIN, INT64_MIN});
+    by_parts(in.size(), parts, [&](std::size_t t, std::size_t k0, std::size_t k1) {
+      auto& [pa0, pb0, pa1, pb1] = box[t];
+      for (std::size_t k = k0; k < k1; ++k) {
+        const Eigen::Vector3d d = pool.at(in[k]) - f.c;
+        ab[k] = {static_cast<std::int64_t>(std::floor(d.dot(f.u) / cell)), static_cast<std::int64_t>(std::floor(d.dot(f.v) / cell))};
+        h[k] = static_cast<float>(d.dot(f.n));
+        pa0 = std::min(pa0, ab[k][0]), pa1 = std::max(pa1, ab[k][0]), pb0 = std::min(pb0, ab[k][1]), pb1 = std::max(pb1, ab[k][1]);
+      }
+    });
+    for (auto& [pa0, pb0, pa1, pb1] : box) a0 = std::min(a0, pa0), b0 = std::min(b0, pb0), a1 = std::max(a1, pa1), b1 = std::max(b1, pb1);
   }
   CellIndex cells(a0, b0, a1, b1, in.size());
   std::vector<std::int32_t> cell_of(in.size());
@@ -532,9 +667,14 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t se
   };
   constexpr int kOutlineRim = 3;  // 2 gave the full set's outline on every scene tried
   std::vector<std::uint8_t> rim(ncells, 0);  // 1: hull and outline rim, 2: outline rim only
-  for (std::size_t c = 0; c < ncells; ++c)
-    if (comp[c] == best) rim[c] = near_edge(c, 1) ? 1 : near_edge(c, kOutlineRim) ? 2 : 0;
-  std::vector<P2> proj;                               // final inliers in hull-rim cells
+  by_parts(ncells, parts_for(ncells), [&](std::size_t, std::size_t c0, std::size_t c1) {
+    for (std::size_t c = c0; c < c1; ++c)
+      if (comp[c] == best) rim[c] = near_edge(c, 1) ? 1 : near_edge(c, kOutlineRim) ? 2 : 0;
+  });
+  HullJob own;
+  HullJob& job = hulls ? *hulls : own;
+  job = HullJob();
+  std::vector<P2>& proj = job.rim_inliers;            // final inliers in hull-rim cells
   std::vector<double> cu(ncells, 0), cv(ncells, 0);  // sums over the region's points per cell
   for (std::size_t k = 0, j = 0; k < in.size(); ++k) {
     const bool final_inlier = j < patch.size() && patch[j] == in[k];  // patch is a subsequence of in
@@ -546,20 +686,14 @@ Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t se
     cu[c] += u, cv[c] += v;
     if (final_inlier && rim[c] == 1) proj.push_back({u, v});
   }
-  auto to3 = [&](const P2& q) {
-    Eigen::Vector3d w = cw + q[0] * f.u + q[1] * f.v;
-    return std::array<double, 3>{w.x(), w.y(), w.z()};
-  };
-  for (auto& q : convex_hull_2d(proj)) out.convex_hull.push_back(to3(q));
   // Concave outline from the occupied patch cells (one point per cell: its mean).
-  std::vector<P2> cc;
+  std::vector<P2>& cc = job.cell_means;
   for (std::size_t c = 0; c < ncells; ++c)
     if (rim[c]) cc.push_back({cu[c] / cell_count[c], cv[c] / cell_count[c]});
   std::sort(cc.begin(), cc.end());
   const double alpha = opt.outline_alpha > 0 ? opt.outline_alpha : 2 * cell;
-  auto loops = alpha_shape_loops(cc, alpha * alpha);
-  if (!loops.empty())
-    for (auto& q : loops[0]) out.outline.push_back(to3(q));
+  job.alpha2 = alpha * alpha, job.origin = cw, job.u = f.u, job.v = f.v;
+  if (!hulls) job.make(out);
   out.inliers = std::move(patch);
   return Verdict::accepted;
 }

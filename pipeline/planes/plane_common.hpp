@@ -3,6 +3,8 @@
 // neighbourhood sampler. Internal to pipeline/planes.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <array>
+#include <memory>
 #include <random>
 #include <unordered_map>
 
@@ -81,8 +83,38 @@ const char* verdict_name(Verdict v);
 // patch, robust band, refit, checks. On acceptance fills `out` (world frame) with its inliers; on
 // rejection `rejected` holds the points that made the failed candidate, on acceptance the
 // noise tails left out of the fit; the caller stops sampling both.
+// An accepted plane's hulls, a pure function of its patch's rim: the convex hull of the
+// final inliers in the rim cells, the alpha-shape outline of the rim cells' means, (u, v) in
+// the plane. Nothing in the detection reads them, so they are made on another core while it
+// goes on (on `large` they were a fifth of the plane stage, all on the detecting thread).
+struct HullJob {
+  std::vector<std::array<double, 2>> rim_inliers, cell_means;
+  double alpha2 = 0;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero(), u = Eigen::Vector3d::Zero(), v = Eigen::Vector3d::Zero();  // world
+  void make(Plane& out) const;
+};
+
+// Makes the queued hulls on a thread of its own (with one core: at once, in add()).
+class HullMaker {
+ public:
+  HullMaker();
+  ~HullMaker();
+  HullMaker(const HullMaker&) = delete;
+  HullMaker& operator=(const HullMaker&) = delete;
+  void add(std::size_t plane, HullJob job);
+  // Waits for every job and fills planes[plane]'s hulls (before finish() reorders them);
+  // rethrows a job's error.
+  void finish(std::vector<Plane>& planes);
+
+ private:
+  struct State;
+  std::unique_ptr<State> s_;
+};
+
+// With `hulls` null the hulls are made here; else they are left in *hulls for the caller.
 Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t seed, Eigen::Vector3d n, double rho,
-                   const PlaneFitOptions& opt, const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected);
+                   const PlaneFitOptions& opt, const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected,
+                   HullJob* hulls = nullptr);
 
 PlanesResult finish(std::vector<Plane> planes, PlanesSummary s, const Pool& pool);
 

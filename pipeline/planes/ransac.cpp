@@ -14,6 +14,7 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
   sum.points = cloud.size();
   planes::Pool pool(cloud, opt.max_point_distance / 2);
   std::vector<Plane> out;
+  planes::HullMaker hulls;
   if (static_cast<int>(cloud.size()) < std::max(3, opt.fit.min_inliers)) {
     sum.stop_reason = "too few points";
     sum.seconds = now_seconds() - t0;
@@ -57,7 +58,8 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     ++sum.candidates;
     Plane pl;
     std::vector<std::uint32_t> rejected;
-    planes::Verdict v = planes::grow_plane(pool, grid, bseed, bn, brho, opt.fit, cloud, pl, rejected);
+    planes::HullJob hull;
+    planes::Verdict v = planes::grow_plane(pool, grid, bseed, bn, brho, opt.fit, cloud, pl, rejected, &hull);
     if (v != planes::Verdict::accepted) {
       ++sum.rejected[planes::verdict_name(v)];
       for (auto i : rejected) pool.spend(i);  // they keep their place in the pool, but stop voting
@@ -68,9 +70,11 @@ PlanesResult detect_planes_ransac(const PointCloud& cloud, const RansacOptions& 
     for (auto i : pl.inliers) pool.remove(i);
     for (auto i : rejected) pool.spend(i);
     grid.maybe_compact(pool);
+    hulls.add(out.size(), std::move(hull));
     out.push_back(std::move(pl));
     failures = 0;
   }
+  hulls.finish(out);
   sum.seconds = now_seconds() - t0;
   return planes::finish(std::move(out), std::move(sum), pool);
 }

@@ -226,6 +226,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
   sum.points = cloud.size();
   planes::Pool pool(cloud, opt.max_point_distance / 2);
   std::vector<Plane> out;
+  planes::HullMaker hulls;
   if (cloud.size() < 3 || static_cast<int>(cloud.size()) < opt.fit.min_inliers) {
     sum.stop_reason = "too few points";
     sum.seconds = now_seconds() - t0;
@@ -299,7 +300,8 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
     ++sum.candidates;
     Plane pl;
     std::vector<std::uint32_t> rejected;
-    planes::Verdict v = planes::grow_plane(pool, grid, i1, n, rho, opt.fit, cloud, pl, rejected);
+    planes::HullJob hull;
+    planes::Verdict v = planes::grow_plane(pool, grid, i1, n, rho, opt.fit, cloud, pl, rejected, &hull);
     if (v != planes::Verdict::accepted) {
       ++sum.rejected[planes::verdict_name(v)];
       for (auto i : rejected) pool.spend(i);  // they keep their place in the pool, but stop voting
@@ -312,6 +314,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
     for (auto i : pl.inliers) pool.remove(i);
     for (auto i : rejected) pool.spend(i);
     grid.maybe_compact(pool);
+    hulls.add(out.size(), std::move(hull));
     out.push_back(std::move(pl));
     // Only the winning cell is emptied: the other cells keep their votes, so a storey's small
     // walls gather votes over the whole run instead of starting again after every plane (a
@@ -322,6 +325,7 @@ PlanesResult detect_planes_rht(const PointCloud& cloud, const RhtOptions& opt, c
     rejections = 0;
   }
   ahead.reset();
+  hulls.finish(out);
   sum.seconds = now_seconds() - t0;
   return planes::finish(std::move(out), std::move(sum), pool);
 }
