@@ -161,7 +161,7 @@ Frame make_frame(const RoomSurface& s, double cell, std::uint64_t max_cells) {
 bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double t0, double t1, std::size_t& steps) {
   const double vx = g.voxel(), inv = 1.0 / vx;
   const std::int64_t n[3] = {g.nx(), g.ny(), g.nz()};
-  constexpr int CB = OccupancyGrid::kCoarseBits, C = OccupancyGrid::kCoarse;
+  constexpr int CB = OccupancyGrid::kCoarseBits, RB = OccupancyGrid::kRegionBits;
   std::int64_t ix[3];
   int step[3];
   double tmax[3], tdelta[3];
@@ -187,21 +187,24 @@ bool blocked(const OccupancyGrid& g, const double* o, const double* dir, double 
   for (;;) {
     ++steps;
     if (ix[0] >= 0 && ix[1] >= 0 && ix[2] >= 0 && ix[0] < n[0] && ix[1] < n[1] && ix[2] < n[2]) {
-      if (!g.coarse(ix[0] >> CB, ix[1] >> CB, ix[2] >> CB)) {
-        // An empty block (a room is mostly air): jump to where the ray leaves it.
+      // An empty region, else an empty block (a room is mostly air): jump to where the ray
+      // leaves it.
+      const int bits = !g.region(ix[0] >> RB, ix[1] >> RB, ix[2] >> RB) ? RB : !g.coarse(ix[0] >> CB, ix[1] >> CB, ix[2] >> CB) ? CB : 0;
+      if (bits) {
+        const std::int64_t C = std::int64_t{1} << bits;
         double tk[3], te = std::numeric_limits<double>::infinity();
         for (int k = 0; k < 3; ++k) {
           tk[k] = std::numeric_limits<double>::infinity();
           if (dir[k] == 0) continue;
-          const std::int64_t b = ix[k] >> CB;
+          const std::int64_t b = ix[k] >> bits;
           tk[k] = ((dir[k] > 0 ? (b + 1) * C : b * C) * vx - o[k]) / dir[k];
           te = std::min(te, tk[k]);
         }
         if (te > t1) return false;
         std::int64_t lo[3], hi[3];
         for (int k = 0; k < 3; ++k) {
-          const std::int64_t b = ix[k] >> CB;
-          // Axes whose block edge the ray meets at te (a corner: several) move to the next block.
+          const std::int64_t b = ix[k] >> bits;
+          // Axes whose edge the ray meets at te (a corner: several) move to the next block or region.
           const std::int64_t nb = tk[k] <= te + 1e-12 * (1 + std::fabs(te)) ? b + (dir[k] > 0 ? 1 : -1) : b;
           lo[k] = nb * C, hi[k] = nb * C + C - 1;
           if (nb != b && ((dir[k] > 0 && lo[k] >= n[k]) || (dir[k] < 0 && hi[k] < 0))) return false;  // leaving the grid for good
@@ -797,6 +800,7 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
           if (!std::isnan(b[i]) && !(std::fabs(a[i]) <= std::fabs(b[i]))) a[i] = b[i];
       }
   own.clear();
+  for (OccupancyGrid& g : grids) g.summarise();
   ctx.check_cancel();
   std::vector<OcclusionResult> out;
   for (std::size_t r = 0; r < rps.size(); ++r) {

@@ -381,7 +381,21 @@ OccupancyGrid OccupancyGrid::dilated() const {
   OccupancyGrid g = *this;
   g.bits_ = grow6(bits_, nx_, ny_);
   g.coarse_ = grow6(coarse_, cnx_, cny_);  // a grown voxel may cross into the next block
+  if (!region_.empty()) g.summarise();
   return g;
+}
+
+void OccupancyGrid::summarise() {
+  constexpr int R = kRegionBits - kCoarseBits;  // blocks to a region, log2
+  rnx_ = (cnx_ + (1 << R) - 1) >> R, rny_ = (cny_ + (1 << R) - 1) >> R, rnz_ = (cnz_ + (1 << R) - 1) >> R;
+  region_.assign((static_cast<std::uint64_t>(rnx_) * rny_ * rnz_ + 63) / 64, 0);
+  for (std::int64_t bz = 0; bz < cnz_; ++bz)
+    for (std::int64_t by = 0; by < cny_; ++by)
+      for (std::int64_t bx = 0; bx < cnx_; ++bx)
+        if (coarse(bx, by, bz)) {
+          const std::uint64_t k = (static_cast<std::uint64_t>(bz >> R) * rny_ + (by >> R)) * rnx_ + (bx >> R);
+          region_[k >> 6] |= 1ull << (k & 63);
+        }
 }
 
 std::size_t OccupancyGrid::count() const {

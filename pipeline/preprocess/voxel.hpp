@@ -92,6 +92,17 @@ class OccupancyGrid {
     const std::uint64_t k = (static_cast<std::uint64_t>(bz) * cny_ + by) * cnx_ + bx;
     return (coarse_[k >> 6] >> (k & 63)) & 1u;
   }
+  // Regions of kRegion^3 voxels (4 blocks a side) with any block occupied, made from the
+  // blocks by summarise() once the grid is filled: a ray crossing a hall skips 64 cm of air
+  // at a time instead of 16 cm (large: 34 M voxel steps -> 15 M; regions of 32 or 128
+  // voxels skipped less). Before summarise() every region counts as occupied.
+  static constexpr int kRegionBits = 5, kRegion = 1 << kRegionBits;
+  void summarise();
+  bool region(std::int64_t rx, std::int64_t ry, std::int64_t rz) const {
+    if (region_.empty()) return true;
+    const std::uint64_t k = (static_cast<std::uint64_t>(rz) * rny_ + ry) * rnx_ + rx;
+    return (region_[k >> 6] >> (k & 63)) & 1u;
+  }
   bool occupied(std::int64_t ix, std::int64_t iy, std::int64_t iz) const {
     if (ix < 0 || iy < 0 || iz < 0 || ix >= nx_ || iy >= ny_ || iz >= nz_) return false;
     std::uint64_t k = (static_cast<std::uint64_t>(iz) * ny_ + iy) * nx_ + ix;
@@ -113,8 +124,8 @@ class OccupancyGrid {
   OccupancyGrid dilated() const;
 
  private:
-  std::vector<std::uint64_t> bits_, coarse_;
-  std::int64_t nx_ = 0, ny_ = 0, nz_ = 0, cnx_ = 0, cny_ = 0, cnz_ = 0;
+  std::vector<std::uint64_t> bits_, coarse_, region_;
+  std::int64_t nx_ = 0, ny_ = 0, nz_ = 0, cnx_ = 0, cny_ = 0, cnz_ = 0, rnx_ = 0, rny_ = 0, rnz_ = 0;
   double voxel_ = 1, inv_ = 1;
   Vec3d min_{0, 0, 0};
 };

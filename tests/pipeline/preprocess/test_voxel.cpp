@@ -165,3 +165,26 @@ TEST(OccupancyGrid, DilatedGrowsEachVoxelByItsSixNeighbours) {
   EXPECT_FALSE(d.occupied(i + 1, j + 1, k));  // not the diagonals
   EXPECT_EQ(g.count(), 2u);
 }
+
+TEST(OccupancyGrid, RegionsAreOccupiedExactlyWhereAVoxelIsAndFollowTheGrownGrid) {
+  // 10 cm voxels over 8 m: regions of 32 voxels (3.2 m) a side, 3 x 1 x 1 of them.
+  PointCloud c;
+  c.set_offset({0, 0, 0});
+  c.add_world(0, 0, 0);
+  c.add_world(8.0, 0.5, 0.5);
+  OccupancyGrid g = OccupancyGrid::build(c, 0.1);
+  const int R = OccupancyGrid::kRegionBits;
+  const std::int64_t far = g.index(8.0, 0) >> R, mid = g.index(4.0, 0) >> R;
+  ASSERT_EQ(far, 2);
+  EXPECT_TRUE(g.region(mid, 0, 0));  // not summarised yet: every region may hold a voxel
+  g.summarise();
+  EXPECT_TRUE(g.region(0, 0, 0));
+  EXPECT_TRUE(g.region(far, 0, 0));
+  EXPECT_FALSE(g.region(mid, 0, 0));  // 3.2 m of air a ray may skip
+  // The voxel at 0 lies on the grid's first row (padded by one voxel): grown, it reaches no
+  // other region; the grown grid's regions are its own.
+  const OccupancyGrid d = g.dilated();
+  EXPECT_TRUE(d.region(0, 0, 0));
+  EXPECT_FALSE(d.region(mid, 0, 0));
+  EXPECT_TRUE(d.region(far, 0, 0));
+}
