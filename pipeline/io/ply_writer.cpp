@@ -109,6 +109,7 @@ class StreamSink final : public PlyPointSink {
     if ((pos_ += rec_) > kBuf - rec_) flush_async();
   }
   std::size_t record_bytes() const override { return rec_; }
+  bool float_xyz() const override { return !dbl_; }
   void add_records(const char* r, std::size_t n) override {
     while (n) {
       const std::size_t room = (kBuf - pos_) / rec_, k = std::min(n, room);

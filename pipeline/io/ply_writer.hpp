@@ -36,6 +36,9 @@ class PlyPointSink {
   virtual std::size_t record_bytes() const = 0;
   virtual void encode(const Vec3d& world, const float* values, char* record) const = 0;
   virtual void add_records(const char* records, std::size_t n) = 0;
+  // True when a record is the point as 3 floats, then the columns' bytes (each a function of
+  // its value alone): a caller may then write a record's coordinates itself.
+  virtual bool float_xyz() const = 0;
 };
 // Returns the number of points written.
 std::size_t write_ply_streamed(const std::string& path, const Vec3d& offset, const std::vector<PlyColumn>& columns,

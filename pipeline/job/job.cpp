@@ -531,7 +531,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
                            [&](io::PlyPointSink& out) {
                              const ReconstructRecords records{out.record_bytes(),
                                                               [&](const Vec3d& w, const float* v, char* o) { out.encode(w, v, o); },
-                                                              [&](const char* r, std::size_t n) { out.add_records(r, n); }};
+                                                              [&](const char* r, std::size_t n) { out.add_records(r, n); }, out.float_xyz()};
                              reconstruct_surfaces(all, occ, opt.inpaint, isum, [&](const Vec3d& w, const float* v) { out.add(w, v); }, ctx, &spread,
                                                   [&](const PointChunk& c) { leaves.add(c); }, &records);
                            });

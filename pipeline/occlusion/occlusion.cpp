@@ -741,15 +741,18 @@ std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std:
     ctx.check_cancel();
     ctx.progress("occlusion.raytrace", 20.0 * seen / std::max<std::size_t>(1, full.size()));
     seen += c.n;
-    if (also) also(c);
     const std::optional<Vector3d>* so = nullptr;
     if (one_scan) so = &local_origin[0];
     else if (scans && c.scan >= 0 && static_cast<std::size_t>(c.scan) < local_origin.size() && local_origin[c.scan]) so = &local_origin[c.scan];
-    // Jobs over the chunk: each grid's bits, then the surfaces' depth by (group, part), on
-    // every core.
+    // Jobs over the chunk: each grid's bits, then the surfaces' depth by (group, part), the
+    // range images and `also`, on every core.
     const std::size_t per = (c.n + parts - 1) / parts;
     RangeImage* ri = so && scans && ranges[c.scan] ? &*ranges[c.scan] : nullptr;
-    parallel_for(grids.size() + depth_jobs + 1, nt, [&](std::size_t job) {
+    parallel_for(grids.size() + depth_jobs + 2, nt, [&](std::size_t job) {
+      if (job == grids.size() + depth_jobs + 1) {
+        if (also) also(c);  // beside the jobs (it was a tenth of a second on one core, on large)
+        return;
+      }
       if (job < grids.size()) {
         for (std::size_t j = 0; j < c.n; ++j) grids[job].add(c.xyz + 3 * j);
         return;

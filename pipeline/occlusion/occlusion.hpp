@@ -94,7 +94,7 @@ OcclusionResult label_occlusion(const PointCloud& full, const RoomModel& room, c
 // Every room of a storey from one streaming pass over `full` (scan of each point from its
 // chunk): one occupancy grid over all rooms and scanners, each surface cell's nearest point;
 // then rays per room. `also` sees every chunk of that pass too (the job's other
-// accumulators). One result per room, in order.
+// accumulators), in order, on a thread beside the pass's own work. One result per room, in order.
 std::vector<OcclusionResult> label_occlusion(const PointSource& full, const std::vector<RoomModel>& rooms,
                                              const std::vector<std::optional<Vec3d>>& scan_origins, const OcclusionOptions& opt,
                                              const Context& ctx = {}, const std::function<void(const PointChunk&)>& also = {});

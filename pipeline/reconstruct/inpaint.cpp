@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "pipeline/core/error.hpp"
@@ -241,6 +242,15 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
   std::vector<std::vector<char>> encoded(records ? 2 * np : 0);
   std::vector<float> kind(ns);
   for (std::size_t k = 0; k < ns; ++k) kind[k] = kind_label(occ.surfaces[k].kind);
+  // A measured point's values are its surface's: with float coordinates first, each
+  // surface's record tail is encoded once and copied after the point's three floats (the
+  // general encoder per point was a tenth of the job's CPU on `large`). The same bytes.
+  const bool tails = records && records->float_xyz && records->bytes >= 12;
+  std::vector<char> tail(tails ? ns * records->bytes : 0);
+  for (std::size_t k = 0; tails && k < ns; ++k) {
+    const float v[3] = {kind[k], static_cast<float>(k), 0.f};
+    records->encode(Vec3d{0, 0, 0}, v, &tail[k * records->bytes]);
+  }
   std::size_t chunk_no = 0;
   bool pending = false;  // the last chunk's records wait in set (chunk_no - 1) & 1
   auto hand_over = [&](std::size_t set) {
@@ -281,11 +291,17 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
       std::vector<char>& bytes = encoded[set * np + part];
       bytes.resize(out.size() * records->bytes);
       char* o = bytes.data();
+      const std::size_t rb = records->bytes;
       for (const Kept& h : out) {
         const float* q = c.xyz + 3 * h.j;
-        const float v[3] = {kind[h.k], static_cast<float>(h.k), 0.f};
-        records->encode(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, v, o);
-        o += records->bytes;
+        if (tails) {
+          const float w[3] = {static_cast<float>(off[0] + q[0]), static_cast<float>(off[1] + q[1]), static_cast<float>(off[2] + q[2])};
+          std::memcpy(o, w, 12), std::memcpy(o + 12, &tail[h.k * rb + 12], rb - 12);
+        } else {
+          const float v[3] = {kind[h.k], static_cast<float>(h.k), 0.f};
+          records->encode(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, v, o);
+        }
+        o += rb;
       }
     });
     for (std::size_t t = set * np; t < (set + 1) * np; ++t) {

@@ -48,6 +48,7 @@ struct ReconstructRecords {
   std::size_t bytes = 0;
   std::function<void(const Vec3d& world, const float* values, char* out)> encode;
   std::function<void(const char* records, std::size_t n)> append;
+  bool float_xyz = false;  // a record is float x, y, z, then the values' bytes (PlyPointSink::float_xyz)
 };
 void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, const InpaintOptions& opt, InpaintSummary& sum,
                           const ReconstructEmit& emit, const Context& ctx, const PointCloud* spread_sample,
