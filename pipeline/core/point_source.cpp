@@ -237,10 +237,34 @@ void for_each_near(const PointSource& src, const std::vector<float>& seeds, doub
           want[k].push_back(s);
           filter[bit(k) >> 6] |= 1ull << (bit(k) & 63);
         }
+  // The cells flat, open addressing (the point lookups were a std::unordered_map's node
+  // chase each, a sixth of the points on a dense scan): slot -> key, its seeds in
+  // seeds_of[first[slot], first[slot + 1]), in the order they were listed.
+  constexpr std::uint64_t kEmpty = ~0ull;  // no key: its fields are 21 bits
+  int bits = 10;
+  while ((std::size_t{1} << bits) < 2 * want.size()) ++bits;
+  const std::size_t slots = std::size_t{1} << bits, mask = slots - 1;
+  // The product's top bits: they depend on every bit of the key (its low bits would not see x).
+  auto home = [&](std::uint64_t k) { return static_cast<std::size_t>((k * 0x9e3779b97f4a7c15ull) >> (64 - bits)); };
+  std::vector<std::uint64_t> keys(slots, kEmpty);
+  std::vector<std::uint32_t> count(slots + 1, 0), first(slots + 1, 0), seeds_of;
+  for (const auto& [k, list] : want) {
+    std::size_t h = home(k);
+    while (keys[h] != kEmpty) h = (h + 1) & mask;
+    keys[h] = k, count[h] = static_cast<std::uint32_t>(list.size());
+  }
+  for (std::size_t h = 0; h < slots; ++h) first[h + 1] = first[h] + count[h];
+  seeds_of.resize(first[slots]);
+  for (const auto& [k, list] : want) {
+    std::size_t h = home(k);
+    while (keys[h] != k) h = (h + 1) & mask;
+    std::copy(list.begin(), list.end(), seeds_of.begin() + first[h]);
+  }
+  want.clear();
   // Each chunk's points are looked up on every core, in parts; f then sees the hits in
   // point order on this thread (sums come out the same whatever the threads).
   const int nt = thread_count(0);
-  std::vector<std::vector<std::pair<std::uint32_t, const std::vector<std::uint32_t>*>>> hits(static_cast<std::size_t>(nt));
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> hits(static_cast<std::size_t>(nt));  // (point, slot)
   src.for_each([&](const PointChunk& c) {
     const std::size_t per = (c.n + nt - 1) / nt;
     parallel_for(hits.size(), nt, [&](std::size_t t) {
@@ -248,13 +272,14 @@ void for_each_near(const PointSource& src, const std::vector<float>& seeds, doub
       for (std::size_t j = t * per, e = std::min(c.n, (t + 1) * per); j < e; ++j) {
         const std::uint64_t k = key(c.xyz + 3 * j, 0, 0, 0);
         if (!((filter[bit(k) >> 6] >> (bit(k) & 63)) & 1)) continue;
-        auto it = want.find(k);
-        if (it != want.end()) hits[t].push_back({static_cast<std::uint32_t>(j), &it->second});
+        std::size_t h = home(k);
+        while (keys[h] != kEmpty && keys[h] != k) h = (h + 1) & mask;
+        if (keys[h] == k) hits[t].push_back({static_cast<std::uint32_t>(j), static_cast<std::uint32_t>(h)});
       }
     });
-    for (const auto& h : hits)
-      for (const auto& [j, seeds_here] : h)
-        for (auto s : *seeds_here) f(s, c.xyz + 3 * j);
+    for (const auto& hs : hits)
+      for (const auto& [j, h] : hs)
+        for (std::uint32_t q = first[h]; q < first[h + 1]; ++q) f(seeds_of[q], c.xyz + 3 * j);
     if (also) also(c);
   });
 }
