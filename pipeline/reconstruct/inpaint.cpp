@@ -249,7 +249,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
   std::vector<char> tail(tails ? ns * records->bytes : 0);
   for (std::size_t k = 0; tails && k < ns; ++k) {
     const float v[3] = {kind[k], static_cast<float>(k), 0.f};
-    records->encode(Vec3d{0, 0, 0}, v, &tail[k * records->bytes]);
+    records->encode(Vec3d{0, 0, 0}, v, tail.data() + k * records->bytes);
   }
   std::size_t chunk_no = 0;
   bool pending = false;  // the last chunk's records wait in set (chunk_no - 1) & 1
@@ -296,7 +296,7 @@ void reconstruct_surfaces(const PointSource& full, const OcclusionResult& occ, c
         const float* q = c.xyz + 3 * h.j;
         if (tails) {
           const float w[3] = {static_cast<float>(off[0] + q[0]), static_cast<float>(off[1] + q[1]), static_cast<float>(off[2] + q[2])};
-          std::memcpy(o, w, 12), std::memcpy(o + 12, &tail[h.k * rb + 12], rb - 12);
+          std::memcpy(o, w, 12), std::memcpy(o + 12, tail.data() + h.k * rb + 12, rb - 12);
         } else {
           const float v[3] = {kind[h.k], static_cast<float>(h.k), 0.f};
           records->encode(Vec3d{off[0] + q[0], off[1] + q[1], off[2] + q[2]}, v, o);
