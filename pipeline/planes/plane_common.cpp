@@ -116,6 +116,23 @@ class CellIds {
 };
 }  // namespace
 
+namespace {
+// fn(part, begin, end) over [0, n) cut into one range a core (few: each part's output is
+// joined in order, so the result is one thread's).
+template <class F>
+void by_parts(std::size_t n, std::size_t parts, F&& fn) {
+  const std::size_t per = (n + parts - 1) / parts;
+  parallel_for(parts, static_cast<int>(parts), [&](std::size_t t) { fn(t, std::min(n, t * per), std::min(n, (t + 1) * per)); });
+}
+std::size_t parts_for(std::size_t n) { return n < 65536 ? 1 : static_cast<std::size_t>(thread_count(0)); }
+void join(std::vector<std::vector<std::uint32_t>>& parts, std::vector<std::uint32_t>& out) {
+  std::size_t total = 0;
+  for (auto& q : parts) total += q.size();
+  out.clear(), out.reserve(total);
+  for (auto& q : parts) out.insert(out.end(), q.begin(), q.end());
+}
+}  // namespace
+
 Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
   const std::size_t n = c.size();
   for (std::size_t i = 0; i < n; ++i) {
@@ -130,10 +147,9 @@ Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
   std::vector<Eigen::Vector3f> local(n);
   // The positions on every core, the cell ids in order on this one; consecutive points share
   // a cell more often than not, so the last key is tried first.
-  const int nt = thread_count(0);
-  const std::size_t per = (n + nt - 1) / nt;
-  parallel_for(static_cast<std::size_t>(nt), nt, [&](std::size_t t) {
-    for (std::size_t i = t * per, e = std::min(n, (t + 1) * per); i < e; ++i) {
+  const std::size_t nt = static_cast<std::size_t>(thread_count(0));
+  by_parts(n, nt, [&](std::size_t, std::size_t i0, std::size_t i1) {
+    for (std::size_t i = i0; i < i1; ++i) {
       const float* q = c.local(i);
       local[i] = (Eigen::Vector3d(q[0], q[1], q[2]) - centre).cast<float>();
     }
@@ -154,9 +170,9 @@ Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
   }
   // Counted and scattered by parts on every core: in every cell a part's points go after the
   // earlier parts' (the order of one thread).
-  std::vector<std::vector<std::uint32_t>> fill(static_cast<std::size_t>(nt), std::vector<std::uint32_t>(cell_coord.size(), 0));
-  parallel_for(static_cast<std::size_t>(nt), nt, [&](std::size_t t) {
-    for (std::size_t i = t * per, e = std::min(n, (t + 1) * per); i < e; ++i) ++fill[t][cloud_cell[i]];
+  std::vector<std::vector<std::uint32_t>> fill(nt, std::vector<std::uint32_t>(cell_coord.size(), 0));
+  by_parts(n, nt, [&](std::size_t t, std::size_t i0, std::size_t i1) {
+    for (std::size_t i = i0; i < i1; ++i) ++fill[t][cloud_cell[i]];
   });
   cell_start.assign(cell_coord.size() + 1, 0);
   for (std::size_t k = 0; k < cell_coord.size(); ++k) {
@@ -170,9 +186,9 @@ Pool::Pool(const PointCloud& c, double cell_size) : cell(cell_size) {
   p.resize(n);
   cloud_index.resize(n);
   cell_of.resize(n);
-  parallel_for(static_cast<std::size_t>(nt), nt, [&](std::size_t t) {
+  by_parts(n, nt, [&](std::size_t t, std::size_t i0, std::size_t i1) {
     std::vector<std::uint32_t>& f = fill[t];
-    for (std::size_t i = t * per, e = std::min(n, (t + 1) * per); i < e; ++i) {
+    for (std::size_t i = i0; i < i1; ++i) {
       const std::uint32_t j = f[cloud_cell[i]]++;
       p[j] = local[i];
       cloud_index[j] = static_cast<std::uint32_t>(i);
@@ -229,23 +245,6 @@ NeighbourGrid::NeighbourGrid(const Pool& pool) : cell_(pool.cell) {
   cell_start_.assign(coords.size() + 1, 0);
   compact(pool);
 }
-
-namespace {
-// fn(part, begin, end) over [0, n) cut into one range a core (few: each part's output is
-// joined in order, so the result is one thread's).
-template <class F>
-void by_parts(std::size_t n, std::size_t parts, F&& fn) {
-  const std::size_t per = (n + parts - 1) / parts;
-  parallel_for(parts, static_cast<int>(parts), [&](std::size_t t) { fn(t, std::min(n, t * per), std::min(n, (t + 1) * per)); });
-}
-std::size_t parts_for(std::size_t n) { return n < 65536 ? 1 : static_cast<std::size_t>(thread_count(0)); }
-void join(std::vector<std::vector<std::uint32_t>>& parts, std::vector<std::uint32_t>& out) {
-  std::size_t total = 0;
-  for (auto& q : parts) total += q.size();
-  out.clear(), out.reserve(total);
-  for (auto& q : parts) out.insert(out.end(), q.begin(), q.end());
-}
-}  // namespace
 
 std::vector<std::uint32_t> NeighbourGrid::gather(const Pool& pool, const Eigen::Vector3d& n, double rho, double tol) const {
   const double reach = tol + 0.5 * cell_ * (std::fabs(n.x()) + std::fabs(n.y()) + std::fabs(n.z()));

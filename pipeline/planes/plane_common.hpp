@@ -77,12 +77,6 @@ class NeighbourGrid {
 enum class Verdict { accepted, tiny, non_planar, small_patch };
 const char* verdict_name(Verdict v);
 
-// From a hypothesis (n, rho) through the seed point, in the pool's frame: a local fit around
-// the seed (a triple's normal is only good to a degree or so, and a wide global gather with it
-// would bridge a wall and a door leaf 4 cm behind), then gather, refit, largest connected
-// patch, robust band, refit, checks. On acceptance fills `out` (world frame) with its inliers; on
-// rejection `rejected` holds the points that made the failed candidate, on acceptance the
-// noise tails left out of the fit; the caller stops sampling both.
 // An accepted plane's hulls, a pure function of its patch's rim: the convex hull of the
 // final inliers in the rim cells, the alpha-shape outline of the rim cells' means, (u, v) in
 // the plane. Nothing in the detection reads them, so they are made on another core while it
@@ -111,6 +105,12 @@ class HullMaker {
   std::unique_ptr<State> s_;
 };
 
+// From a hypothesis (n, rho) through the seed point, in the pool's frame: a local fit around
+// the seed (a triple's normal is only good to a degree or so, and a wide global gather with it
+// would bridge a wall and a door leaf 4 cm behind), then gather, refit, largest connected
+// patch, robust band, refit, checks. On acceptance fills `out` (world frame) with its inliers; on
+// rejection `rejected` holds the points that made the failed candidate, on acceptance the
+// noise tails left out of the fit; the caller stops sampling both.
 // With `hulls` null the hulls are made here; else they are left in *hulls for the caller.
 Verdict grow_plane(const Pool& pool, const NeighbourGrid& grid, std::uint32_t seed, Eigen::Vector3d n, double rho,
                    const PlaneFitOptions& opt, const PointCloud& cloud, Plane& out, std::vector<std::uint32_t>& rejected,
