@@ -312,7 +312,7 @@ JobResult run_job(const JobInputs& in, const JobOptions& given, const std::strin
   std::error_code stale;
   fs::remove(fs::path(out_dir) / "points.spill.tmp", stale);
   // So are the temp names of a run killed before its artifacts were committed ("NAME.tmp-PID").
-  for (const fs::path d : {fs::path(out_dir), fs::path(out_dir) / "surfaces"})
+  for (const fs::path& d : {fs::path(out_dir), fs::path(out_dir) / "surfaces"})
     for (auto& e : fs::directory_iterator(d, stale)) {
       const std::string n = e.path().filename().string();
       const auto at = n.rfind(".tmp-");
