@@ -600,9 +600,19 @@ TEST(Server, NoSpillFileRemainsAfterAJobOrTheDaemonIsKilledWithNine) {
 TEST(Server, AJobGrowingPastItsEstimateBesideAnotherIsPausedThenSucceeds) {
   char tmpl[] = "/tmp/roomtrace-grow-XXXXXX";
   const std::string dir = mkdtemp(tmpl), job = dir + "/job.sh";
-  std::ofstream(job) << "#!/bin/sh\nexec perl -e '$| = 1; print \"memory 100 inputs\\n\"; <STDIN>; print \"memory 100 grid\\n\"; <STDIN>; "
-                        "my @a; for (1..20) { push @a, \"x\" x (10 * 1048576); select(undef, undef, undef, 0.05); } "
-                        "print \"memory 100 surfaces\\n\"; <STDIN>; sleep 3; print \"artifacts []\\n\";'\n";
+  // Each job grows by 200 MiB before its last estimate. The first then waits (up to 30 s) until
+  // the second is stopped, so that the second grows beside it however slow the machine is (a
+  // fixed 3 s failed once while a fuzz build held both cores); the second's pid is in a file.
+  std::ofstream(dir + "/job.pl") << "$| = 1; my $first = mkdir('" << dir << "/first');\n"
+                                 << "if (!$first) { open(my $f, '>', '" << dir << "/second.pid'); print $f $$; close $f; }\n"
+                                 << "print \"memory 100 inputs\\n\"; <STDIN>; print \"memory 100 grid\\n\"; <STDIN>;\n"
+                                 << "my @a; for (1..20) { push @a, 'x' x (10 * 1048576); select(undef, undef, undef, 0.05); }\n"
+                                 << "print \"memory 100 surfaces\\n\"; <STDIN>;\n"
+                                 << "for (1..300) { last unless $first; if (open(my $p, '<', '" << dir << "/second.pid')) { my $pid = <$p>;\n"
+                                 << "  if ($pid && open(my $s, '<', \"/proc/$pid/stat\")) { my $st = <$s>; last if $st =~ /^\\d+ \\(.*\\) T/; } }\n"
+                                 << "  select(undef, undef, undef, 0.1); }\n"
+                                 << "print \"artifacts []\\n\";\n";
+  std::ofstream(job) << "#!/bin/sh\nexec perl " << dir << "/job.pl\n";
   fs::permissions(job, fs::perms::owner_all);
   Daemon d(json{{"workers", 2}, {"job_memory_mb", 350}, {"binary", job}});
   const std::string uid = d.upload(scenes().small);
