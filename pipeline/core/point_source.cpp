@@ -70,7 +70,11 @@ SpilledPoints::~SpilledPoints() {
 }
 
 void SpilledPoints::add_scan(const float* xyz, std::size_t n) {
-  starts_.push_back(n_);
+  begin_scan();
+  append(xyz, n);
+}
+
+void SpilledPoints::append(const float* xyz, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i)
     for (int k = 0; k < 3; ++k) {
       const float v = xyz[3 * i + k];

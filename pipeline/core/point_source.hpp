@@ -82,6 +82,9 @@ class SpilledPoints : public RotatablePoints {
   SpilledPoints& operator=(const SpilledPoints&) = delete;
   // Appends the next scan's points (local frame of offset()).
   void add_scan(const float* xyz, std::size_t n);
+  // The same a window at a time: begin_scan(), then append() each window of that scan.
+  void begin_scan() { starts_.push_back(n_); }
+  void append(const float* xyz, std::size_t n);
   void finish();  // no more scans: the file is flushed and replayed from here on
   void set_rotation(const std::array<std::array<double, 3>, 3>& R) override;
   std::size_t size() const override { return n_; }

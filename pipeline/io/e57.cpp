@@ -506,14 +506,16 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
   const int c0 = d.spherical ? RANGE : X;
   for (int r = c0; r < c0 + 3; ++r) need(r);
   for (int r = CART_INVALID; r < NROLES; ++r) need(r);
-  // Attributes of this scan; the cloud may already hold earlier scans (their values stay).
-  Attribute* inten = d.role[INTENSITY] >= 0 ? &cloud.attribute("intensity") : nullptr;
-  Attribute* rgb = d.role[RED] >= 0 || d.role[GREEN] >= 0 || d.role[BLUE] >= 0 ? &cloud.attribute("rgb", 3) : nullptr;
-  Attribute* row = d.role[ROW] >= 0 ? &cloud.attribute("row_index") : nullptr;
-  Attribute* col = d.role[COL] >= 0 ? &cloud.attribute("column_index") : nullptr;
+  // Attributes of this scan (none with xyz_only); the cloud may already hold earlier scans (their values stay).
+  const bool keep = !opt.xyz_only;
+  Attribute* inten = keep && d.role[INTENSITY] >= 0 ? &cloud.attribute("intensity") : nullptr;
+  Attribute* rgb = keep && (d.role[RED] >= 0 || d.role[GREEN] >= 0 || d.role[BLUE] >= 0) ? &cloud.attribute("rgb", 3) : nullptr;
+  Attribute* row = keep && d.role[ROW] >= 0 ? &cloud.attribute("row_index") : nullptr;
+  Attribute* col = keep && d.role[COL] >= 0 ? &cloud.attribute("column_index") : nullptr;
   const int inv = d.spherical ? d.role[SPH_INVALID] : d.role[CART_INVALID];
-  // After the attributes exist, so theirs are reserved too (no doubling growth).
-  cloud.reserve(base + static_cast<std::size_t>(std::min<std::uint64_t>(d.records, bits > 0 ? d.records : (1u << 20))));
+  // After the attributes exist, so theirs are reserved too (no doubling growth); streamed,
+  // a window at a time.
+  if (!opt.on_points) cloud.reserve(base + static_cast<std::size_t>(std::min<std::uint64_t>(d.records, bits > 0 ? d.records : (1u << 20))));
 
   const bool pose = opt.e57_apply_pose && d.has_pose;
   const double w = d.q[0], qx = d.q[1], qy = d.q[2], qz = d.q[3];
@@ -594,6 +596,7 @@ void read_points(Pager& pg, const ScanDesc& d, const ReadOptions& opt, Scan& s) 
     for (auto& u : un)
       if (u && !u->constant()) u->consume(n);
     done += n;
+    hand_on_points(cloud, opt);  // streamed: the scan is never held whole
   };
   auto ready = [&] {
     std::uint64_t n = d.records - done;
@@ -711,6 +714,7 @@ std::vector<Scan> read_e57(std::FILE* f, const std::string& name, const ReadOpti
     s.e57_guid = d->guid;
     for (auto& f : d->fields) s.e57_fields.push_back(f.name);
     if (offset) s.cloud.set_offset(*offset);
+    if (opt.on_scan) opt.on_scan();
     read_points(pg, *d, opt, s);
     if (!offset && s.cloud.has_offset()) offset = s.cloud.offset();
     // The scanner sits at its frame's origin: known from a pose, or from spherical data.

@@ -77,12 +77,12 @@ std::vector<Scan> read_scans(const std::string& path, const ReadOptions& opt) {
   std::vector<Scan> all = read_e57(f.get(), path, opt), out;
   std::size_t points = 0;
   for (auto& s : all) {
-    points += s.cloud.size();
+    points += s.cloud.size() + s.cloud.streamed;
     const std::string what = path + ": scan " + std::to_string(s.e57_index) + (s.e57_name.empty() ? "" : " '" + s.e57_name + "'");
     if (s.dropped_invalid > 0) s.warnings.push_back(what + ": dropped " + std::to_string(s.dropped_invalid) + " invalid points (invalid state set)");
     if (s.cloud.dropped_nonfinite > 0)
       s.warnings.push_back(what + ": dropped " + std::to_string(s.cloud.dropped_nonfinite) + " points with NaN/Inf coordinates");
-    if (s.cloud.empty()) continue;  // an empty scan of a multi-scan file is no scan of the job
+    if (s.cloud.empty() && s.cloud.streamed == 0) continue;  // an empty scan of a multi-scan file is no scan of the job
     out.push_back(std::move(s));
   }
   if (opt.header_only) return all;  // no points read yet

@@ -26,18 +26,21 @@ struct ReadOptions {
   std::function<void(std::uint64_t points)> on_header;
   // Stop after the header: every scan comes back with no points (a job's points counted up front).
   bool header_only = false;
-  // Positions only, every other property skipped (a job spills xyz and nothing else). PLY.
+  // Positions only, every other property skipped (a job spills xyz and nothing else). PLY, E57.
   bool xyz_only = false;
   // Bytes of this file read so far, called once per read window (1 MiB): the job's progress.
   std::function<void(std::uint64_t bytes)> on_bytes;
   // Streamed: each window of points read (n points, 3 floats each, local to `offset`) is
   // handed here and not kept, so a scan is never held whole (the scan comes back without
   // points, their count in cloud.streamed; other attributes are dropped). Binary PLY, binary
-  // PCD and LAS stream a window (~1 MiB of the file) at a time; the other formats hand their
-  // points on once read. for_each_input hands them on in the job's frame and offset.
+  // PCD and LAS stream a window (~1 MiB of the file) at a time, E57 65,536 records at a time;
+  // the other formats hand their points on once read. for_each_input hands them on in the job's frame and offset.
   std::function<void(const float* xyz, std::size_t n, const Vec3d& offset)> on_points;
   // for_each_input: called with each input's path before it is opened.
   std::function<void(const std::string& path)> on_open;
+  // E57: called before each scan's points are read (with on_points, where one scan's points
+  // end and the next's begin: a file's scans come back after all of them are read).
+  std::function<void()> on_scan;
 };
 
 // The points a reader holds so far go to opt.on_points (when set) and the cloud keeps none:

@@ -206,49 +206,38 @@ std::vector<io::Scan> load_inputs(const JobInputs& a) {
 }
 
 SpilledInputs spill_inputs(const JobInputs& a, const std::string& path, const Context& ctx) {
-  struct {
-    std::unique_ptr<SpilledPoints> points;
-    std::vector<std::optional<Vec3d>> origins;
-    std::vector<std::string> files, warnings;
-  } r;
-  // Each scan is re-based and appended to the spill file on a thread of its own while the
-  // next scan is read (its bounds and the copy into the page cache overlap the parsing):
-  // two scans held at most, one being read and one being written, in input order.
-  std::future<void> writing;
-  auto wait = [&] {
-    if (writing.valid()) writing.get();
-  };
-  try {
-    each_input(a, [&](io::Scan&& s) {
-      for (auto& w : s.warnings) r.warnings.push_back(w);
-      r.origins.push_back(s.cloud.origin);
-      r.files.push_back(s.file);
-      wait();
-      if (!r.points) r.points = std::make_unique<SpilledPoints>(path, s.cloud.offset());
-      auto scan = std::make_shared<io::Scan>(std::move(s));
-      writing = std::async(std::launch::async, [&r, scan] {
-        // Re-based to the first scan's offset in place: the scan is ours and goes next.
-        const auto& o = scan->cloud.offset();
-        const Vec3d& base = r.points->offset();
-        const double d[3] = {o[0] - base[0], o[1] - base[1], o[2] - base[2]};
-        std::vector<float>& xyz = scan->cloud.xyz_mut();
-        if (d[0] != 0 || d[1] != 0 || d[2] != 0)
-          for (std::size_t i = 0; i < xyz.size(); ++i) xyz[i] = static_cast<float>(xyz[i] + d[i % 3]);
-        r.points->add_scan(xyz.data(), scan->cloud.size());
-        scan->cloud = PointCloud();
-        malloc_trim(0);  // the CLI keeps freed memory in the heap otherwise (main.cpp)
-      });
-    }, ctx, /*xyz_only=*/true);
-    wait();
-  } catch (...) {
-    if (writing.valid()) writing.wait();  // it uses r: done before r goes
-    throw;
-  }
-  if (!r.points) r.points = std::make_unique<SpilledPoints>(path, Vec3d{0, 0, 0});
-  r.points->finish();
   SpilledInputs out;
-  out.points = std::move(r.points);
-  out.origins = std::move(r.origins), out.files = std::move(r.files), out.warnings = std::move(r.warnings);
+  // Each window of points goes to the spill file as it is read, re-based to the first scan's
+  // offset in float: no scan is held whole (an E57 file's scans were, all of them, until
+  // its last was read: `large` as one E57 peaked at 848 MiB).
+  std::unique_ptr<SpilledPoints> points;
+  bool next_scan = false;  // the next window starts a scan
+  std::vector<float> moved;
+  with_inputs(a, [&](const io::Manifest* m, const io::ReadOptions& base) {
+    io::ReadOptions ro = base;
+    ro.on_open = [&](const std::string&) { next_scan = true; };
+    ro.on_scan = [&] { next_scan = true; };
+    ro.on_points = [&](const float* xyz, std::size_t n, const Vec3d& at) {
+      if (!points) points = std::make_unique<SpilledPoints>(path, at);
+      if (next_scan) points->begin_scan(), next_scan = false;  // a scan without points begins none (and is no scan)
+      const Vec3d& b = points->offset();
+      const double d[3] = {at[0] - b[0], at[1] - b[1], at[2] - b[2]};
+      if (d[0] == 0 && d[1] == 0 && d[2] == 0) return points->append(xyz, n);
+      moved.resize(3 * n);
+      for (std::size_t i = 0; i < 3 * n; ++i) moved[i] = static_cast<float>(xyz[i] + d[i % 3]);
+      points->append(moved.data(), n);
+    };
+    io::for_each_input(a.files, m, ro, [&](io::Scan&& s) {
+      for (auto& w : s.warnings) out.warnings.push_back(w);
+      out.origins.push_back(s.cloud.origin);
+      out.files.push_back(s.file);
+    }, [&](double f) { ctx.progress("io", 100 * f); });
+  }, /*xyz_only=*/true);
+  if (!points) points = std::make_unique<SpilledPoints>(path, Vec3d{0, 0, 0});
+  if (points->scan_starts().size() != out.origins.size())  // every scan handed on its points before it came back
+    throw std::logic_error("spill: " + std::to_string(points->scan_starts().size()) + " scans spilled, " + std::to_string(out.origins.size()) + " read");
+  points->finish();
+  out.points = std::move(points);
   return out;
 }
 

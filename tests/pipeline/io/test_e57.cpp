@@ -433,3 +433,40 @@ TEST(E57Manifest, SelectsScansAndOverridesAPose) {
   rt_test::write(tmp.file("x.xyz"), "1 2 3\n");
   EXPECT_THROW(io::read_inputs({}, std::make_unique<io::Manifest>(io::load_manifest(tmp.file("note57.json"))).get()), InputError);
 }
+
+// Streamed (ReadOptions::on_points, as a job's spill reads): a two-scan file's points come in
+// windows of at most 65,536 records, each scan's marked by on_scan, the same floats as a whole
+// read, and the scans come back holding none of them (their count in `streamed`).
+TEST(E57Stream, ScansComeInWindowsMarkedPerScanAndAreNotHeld) {
+  rt_test::TempDir tmp;
+  Synthetic a = grid_scan({1, 1, 1.5}, 400, 300, 21), b = grid_scan({4, 2, 1.4}, 350, 250, 22);
+  std::vector<io::E57WriteScan> ws(2);
+  ws[0].cloud = &a.cloud, ws[0].translation = *a.cloud.origin, ws[0].grid_rows = a.rows;
+  ws[1].cloud = &b.cloud, ws[1].translation = *b.cloud.origin, ws[1].grid_rows = b.rows;
+  const std::string p = tmp.file("two.e57");
+  io::write_e57(p, ws);
+  const auto whole = io::read_scans(p);
+  ASSERT_EQ(whole.size(), 2u);
+  io::ReadOptions o;
+  std::vector<std::vector<float>> got;  // per scan, re-based to the whole read's offset
+  std::size_t windows = 0, widest = 0;
+  o.on_scan = [&] { got.emplace_back(); };
+  o.on_points = [&](const float* xyz, std::size_t n, const Vec3d& at) {
+    ASSERT_FALSE(got.empty());
+    ++windows, widest = std::max(widest, n);
+    const Vec3d& w = whole[got.size() - 1].cloud.offset();
+    for (std::size_t i = 0; i < 3 * n; ++i) got.back().push_back(static_cast<float>(xyz[i] + (at[i % 3] - w[i % 3])));
+  };
+  const auto streamed = io::read_scans(p, o);
+  ASSERT_EQ(streamed.size(), 2u);
+  ASSERT_EQ(got.size(), 2u);
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_TRUE(streamed[k].cloud.empty()) << k;
+    EXPECT_EQ(streamed[k].cloud.streamed, whole[k].cloud.size()) << k;
+    EXPECT_EQ(streamed[k].dropped_invalid, whole[k].dropped_invalid) << k;
+    EXPECT_EQ(got[k], whole[k].cloud.xyz()) << k;
+    EXPECT_EQ(streamed[k].cloud.origin, whole[k].cloud.origin) << k;
+  }
+  EXPECT_LE(widest, 65536u);
+  EXPECT_GE(windows, (a.cloud.size() + b.cloud.size()) / 65536);
+}

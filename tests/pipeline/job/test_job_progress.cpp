@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "pipeline/core/error.hpp"
+#include "pipeline/io/e57_writer.hpp"
 #include "pipeline/io/ply_writer.hpp"
 #include "pipeline/job/budget.hpp"
 #include "pipeline/job/job.hpp"
@@ -163,20 +164,29 @@ TEST(JobProgress, StagesReportWithinThemselvesAndTheJobPercentNeverGoesBack) {
   }
 }
 
-// The spill file is written on a thread while the next scan is read: its points are still
-// every scan's, in input order, re-based to the first scan's offset as one thread made
-// them; a scan that cannot be read fails the job with its error once the scan before it is
-// written (nothing left running).
-TEST(JobSpill, ScansSpilledWhileTheNextIsReadAreTheOneThreadSpill) {
+// The spill file is written window by window as the scans are read (none held whole, an
+// E57's scans included): its points are every scan's, in input order, re-based to the first
+// scan's offset as one thread made them; a scan that cannot be read fails the job with its
+// error.
+TEST(JobSpill, ScansSpilledWindowByWindowAreTheOneThreadSpill) {
   rt_test::TempDir tmp;
   std::vector<std::string> files;
-  for (int k = 0; k < 3; ++k) {
-    PointCloud c;
+  std::vector<PointCloud> clouds;
+  for (int k = 0; k < 5; ++k) {
+    PointCloud& c = clouds.emplace_back();
     c.set_offset({100.0 * k, 50, 0});
-    for (int i = 0; i < 20000 + 777 * k; ++i) c.add_world(100.0 * k + 0.001 * i, 50 + 0.37 * k + std::sin(0.01 * i), 0.5 * k + 0.0001 * i);
-    files.push_back(tmp.file("s" + std::to_string(k) + ".ply"));
-    io::write_ply(files.back(), c);
+    for (int i = 0; i < 20000 + 777 * k + (k == 3 ? 70000 : 0); ++i)
+      c.add_world(100.0 * k + 0.001 * i, 50 + 0.37 * k + std::sin(0.01 * i), 0.5 * k + 0.0001 * i);
+    if (k < 3) files.push_back(tmp.file("s" + std::to_string(k) + ".ply")), io::write_ply(files.back(), c);
   }
+  // The last two in one E57 (the first of them more than one window of 65,536 records): its
+  // scans come back after both are read, their points streamed in between.
+  io::E57WriteOptions eo;
+  eo.coords = io::E57WriteOptions::Coords::cartesian_double;
+  std::vector<io::E57WriteScan> ws(2);
+  for (int k = 0; k < 2; ++k) ws[k].cloud = &clouds[3 + k], ws[k].pose = false;
+  files.push_back(tmp.file("two.e57"));
+  io::write_e57(files.back(), ws, eo);
   JobInputs in;
   in.files = files;
   // One thread's spill: each scan read, re-based to the first one's offset in float.
@@ -191,10 +201,11 @@ TEST(JobSpill, ScansSpilledWhileTheNextIsReadAreTheOneThreadSpill) {
     const std::vector<float>& xyz = s.cloud.xyz();
     for (std::size_t i = 0; i < xyz.size(); ++i) want.push_back(static_cast<float>(xyz[i] + d[i % 3]));
   }
+  ASSERT_EQ(starts.size(), 5u);
   SpilledInputs got = spill_inputs(in, tmp.file("points.spill"));
   ASSERT_EQ(got.points->size(), want.size() / 3);
   EXPECT_EQ(got.points->scan_starts(), starts);
-  EXPECT_EQ(got.files, files);
+  EXPECT_EQ(got.files, (std::vector<std::string>{files[0], files[1], files[2], files[3], files[3]}));
   EXPECT_EQ(got.points->offset(), base);
   std::vector<float> seen;
   got.points->for_each([&](const PointChunk& c) { seen.insert(seen.end(), c.xyz, c.xyz + 3 * c.n); });
