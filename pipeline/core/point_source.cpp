@@ -69,6 +69,15 @@ SpilledPoints::~SpilledPoints() {
   ::unlink(path_.c_str());
 }
 
+void rebase_points(const float* xyz, std::size_t n, const Vec3d& from, const Vec3d& to, float* out) {
+  const double d[3] = {from[0] - to[0], from[1] - to[1], from[2] - to[2]};
+  if (d[0] == 0 && d[1] == 0 && d[2] == 0) {
+    std::memcpy(out, xyz, 12 * n);
+    return;
+  }
+  for (std::size_t i = 0; i < 3 * n; ++i) out[i] = static_cast<float>(xyz[i] + d[i % 3]);
+}
+
 void SpilledPoints::add_scan(const float* xyz, std::size_t n) {
   begin_scan();
   append(xyz, n);

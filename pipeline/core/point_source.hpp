@@ -108,6 +108,10 @@ class SpilledPoints : public RotatablePoints {
   mutable bool bounds_stale_ = false;
 };
 
+// n points (3 floats each) local to `from` written to out local to `to`, in float: how the
+// spill and the replay put every scan on the first scan's offset (the same floats either way).
+void rebase_points(const float* xyz, std::size_t n, const Vec3d& from, const Vec3d& to, float* out);
+
 // Every point in the 27 cells (edge `cell`, lattice at the local origin) around each seed
 // (3 floats each), in one pass: f(seed, point). A bit filter skips most points far from
 // every seed cheaply. also, if given, sees every chunk of the pass (after its lookups).

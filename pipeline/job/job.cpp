@@ -220,11 +220,9 @@ SpilledInputs spill_inputs(const JobInputs& a, const std::string& path, const Co
     ro.on_points = [&](const float* xyz, std::size_t n, const Vec3d& at) {
       if (!points) points = std::make_unique<SpilledPoints>(path, at);
       if (next_scan) points->begin_scan(), next_scan = false;  // a scan without points begins none (and is no scan)
-      const Vec3d& b = points->offset();
-      const double d[3] = {at[0] - b[0], at[1] - b[1], at[2] - b[2]};
-      if (d[0] == 0 && d[1] == 0 && d[2] == 0) return points->append(xyz, n);
+      if (at == points->offset()) return points->append(xyz, n);
       moved.resize(3 * n);
-      for (std::size_t i = 0; i < 3 * n; ++i) moved[i] = static_cast<float>(xyz[i] + d[i % 3]);
+      rebase_points(xyz, n, at, points->offset(), moved.data());
       points->append(moved.data(), n);
     };
     io::for_each_input(a.files, m, ro, [&](io::Scan&& s) {

@@ -102,16 +102,11 @@ void ReplayedPoints::pass(const Context& ctx, Recorded* rec, const std::function
     // More points than the first read found: refused before they go (they would have indices
     // of the next scan).
     if (!first && done + fill + n > scans[k].n) changed(now.file, "more than the " + std::to_string(scans[k].n) + " points first read");
-    // Re-based to the first scan's offset exactly as spill_inputs does.
-    const double d[3] = {at[0] - base[0], at[1] - base[1], at[2] - base[2]};
-    const bool same = d[0] == 0 && d[1] == 0 && d[2] == 0;
     while (n) {
       if (!buf) buf = take_buffer();
       const std::size_t m = std::min(n, SpilledPoints::kChunk - fill);
       float* o = buf + 3 * fill;
-      if (same) std::memcpy(o, xyz, 12 * m);
-      else
-        for (std::size_t i = 0; i < 3 * m; ++i) o[i] = static_cast<float>(xyz[i] + d[i % 3]);
+      rebase_points(xyz, m, at, base, o);  // as spill_inputs does
       sum.add(o, 3 * m);
       xyz += 3 * m, n -= m, fill += m;
       if (fill == SpilledPoints::kChunk) hand_on();
